@@ -1,0 +1,37 @@
+# Two commands do all set-up: `make demo` (convert + render the sample) and `make test`.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+# Wheel downloads (bpy is 374 MB) are cached here and reused by every later run and by CI.
+export PIP_CACHE_DIR ?= $(HOME)/.cache/label-volumes/pip
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint format bench extension clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade "pip>=24" "setuptools>=68"
+	$(PY) -m pip install --quiet -e ".[blender,dev]"
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/label-volumes convert data/sample_labels.mha --colors data/sample_colors.txt -o build/demo/atlas --force
+	$(VENV)/bin/label-volumes render build/demo/atlas -o build/demo/sample.png --size 512 512
+	@echo "demo picture: build/demo/sample.png"
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
+
+bench: $(STAMP)
+	$(PY) benchmarks/convert.py
+
+clean:
+	rm -rf build dist

@@ -1,0 +1,226 @@
+"""Load a converted atlas (or a label field, converted into a cache) into Blender's data.
+
+One collection per atlas holds an "atlas root" empty scaling millimetres to metres and one
+Volume object per structure parented to it, all sharing the atlas's transfer-function material
+(see :mod:`.materials`). Plain functions on ``bpy.data``; usable from scripts and operators.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..convert.errors import InputError
+from ..convert.manifest import Manifest, is_atlas_folder, read_manifest
+from . import materials
+from .clip import CLIP_GROUP_PROP
+
+MM_TO_M = 0.001  # atlas files are in millimetres; Blender scenes in metres
+ATLAS_PROP = "lv_atlas"  # on the root empty and the collection: the atlas folder
+LABEL_PROP = "lv_label"  # on every structure object: its label value
+NAME_PROP = "lv_name"  # the structure's name as the colour table writes it
+
+
+@dataclass
+class Atlas:
+    """A loaded atlas: its root empty, collection, shared material and structure objects."""
+
+    name: str
+    folder: Path
+    manifest: Manifest
+    collection: Any
+    root: Any
+    material: Any
+    structures: dict[int, Any]
+
+    @property
+    def atlas_to_world(self) -> Any:
+        """The root's world matrix: atlas millimetres to Blender world metres."""
+        return self.root.matrix_world.copy()
+
+    def bounds_mm(self) -> tuple[list[float], list[float]]:
+        """The box around every structure's voxel centres, in atlas mm."""
+        lows = [s.bbox_world[0] for s in self.manifest.structures]
+        highs = [s.bbox_world[1] for s in self.manifest.structures]
+        return [min(v[a] for v in lows) for a in range(3)], [
+            max(v[a] for v in highs) for a in range(3)
+        ]
+
+
+def cache_root() -> Path:
+    """Where label fields loaded directly are converted: $LABEL_VOLUMES_CACHE or the user cache."""
+    env = os.environ.get("LABEL_VOLUMES_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "label-volumes" / "atlases"
+
+
+def cached_conversion(
+    source: Path, colors: Path | None = None, smooth: float | None = None, progress=None
+) -> Path:
+    """Convert ``source`` into the cache (keyed by the content of source, table and options)."""
+    from ..convert.pipeline import DEFAULT_SMOOTH, ConvertOptions, convert, file_sha256
+
+    source = Path(source)
+    if not source.is_file():
+        raise InputError(f"label field not found: {source}")
+    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
+    key = hashlib.sha256()
+    key.update(file_sha256(source).encode())
+    if colors is not None:
+        if not Path(colors).is_file():
+            raise InputError(f"colour table not found: {colors}")
+        key.update(file_sha256(Path(colors)).encode())
+    key.update(f"smooth={smooth}".encode())
+    folder = cache_root() / f"{_stem(source)}-{key.hexdigest()[:16]}"
+    if not is_atlas_folder(folder):
+        options = ConvertOptions(colors=colors, smooth=smooth, force=True)
+        kwargs = {"progress": progress} if progress is not None else {}
+        convert(source, folder, options, **kwargs)
+    return folder
+
+
+def _stem(path: Path) -> str:
+    name = path.name
+    for ext in (".seg.nrrd", ".nii.gz"):
+        if name.endswith(ext):
+            return name[: -len(ext)]
+    return path.stem
+
+
+def load(
+    source: str | os.PathLike[str], colors: str | os.PathLike[str] | None = None, **kwargs: Any
+) -> Atlas:
+    """Load a converted folder, or a label field (converted into the cache first)."""
+    source = Path(source)
+    if source.is_dir():
+        return load_atlas(source, **kwargs)
+    smooth = kwargs.pop("smooth", None)
+    folder = cached_conversion(source, Path(colors) if colors else None, smooth)
+    kwargs.setdefault("name", _stem(source))
+    return load_atlas(folder, **kwargs)
+
+
+def load_atlas(
+    folder: str | os.PathLike[str],
+    *,
+    scene: Any | None = None,
+    name: str | None = None,
+    alpha: float = materials.DEFAULT_ALPHA,
+    unit_distance_mm: float = materials.DEFAULT_UNIT_DISTANCE_MM,
+    shading: str = "emission",
+) -> Atlas:
+    """Build the atlas of a converted folder in ``scene`` (default: the first scene).
+
+    Loading the same folder again replaces the earlier atlas. Raises InputError where the folder
+    is not a converted atlas or a grid file cannot be loaded; nothing is left half-built.
+    """
+    import bpy
+
+    folder = Path(folder).resolve()
+    manifest = read_manifest(folder)
+    scene = scene or bpy.data.scenes[0]
+    name = name or folder.name
+    remove_atlas(folder)
+
+    collection = bpy.data.collections.new(name)
+    collection[ATLAS_PROP] = str(folder)
+    scene.collection.children.link(collection)
+    root = bpy.data.objects.new(f"{name} root", None)
+    root.empty_display_type = "PLAIN_AXES"
+    root.empty_display_size = 10.0
+    root.scale = (MM_TO_M,) * 3
+    root[ATLAS_PROP] = str(folder)
+    collection.objects.link(root)
+    try:
+        material = materials.atlas_material(f"{name} transfer function", root)
+        materials.set_shading(material, shading)
+        structures = {}
+        for s in manifest.structures:
+            obj = _structure_object(s, folder, collection, root, material)
+            materials.set_structure_look(
+                obj, color_srgb=s.color, alpha=alpha, unit_distance_mm=unit_distance_mm
+            )
+            structures[s.label] = obj
+    except BaseException:
+        remove_atlas(folder)
+        raise
+    return Atlas(name, folder, manifest, collection, root, material, structures)
+
+
+def _structure_object(s: Any, folder: Path, collection: Any, root: Any, material: Any) -> Any:
+    import bpy
+
+    volume = bpy.data.volumes.new(s.name)
+    volume.filepath = str(folder / s.file)
+    volume.grids.load()
+    if not volume.grids.is_loaded:
+        message = volume.grids.error_message or "unknown error"
+        bpy.data.volumes.remove(volume)
+        raise InputError(f"cannot load {folder / s.file}: {message}")
+    volume.render.space = "OBJECT"
+    obj = bpy.data.objects.new(s.name, volume)
+    obj[LABEL_PROP] = int(s.label)
+    obj[NAME_PROP] = s.name
+    obj.parent = root
+    collection.objects.link(obj)
+    materials.assign_material(obj, material)
+    return obj
+
+
+def find_atlas_collection(folder: str | os.PathLike[str]) -> Any | None:
+    """The collection of the atlas loaded from ``folder``, if any."""
+    import bpy
+
+    key = str(Path(folder).resolve())
+    for collection in bpy.data.collections:
+        if collection.get(ATLAS_PROP) == key:
+            return collection
+    return None
+
+
+def remove_atlas(folder: str | os.PathLike[str]) -> None:
+    """Remove the atlas loaded from ``folder``: its objects, volumes, material and collection."""
+    import bpy
+
+    collection = find_atlas_collection(folder)
+    if collection is None:
+        return
+    used_materials = set()
+    groups = {obj.get(CLIP_GROUP_PROP) for obj in collection.all_objects} - {None}
+    for obj in list(collection.all_objects):
+        data = obj.data
+        if data is not None and hasattr(data, "materials"):
+            used_materials.update(m for m in data.materials if m is not None)
+        bpy.data.objects.remove(obj)
+        if isinstance(data, bpy.types.Volume) and data.users == 0:
+            bpy.data.volumes.remove(data)
+        elif isinstance(data, bpy.types.Mesh) and data.users == 0:
+            bpy.data.meshes.remove(data)
+    for material in used_materials:
+        if material.users == 0:
+            bpy.data.materials.remove(material)
+    for group in groups:
+        if group.users == 0:
+            bpy.data.node_groups.remove(group)
+    bpy.data.collections.remove(collection)
+
+
+def structures_matching(atlas: Atlas, selector: str) -> list[Any]:
+    """Structure objects selected by a label (``17``), a name or a glob of names (``left_*``)."""
+    from fnmatch import fnmatchcase
+
+    selector = selector.strip()
+    if selector.isdigit():
+        obj = atlas.structures.get(int(selector))
+        return [obj] if obj is not None else []
+    pattern = selector.lower()
+    return [
+        obj
+        for obj in atlas.structures.values()
+        if fnmatchcase(str(obj.get(NAME_PROP, obj.name)).lower(), pattern)
+    ]

@@ -1,0 +1,289 @@
+"""Cycles render settings for label volumes, and a safe way to render a still.
+
+MEASUREMENTS_PLACEHOLDER
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..convert.colors import srgb_to_linear
+
+__all__ = [
+    "PRESETS",
+    "RenderError",
+    "RenderPreset",
+    "configure_render",
+    "denoising_available",
+    "render_still",
+    "set_world_color",
+]
+
+
+class RenderError(RuntimeError):
+    """A render could not be written."""
+
+
+@dataclass(frozen=True)
+class RenderPreset:
+    """One row of :data:`PRESETS`: everything ``configure_render`` sets that a preset decides."""
+
+    samples: int
+    volume_step_rate: float
+    volume_max_steps: int
+    use_denoising: bool
+    pixel_filter_type: str
+    filter_width: float
+    use_adaptive_sampling: bool
+    adaptive_threshold: float
+
+
+#: The preset table, in one place. Values chosen from the measurements in the module docstring.
+PRESETS: dict[str, RenderPreset] = {
+    "draft": RenderPreset(
+        samples=4,
+        volume_step_rate=4.0,
+        volume_max_steps=256,
+        use_denoising=False,
+        pixel_filter_type="BOX",
+        filter_width=1.0,
+        use_adaptive_sampling=False,
+        adaptive_threshold=0.0,
+    ),
+    "final": RenderPreset(
+        samples=32,
+        volume_step_rate=1.0,
+        volume_max_steps=1024,
+        use_denoising=False,
+        pixel_filter_type="GAUSSIAN",
+        filter_width=1.0,
+        use_adaptive_sampling=False,
+        adaptive_threshold=0.0,
+    ),
+}
+
+#: Bounces for emission-absorption (no scattering: nothing to bounce) and for lit volumes.
+#: Crossing a volume object's bounds is a transparent bounce in Cycles: with one object per
+#: structure a ray crosses two bounds per structure, hence the generous transparent limit.
+BOUNCES: dict[bool, dict[str, int]] = {
+    False: {
+        "max_bounces": 0,
+        "diffuse_bounces": 0,
+        "glossy_bounces": 0,
+        "transmission_bounces": 0,
+        "volume_bounces": 0,
+        "transparent_max_bounces": 1024,
+    },
+    True: {
+        "max_bounces": 8,
+        "diffuse_bounces": 2,
+        "glossy_bounces": 2,
+        "transmission_bounces": 4,
+        "volume_bounces": 2,
+        "transparent_max_bounces": 1024,
+    },
+}
+
+
+def denoising_available() -> bool:
+    """Whether this Cycles build has OpenImageDenoise (the CPU denoiser)."""
+    try:
+        import _cycles  # Cycles' own module, present wherever Cycles is
+
+        return bool(getattr(_cycles, "with_openimagedenoise", False))
+    except ImportError:
+        return False
+
+
+def set_world_color(scene: Any, color: tuple[float, float, float]) -> None:
+    """Make the scene's world a plain Background of display (sRGB 0..1) ``color``, strength 1.
+
+    Cycles reads the world from its node tree (not ``world.color``); the colour is converted
+    to scene-linear with :func:`..convert.colors.srgb_to_linear`. Creates the world (named
+    "Label Volumes World") and its nodes when missing.
+    """
+    import bpy
+
+    world = scene.world
+    if world is None:
+        world = bpy.data.worlds.new("Label Volumes World")
+        scene.world = world
+    if world.node_tree is None:  # Blender < 5 (5.0 always has the tree; use_nodes is deprecated)
+        world.use_nodes = True
+    tree = world.node_tree
+    out = next(
+        (n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld" and n.is_active_output),
+        None,
+    ) or next((n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld"), None)
+    if out is None:
+        out = tree.nodes.new("ShaderNodeOutputWorld")
+    links = out.inputs["Surface"].links
+    bg = links[0].from_node if links and links[0].from_node.bl_idname == "ShaderNodeBackground" else None
+    if bg is None:
+        bg = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground"), None)
+        if bg is None:
+            bg = tree.nodes.new("ShaderNodeBackground")
+        tree.links.new(bg.outputs["Background"], out.inputs["Surface"])
+    for sock in bg.inputs:
+        for link in list(sock.links):
+            tree.links.remove(link)
+    lin = srgb_to_linear(tuple(float(c) for c in color[:3]))
+    bg.inputs["Color"].default_value = (*lin, 1.0)
+    bg.inputs["Strength"].default_value = 1.0
+    world.color = lin  # for the viewport's solid mode; Cycles ignores it
+
+
+def configure_render(
+    scene: Any,
+    *,
+    preset: str = "draft",
+    size: tuple[int, int] = (800, 800),
+    samples: int | None = None,
+    background: tuple[float, float, float] | None = (1.0, 1.0, 1.0),
+    transparent: bool = False,
+    threads: int | None = None,
+    lit: bool = False,
+    denoise: bool | None = None,
+) -> RenderPreset:
+    """Set ``scene`` up for Cycles CPU renders of label volumes; returns the preset applied.
+
+    * ``preset``: a key of :data:`PRESETS` (``"draft"`` or ``"final"``); ``samples`` and
+      ``denoise`` override its sample count and denoising.
+    * ``size``: output (width, height) in pixels, at 100 %.
+    * ``background``: display colour (sRGB 0..1, like VTK's ``SetBackground``) of the world, or
+      None to leave the world alone.
+    * ``transparent``: transparent film (alpha 0 where only the world is seen; RGBA PNG).
+    * ``threads``: a fixed thread count, or None for automatic.
+    * ``lit``: False for emission-absorption (no bounces at all), True for lit, scattering
+      volumes (a few volume and surface bounces).
+
+    Colour management is made neutral (view transform Standard, look None, exposure 0, gamma 1)
+    so label colours come out as written; volumes are ray-marched (biased, step rate from the
+    preset); output is an 8-bit PNG. Raises ValueError on an unknown preset or bad size.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"unknown render preset {preset!r}; expected one of {sorted(PRESETS)}")
+    p = PRESETS[preset]
+    if samples is not None:
+        if int(samples) < 1:
+            raise ValueError(f"samples must be >= 1, got {samples}")
+        p = replace(p, samples=int(samples))
+    if denoise is not None:
+        p = replace(p, use_denoising=bool(denoise))
+    if p.use_denoising and not denoising_available():
+        p = replace(p, use_denoising=False)
+    width, height = (int(v) for v in size)
+    if width < 1 or height < 1:
+        raise ValueError(f"render size must be positive, got {size!r}")
+
+    render = scene.render
+    render.engine = "CYCLES"
+    render.resolution_x = width
+    render.resolution_y = height
+    render.resolution_percentage = 100
+    render.pixel_aspect_x = 1.0
+    render.pixel_aspect_y = 1.0
+    render.film_transparent = bool(transparent)
+    render.use_border = False
+    if threads is None:
+        render.threads_mode = "AUTO"
+    else:
+        render.threads_mode = "FIXED"
+        render.threads = max(1, int(threads))
+
+    cy = scene.cycles
+    cy.device = "CPU"
+    cy.samples = p.samples
+    cy.use_adaptive_sampling = p.use_adaptive_sampling
+    if p.use_adaptive_sampling:
+        cy.adaptive_threshold = p.adaptive_threshold
+    cy.use_denoising = p.use_denoising
+    if p.use_denoising:
+        cy.denoiser = "OPENIMAGEDENOISE"
+    cy.volume_biased = True
+    cy.volume_step_rate = p.volume_step_rate
+    cy.volume_max_steps = p.volume_max_steps
+    for key, value in BOUNCES[bool(lit)].items():
+        setattr(cy, key, value)
+    cy.pixel_filter_type = p.pixel_filter_type
+    cy.filter_width = p.filter_width
+    cy.seed = 0
+    cy.use_animated_seed = False
+
+    view = scene.view_settings
+    view.view_transform = "Standard"
+    view.look = "None"
+    view.exposure = 0.0
+    view.gamma = 1.0
+    view.use_curve_mapping = False
+    scene.display_settings.display_device = "sRGB"
+    scene.sequencer_colorspace_settings.name = "sRGB"
+
+    img = render.image_settings
+    img.file_format = "PNG"
+    img.color_mode = "RGBA" if transparent else "RGB"
+    img.color_depth = "8"
+    img.compression = 15
+    with contextlib.suppress(AttributeError, TypeError):
+        img.color_management = "FOLLOW_SCENE"
+
+    if background is not None:
+        set_world_color(scene, background)
+    return p
+
+
+def render_still(scene: Any, path: str | os.PathLike[str]) -> Path:
+    """Render ``scene``'s current frame to ``path`` (format from the scene) and return the path.
+
+    The render goes to a temporary file in the destination folder, renamed into place once it
+    is complete, so a failed render never leaves a half-written or stale-looking file; an
+    existing file at ``path`` is replaced only on success. Raises :class:`RenderError` when the
+    folder does not exist or is not writable, when the scene has no camera, or when Blender
+    writes nothing. This is the one function in the add-on's library code that uses bpy.ops.
+    """
+    dest = Path(path).expanduser().resolve()
+    folder = dest.parent
+    if not folder.is_dir():
+        raise RenderError(f"cannot render to {dest}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise RenderError(f"cannot render to {dest}: folder {folder} is not writable")
+    if scene.camera is None:
+        raise RenderError("cannot render: the scene has no camera (scene.camera is None)")
+    ext = dest.suffix or ".png"
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=f".partial{ext}", dir=folder)
+    except OSError as exc:
+        raise RenderError(f"cannot render to {dest}: {exc}") from exc
+    os.close(fd)
+    tmp = Path(tmp_name)
+    render = scene.render
+    old = (render.filepath, render.use_file_extension)
+    try:
+        tmp.unlink()  # Blender must create the file itself: its existence then means success
+        render.filepath = str(tmp)
+        render.use_file_extension = False
+        result = _render_operator(scene)
+        if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
+            raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
+        os.replace(tmp, dest)
+    except RenderError:
+        raise
+    except (RuntimeError, OSError) as exc:
+        raise RenderError(f"rendering {dest} failed: {exc}") from exc
+    finally:
+        render.filepath, render.use_file_extension = old
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    return dest
+
+
+def _render_operator(scene: Any) -> set[str]:
+    """Blender's render operator, writing the still to ``scene.render.filepath``."""
+    import bpy
+
+    return bpy.ops.render.render(write_still=True, scene=scene.name)

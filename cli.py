@@ -1,0 +1,110 @@
+"""The ``label-volumes`` command line (also ``python -m label_volumes``).
+
+``label-volumes convert`` needs no Blender; ``label-volumes render`` runs Blender headless
+through the bpy module. Domain errors print one line and exit 1; bad arguments exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import __version__
+from .convert.errors import LabelVolumesError
+
+PROG = "label-volumes"
+
+
+def _convert_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "convert",
+        help="label field -> one OpenVDB density grid per structure + atlas.json",
+        description="Convert a label field (.mha .mhd .nrrd .seg.nrrd .nii .nii.gz .vti) into "
+        "one sparse, anti-aliased OpenVDB density grid per structure plus a JSON manifest.",
+    )
+    p.add_argument("input", type=Path, help="the label field")
+    p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table (auto-detected)")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="folder")
+    p.add_argument(
+        "--smooth",
+        type=float,
+        metavar="SIGMA",
+        default=None,
+        help="anti-aliasing sigma in voxels, 0 for hard edges (default %(default)s)",
+    )
+    p.add_argument("--combined", action="store_true", help="also write atlas.vdb, all grids")
+    p.add_argument("--half", action="store_true", help="store 16-bit floats (half the size)")
+    p.add_argument("--labels", metavar="LIST", help="convert only these, e.g. 1,4,10-20")
+    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    p.set_defaults(run=_run_convert)
+
+
+def _run_convert(args: argparse.Namespace) -> int:
+    from .convert.pipeline import DEFAULT_SMOOTH, ConvertOptions, convert, parse_label_list
+    from .convert.progress import terminal_progress
+
+    options = ConvertOptions(
+        colors=args.colors,
+        smooth=DEFAULT_SMOOTH if args.smooth is None else args.smooth,
+        combined=args.combined,
+        half=args.half,
+        labels=parse_label_list(args.labels) if args.labels else None,
+        force=args.force,
+    )
+    result = convert(
+        args.input,
+        args.output,
+        options,
+        progress=terminal_progress("converting"),
+        warn=lambda message: print(f"warning: {message}", file=sys.stderr),
+    )
+    print(result.summary())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command."""
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _convert_parser(sub)
+    try:
+        from .addon.render_cli import add_render_parser
+    except ImportError:  # the render sub-command is being built
+        pass
+    else:
+        add_render_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # --debug is accepted anywhere on the line, also after the sub-command.
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except LabelVolumesError as exc:
+        if debug:
+            raise
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        if debug:
+            raise
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"{PROG}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,465 @@
+"""Colour tables: read label-to-name-and-colour tables of several dialects; resolve structures.
+
+Dialects (auto-detected by :func:`read_color_table`, reported in ``ColorTable.dialect``):
+
+``seed``
+    CSV ``index,name,R,G,B`` or ``index,name,R,G,B,A`` (channels 0..255), optionally with one
+    header row such as ``index,name,r,g,b`` and ``#`` comment lines.
+``slicer`` / ``freesurfer`` / ``slicer-or-freesurfer``
+    Whitespace separated ``index name R G B A`` with ``#`` comments (3D Slicer ``.ctbl``/``.txt``
+    colour tables and FreeSurfer ``FreeSurferColorLUT.txt`` parse identically). FreeSurfer is
+    recognised by its ``#$Id: FreeSurferColorLUT.txt`` header or by every alpha being 0;
+    Slicer by its ``# Color table file`` header, a ``.ctbl`` suffix or opaque (255) alphas.
+    Otherwise the dialect is ``slicer-or-freesurfer``.
+``itksnap``
+    ITK-SNAP label description file: ``IDX -R- -G- -B- -A-- VIS MSH "LABEL"`` with ``#``
+    comments; A is a 0..1 opacity, the label is quoted and may contain spaces.
+
+All colours in the result are sRGB in 0..1. Every problem raises :class:`ColorTableError` with
+a one-line message ``"<path>:<line>: <what is wrong>"``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+import unicodedata
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .colors import distinct_colors, rgb255_to_unit
+from .errors import ColorTableError
+
+__all__ = [
+    "DIALECTS",
+    "ColorTable",
+    "TableEntry",
+    "read_color_table",
+    "resolve_structures",
+    "safe_name",
+]
+
+DIALECTS = ("seed", "slicer", "freesurfer", "slicer-or-freesurfer", "itksnap")
+
+# How many labels a warning lists before it summarises the rest.
+_MAX_LISTED = 10
+
+
+@dataclass
+class TableEntry:
+    """One row of a colour table: ``color`` is sRGB in 0..1, ``line`` is 1-based in the file."""
+
+    label: int
+    name: str
+    color: tuple[float, float, float]
+    line: int
+
+
+@dataclass
+class ColorTable:
+    """A parsed colour table: its file, detected dialect and entries keyed by label."""
+
+    path: Path
+    dialect: str
+    entries: dict[int, TableEntry]
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __contains__(self, label: object) -> bool:
+        return label in self.entries
+
+    def get(self, label: int) -> TableEntry | None:
+        return self.entries.get(label)
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+class _Parser:
+    """Per-file parsing state; builds the error messages that name the file and line."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.entries: dict[int, TableEntry] = {}
+        self.alphas: list[tuple[int, float]] = []
+
+    def error(self, line: int, what: str) -> ColorTableError:
+        what = " ".join(what.split())  # one line, whatever the input contained
+        return ColorTableError(f"{self.path}:{line}: {what}")
+
+    # --- field parsers ---
+
+    def index(self, text: str, line: int) -> int:
+        t = text.strip()
+        if not re.fullmatch(r"[+-]?\d+", t):
+            raise self.error(line, f"label index {t!r} is not an integer")
+        value = int(t)
+        if value < 0:
+            raise self.error(line, f"label index {value} is negative")
+        return value
+
+    def number(self, text: str, line: int, what: str) -> float:
+        t = text.strip()
+        try:
+            value = float(t)
+        except ValueError:
+            raise self.error(line, f"{what} {t!r} is not a number") from None
+        if not math.isfinite(value):
+            raise self.error(line, f"{what} {t!r} is not a finite number")
+        return value
+
+    def channels(self, fields: list[str], line: int) -> tuple[float, float, float]:
+        rgb = []
+        for text, channel in zip(fields, ("red", "green", "blue"), strict=True):
+            value = self.number(text, line, f"{channel} value")
+            if not 0.0 <= value <= 255.0:
+                raise self.error(line, f"{channel} value {text.strip()} is outside 0..255")
+            rgb.append(value)
+        return rgb255_to_unit(*rgb)
+
+    def alpha(self, text: str, line: int, high: float) -> float:
+        value = self.number(text, line, "alpha value")
+        if not 0.0 <= value <= high:
+            limit = "0..1" if high == 1.0 else "0..255"
+            raise self.error(line, f"alpha value {text.strip()} is outside {limit}")
+        return value
+
+    def name(self, text: str, line: int) -> str:
+        name = text.strip()
+        if len(name) >= 2 and name[0] == name[-1] and name[0] in "\"'":
+            name = name[1:-1].strip()
+        if not name:
+            raise self.error(line, "the structure name is empty")
+        return name
+
+    def add(self, label: int, name: str, color: tuple[float, float, float], line: int) -> None:
+        previous = self.entries.get(label)
+        if previous is not None:
+            raise self.error(
+                line, f"duplicate label index {label} (first defined on line {previous.line})"
+            )
+        self.entries[label] = TableEntry(label=label, name=name, color=color, line=line)
+
+
+def _decode(path: Path, data: bytes) -> str:
+    if b"\x00" in data:
+        line = data.count(b"\n", 0, data.index(b"\x00")) + 1
+        raise ColorTableError(f"{path}:{line}: binary data (NUL byte), not a text colour table")
+    bom = b"\xef\xbb\xbf"
+    body = data[len(bom) :] if data.startswith(bom) else data
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = body.count(b"\n", 0, exc.start) + 1
+        sample = body[exc.start : exc.start + 4]
+        raise ColorTableError(
+            f"{path}:{line}: undecodable bytes (not UTF-8 text): {sample!r}"
+        ) from None
+    # Other control characters (besides tab, CR, LF, form feed) mean binary garbage too.
+    bad = re.search(r"[\x01-\x08\x0b\x0e-\x1f\x7f]", text)
+    if bad:
+        line = text.count("\n", 0, bad.start()) + 1
+        raise ColorTableError(
+            f"{path}:{line}: undecodable bytes (control character {bad.group()!r}), "
+            "not a text colour table"
+        )
+    return text
+
+
+def _data_lines(text: str) -> list[tuple[int, str]]:
+    """(1-based line number, stripped text) of every line that is not blank or a comment."""
+    out = []
+    # Split on LF only (CR stripped) so line numbers match what an editor shows.
+    for number, raw in enumerate(text.split("\n"), start=1):
+        stripped = raw.strip()
+        if stripped and not stripped.startswith("#"):
+            out.append((number, stripped))
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+_HEADER_WORDS = {"index", "idx", "id", "label", "labels", "value", "name", "r", "g", "b", "a"}
+
+
+def _is_csv_header(fields: list[str]) -> bool:
+    cells = [f.strip().strip('"').lower() for f in fields]
+    if any(_is_number(c) for c in cells):
+        return False
+    return (cells[0] if cells else "") in _HEADER_WORDS or all(
+        re.fullmatch(r"[a-z_ ]*", c) for c in cells
+    )
+
+
+def _parse_seed(p: _Parser, lines: list[tuple[int, str]]) -> None:
+    for position, (number, text) in enumerate(lines):
+        fields = next(csv.reader([text], skipinitialspace=True))
+        if position == 0 and _is_csv_header(fields):
+            continue
+        if len(fields) not in (5, 6):
+            raise p.error(
+                number,
+                f"expected 5 or 6 comma-separated fields (index,name,R,G,B[,A]), "
+                f"found {len(fields)}",
+            )
+        label = p.index(fields[0], number)
+        name = p.name(fields[1], number)
+        color = p.channels(fields[2:5], number)
+        if len(fields) == 6:
+            p.alphas.append((label, p.alpha(fields[5], number, 255.0)))
+        p.add(label, name, color, number)
+
+
+def _parse_slicer(p: _Parser, lines: list[tuple[int, str]]) -> None:
+    for number, text in lines:
+        fields = text.split()
+        if len(fields) not in (5, 6):
+            raise p.error(
+                number,
+                f"expected 6 whitespace-separated fields (index name R G B A), found {len(fields)}",
+            )
+        label = p.index(fields[0], number)
+        name = p.name(fields[1], number)
+        color = p.channels(fields[2:5], number)
+        if len(fields) == 6:
+            p.alphas.append((label, p.alpha(fields[5], number, 255.0)))
+        p.add(label, name, color, number)
+
+
+def _parse_itksnap(p: _Parser, lines: list[tuple[int, str]]) -> None:
+    for number, text in lines:
+        quote = text.find('"')
+        if quote >= 0:
+            end = text.rfind('"')
+            if end == quote:
+                raise p.error(number, "unterminated quoted label name")
+            if text[end + 1 :].strip():
+                raise p.error(number, "unexpected text after the quoted label name")
+            fields = text[:quote].split()
+            raw_name = text[quote : end + 1]
+        else:
+            parts = text.split()
+            fields, raw_name = parts[:7], " ".join(parts[7:])
+        if len(fields) != 7 or not raw_name:
+            found = len(fields) + (1 if raw_name else 0)
+            raise p.error(
+                number,
+                f'expected 8 fields (IDX R G B A VIS MSH "LABEL"), found {found}',
+            )
+        label = p.index(fields[0], number)
+        color = p.channels(fields[1:4], number)
+        p.alphas.append((label, p.alpha(fields[4], number, 1.0)))
+        for text_flag, what in ((fields[5], "visibility flag"), (fields[6], "mesh flag")):
+            p.number(text_flag, number, what)
+        name = p.name(raw_name, number)
+        p.add(label, name, color, number)
+
+
+def _detect(path: Path, text: str, lines: list[tuple[int, str]]) -> str:
+    """The dialect family from the comments and the first data line."""
+    head = text[:4096].lower()
+    first_number, first = lines[0]
+    if "itk-snap label description" in head:
+        return "itksnap"
+    fields = first.split()
+    itk_like = len(fields) >= 8 or '"' in first
+    if itk_like and len(fields) >= 5 and all(_is_number(f) for f in fields[1:4]):
+        return "itksnap"
+    if len(fields) in (5, 6) and all(_is_number(f) for f in fields[2:5]):
+        return "slicer-or-freesurfer"
+    if "," in first:
+        return "seed"
+    if len(fields) >= 2 and re.fullmatch(r"[+-]?\d+", fields[0]):
+        return "slicer-or-freesurfer"  # index-first line: the parser says what is wrong with it
+    raise ColorTableError(
+        f"{path}:{first_number}: unrecognised colour table format: expected "
+        "'index,name,R,G,B' (CSV), 'index name R G B A' (Slicer/FreeSurfer) or "
+        "an ITK-SNAP label description line"
+    )
+
+
+def _refine_whitespace_dialect(path: Path, text: str, alphas: list[tuple[int, float]]) -> str:
+    head = text[:4096]
+    if re.search(r"#\s*\$Id:\s*FreeSurferColorLUT", head, re.IGNORECASE):
+        return "freesurfer"
+    if re.search(r"#\s*Color table file", head, re.IGNORECASE) or path.suffix.lower() == ".ctbl":
+        return "slicer"
+    if len(alphas) >= 2:
+        if all(a == 0 for _, a in alphas):
+            return "freesurfer"  # FreeSurfer's 4th channel is transparency, 0 = opaque
+        if all(a == 255 for label, a in alphas if label != 0):
+            return "slicer"  # Slicer's 4th channel is opacity, 255 = opaque
+    return "slicer-or-freesurfer"
+
+
+def read_color_table(path: str | Path) -> ColorTable:
+    """Read a colour table of any supported dialect (detected from the content).
+
+    Raises :class:`ColorTableError` naming the file and line for a missing file, an empty or
+    unrecognised table, malformed lines, out-of-range colours, negative or duplicate indices
+    and binary content.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ColorTableError(f"colour table not found: {path}")
+    if not path.is_file():
+        raise ColorTableError(f"{path}: colour table is not a file")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ColorTableError(f"{path}: cannot read colour table: {exc.strerror or exc}") from None
+    text = _decode(path, data)
+    lines = _data_lines(text)
+    if not lines:
+        raise ColorTableError(f"{path}:1: colour table is empty (no entries)")
+    dialect = _detect(path, text, lines)
+    parser = _Parser(path)
+    if dialect == "seed":
+        _parse_seed(parser, lines)
+    elif dialect == "itksnap":
+        _parse_itksnap(parser, lines)
+    else:
+        _parse_slicer(parser, lines)
+        dialect = _refine_whitespace_dialect(path, text, parser.alphas)
+    if not parser.entries:
+        raise ColorTableError(f"{path}:{lines[-1][0]}: colour table has a header but no entries")
+    return ColorTable(path=path, dialect=dialect, entries=parser.entries)
+
+
+# --------------------------------------------------------------------------------------------
+# Resolving the structures of a volume
+
+
+def _list_labels(labels: list[int]) -> str:
+    shown = ", ".join(str(v) for v in labels[:_MAX_LISTED])
+    if len(labels) > _MAX_LISTED:
+        shown += f", … ({len(labels) - _MAX_LISTED} more)"
+    return shown
+
+
+def _segment_parts(value) -> tuple[str | None, tuple[float, float, float] | None]:
+    """(name, colour) from a ``(name, colour|None)`` tuple or an object with name/color."""
+    if value is None:
+        return None, None
+    if hasattr(value, "name"):
+        name, color = value.name, getattr(value, "color", None)
+    else:
+        name, color = (*tuple(value), None, None)[:2]
+    name = str(name).strip() if name is not None and str(name).strip() else None
+    if color is not None:
+        color = tuple(float(c) for c in tuple(color)[:3])
+        if len(color) != 3:
+            color = None
+    return name, color
+
+
+def resolve_structures(
+    present: Iterable[int],
+    table: ColorTable | None,
+    segments: dict[int, tuple[str, tuple | None]] | None = None,
+) -> tuple[dict[int, tuple[str, tuple[float, float, float]]], list[str]]:
+    """Name and colour every label present in the volume: ``({label: (name, srgb)}, warnings)``.
+
+    * Label 0 (background) is never included.
+    * With a ``table``, its name and colour are used. A present label missing from the table is
+      named from ``segments`` if that has it, else ``label_<n>``, and gets a generated colour
+      distinct from the table's colours (unless ``segments`` gives one); each is warned about.
+      Table rows absent from the volume are reported in one warning and not returned.
+    * Without a table, names and colours come from ``segments`` (what the image file embeds,
+      e.g. a Slicer ``.seg.nrrd``) where given, else ``label_<n>`` and generated colours.
+
+    ``segments`` values may be ``(name, colour | None)`` tuples or objects with ``name`` and
+    ``color`` attributes (``labelfield.Segment``). Colours are sRGB in 0..1.
+    """
+    labels = sorted({int(v) for v in present} - {0})
+    segments = segments or {}
+    warnings: list[str] = []
+    result: dict[int, tuple[str, tuple[float, float, float]]] = {}
+    needs_color: list[int] = []
+    names: dict[int, str] = {}
+    avoid: list[tuple[float, float, float]] = []
+
+    if table is not None:
+        avoid.extend(e.color for e in table.entries.values())
+    for _, color in (_segment_parts(v) for v in segments.values()):
+        if color is not None:
+            avoid.append(color)
+
+    not_in_table: list[int] = []
+    for label in labels:
+        entry = table.entries.get(label) if table is not None else None
+        if entry is not None:
+            result[label] = (entry.name, tuple(entry.color))
+            continue
+        seg_name, seg_color = _segment_parts(segments.get(label))
+        names[label] = seg_name or f"label_{label}"
+        if table is not None:
+            not_in_table.append(label)
+        if seg_color is not None:
+            result[label] = (names[label], seg_color)
+        else:
+            needs_color.append(label)
+            result[label] = (names[label], (0.0, 0.0, 0.0))  # placeholder keeps label order
+
+    for label, color in zip(needs_color, distinct_colors(len(needs_color), avoid), strict=True):
+        result[label] = (names[label], color)
+
+    if table is not None:
+        table_name = table.path.name
+        for label in not_in_table[:_MAX_LISTED]:
+            warnings.append(
+                f"label {label} is in the volume but not in colour table {table_name}; "
+                f"named {names[label]!r} with a generated colour"
+                if label in needs_color
+                else f"label {label} is in the volume but not in colour table {table_name}; "
+                f"named {names[label]!r} with the colour the image gives it"
+            )
+        if len(not_in_table) > _MAX_LISTED:
+            rest = not_in_table[_MAX_LISTED:]
+            warnings.append(
+                f"{len(rest)} more labels are in the volume but not in colour table "
+                f"{table_name} ({_list_labels(rest)}); named label_<n> with generated colours"
+            )
+        present_set = set(labels)
+        unused = sorted(lab for lab in table.entries if lab != 0 and lab not in present_set)
+        if unused:
+            warnings.append(
+                f"{len(unused)} colour table entr{'y is' if len(unused) == 1 else 'ies are'} "
+                f"not in the volume (labels {_list_labels(unused)}); skipped"
+            )
+    elif segments:
+        unnamed = [label for label in labels if _segment_parts(segments.get(label))[0] is None]
+        if unnamed:
+            warnings.append(
+                f"{len(unnamed)} label{'s' if len(unnamed) != 1 else ''} in the volume "
+                f"{'have' if len(unnamed) != 1 else 'has'} no name in the image "
+                f"({_list_labels(unnamed)}); named label_<n>"
+            )
+    return result, warnings
+
+
+# --------------------------------------------------------------------------------------------
+# File names
+
+
+def safe_name(name: str) -> str:
+    """A file-name-safe form of a structure name: lowercase ASCII ``[a-z0-9_-]``, ≤ 60 chars.
+
+    Accents are dropped (``é`` → ``e``), every run of other characters becomes one ``_``,
+    leading/trailing ``_``/``-`` are removed; never empty (``"unnamed"``).
+    """
+    ascii_name = unicodedata.normalize("NFKD", str(name)).encode("ascii", "ignore").decode()
+    cleaned = re.sub(r"[^a-z0-9_-]+", "_", ascii_name.lower())
+    cleaned = re.sub(r"_+", "_", cleaned).strip("_-")
+    cleaned = cleaned[:60].rstrip("_-")
+    return cleaned or "unnamed"

@@ -1,0 +1,134 @@
+"""From a label array to one sparse, anti-aliased OpenVDB density grid per structure.
+
+Cost grows with the number of voxels, not labels x voxels: the non-zero voxels are sorted by
+label once (a radix sort for 16-bit labels), then each structure is cropped to its own bounding
+box, padded by the smoothing radius, filled, smoothed and handed to OpenVDB, which keeps only the
+voxels above a small tolerance active.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from .manifest import GRID_NAME
+from .smoothing import kernel_radius, smooth
+from .vdb import openvdb
+
+# Density values this close to zero become inactive background: keeps grids sparse and loses
+# well under 0.1 % of a structure's integral.
+TOLERANCE = 1e-3
+
+
+@dataclass
+class LabelVoxels:
+    """The voxels of one label: flat indices into the i-fastest buffer of the volume."""
+
+    label: int
+    flat: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of voxels with this label."""
+        return int(self.flat.size)
+
+
+def group_voxels(labels: np.ndarray) -> Iterator[LabelVoxels]:
+    """Yield every non-zero label with its voxels, in increasing label order.
+
+    ``labels`` is indexed [i, j, k]; flat indices are ``i + nx * (j + ny * k)``.
+    """
+    buf = np.ravel(labels, order="F")  # a view for the Fortran-ordered arrays readers give
+    flat = np.flatnonzero(buf)
+    values = buf[flat]
+    if values.size == 0:
+        return
+    if values.dtype.itemsize > 2 and values.min() >= 0 and values.max() < 65536:
+        values = values.astype(np.uint16)
+    order = np.argsort(values, kind="stable")
+    flat = flat[order]
+    values = values[order]
+    bounds = np.flatnonzero(np.diff(values)) + 1
+    starts = np.concatenate(([0], bounds))
+    ends = np.concatenate((bounds, [values.size]))
+    for s, e in zip(starts, ends, strict=True):
+        yield LabelVoxels(int(values[s]), flat[s:e])
+
+
+def unravel(flat: np.ndarray, dims: tuple[int, int, int]) -> tuple[np.ndarray, ...]:
+    """The (i, j, k) index arrays of flat i-fastest indices."""
+    nx, ny, _ = dims
+    k, rem = np.divmod(flat, nx * ny)
+    j, i = np.divmod(rem, nx)
+    return i, j, k
+
+
+def world_bounds(ijk: tuple[np.ndarray, ...], index_to_world: np.ndarray) -> list[list[float]]:
+    """Exact [[xmin, ymin, zmin], [xmax, ymax, zmax]] of the voxel centres' world positions."""
+    lo, hi = [], []
+    for row in np.asarray(index_to_world, dtype=float)[:3]:
+        w = np.full(1, row[3])
+        if np.count_nonzero(row[:3]) <= 1:  # axis-aligned: the extreme indices suffice
+            axis = int(np.argmax(np.abs(row[:3])))
+            c = ijk[axis]
+            ends = np.array([c.min(), c.max()], dtype=float) * row[axis] + row[3]
+            lo.append(float(ends.min()))
+            hi.append(float(ends.max()))
+            continue
+        w = row[3] + sum(row[a] * ijk[a].astype(np.float64) for a in range(3) if row[a])
+        lo.append(float(w.min()))
+        hi.append(float(w.max()))
+    return [lo, hi]
+
+
+@dataclass
+class DensityBlock:
+    """A structure's smoothed indicator on a padded box starting at voxel index ``origin``."""
+
+    values: np.ndarray
+    origin: tuple[int, int, int]
+    bbox_world: list[list[float]]
+
+
+def density_block(
+    voxels: LabelVoxels, dims: tuple[int, int, int], sigma: float, index_to_world: np.ndarray
+) -> DensityBlock:
+    """Crop, fill and smooth one structure; values sum to its voxel count."""
+    ijk = unravel(voxels.flat, dims)
+    pad = kernel_radius(sigma)
+    lo = [int(c.min()) - pad for c in ijk]
+    hi = [int(c.max()) + pad + 1 for c in ijk]
+    block = np.zeros([h - low for low, h in zip(lo, hi, strict=True)], dtype=np.float32)
+    block[ijk[0] - lo[0], ijk[1] - lo[1], ijk[2] - lo[2]] = 1.0
+    values = smooth(block, sigma) if sigma > 0 else block
+    np.clip(values, 0.0, 1.0, out=values)
+    return DensityBlock(values, (lo[0], lo[1], lo[2]), world_bounds(ijk, index_to_world))
+
+
+def vdb_transform(index_to_world: np.ndarray):
+    """OpenVDB's linear transform for a column-vector index-to-world matrix (mm)."""
+    m = np.asarray(index_to_world, dtype=float)
+    return openvdb().createLinearTransform(m.T.tolist())  # OpenVDB uses row vectors
+
+
+def density_grid(
+    block: DensityBlock,
+    index_to_world: np.ndarray,
+    metadata: dict[str, object],
+    *,
+    half: bool = False,
+    name: str = GRID_NAME,
+):
+    """An OpenVDB FloatGrid (FOG_VOLUME) holding a density block, with metadata."""
+    vdb = openvdb()
+    grid = vdb.FloatGrid()
+    grid.copyFromArray(np.ascontiguousarray(block.values), ijk=block.origin, tolerance=TOLERANCE)
+    grid.name = name
+    grid.gridClass = vdb.GridClass.FOG_VOLUME
+    grid.transform = vdb_transform(index_to_world)
+    grid.saveFloatAsHalf = half
+    for key, value in metadata.items():
+        grid[key] = value
+    return grid

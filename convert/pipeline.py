@@ -1,0 +1,275 @@
+"""The whole conversion: label field + colour table -> output folder, atomically.
+
+Everything is written into a temporary sibling of the output folder, which is renamed into place
+only when every grid and the manifest are written: a failure leaves the output as it was.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import tempfile
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .. import __version__
+from .colortables import read_color_table, resolve_structures, safe_name
+from .errors import InputError, OutputError
+from .grids import LabelVoxels, density_block, density_grid, group_voxels
+from .labelfield import LabelField
+from .manifest import (
+    COMBINED_NAME,
+    STRUCTURES_DIR,
+    Manifest,
+    Structure,
+    write_manifest,
+)
+from .progress import Progress, no_progress
+from .readers import read_label_field
+from .vdb import openvdb
+
+DEFAULT_SMOOTH = 0.6  # voxels: smooth sub-voxel boundaries, keeps thin structures
+WORKERS = max(1, min(2, os.cpu_count() or 1))  # numpy and OpenVDB release the GIL
+
+
+@dataclass
+class ConvertOptions:
+    """What `label-volumes convert` can be asked for."""
+
+    colors: Path | None = None
+    smooth: float = DEFAULT_SMOOTH
+    combined: bool = False
+    half: bool = False
+    labels: set[int] | None = None
+    force: bool = False
+
+
+@dataclass
+class ConvertResult:
+    """What a conversion produced, for the closing summary."""
+
+    out: Path
+    manifest: Manifest
+    voxels: int
+    bytes_written: int
+    seconds: float
+    warnings: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        """The one-line closing summary."""
+        mb = self.bytes_written / 1e6
+        return (
+            f"wrote {len(self.manifest.structures)} structures, {self.voxels} voxels, "
+            f"{mb:.1f} MB to {self.out} in {self.seconds:.1f} s"
+        )
+
+
+def parse_label_list(text: str) -> set[int]:
+    """Parse ``1,4,10-20`` into a set of labels; InputError on anything else."""
+    labels: set[int] = set()
+    for part in text.split(","):
+        match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
+        if match is None:
+            raise InputError(f"--labels: '{part.strip()}' is not a label or a range like 10-20")
+        lo = int(match[1])
+        hi = int(match[2]) if match[2] else lo
+        if lo > hi:
+            raise InputError(f"--labels: the range '{part.strip()}' runs backwards")
+        labels.update(range(lo, hi + 1))
+    if 0 in labels:
+        raise InputError("--labels: 0 is the background, not a structure")
+    return labels
+
+
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def check_output(out: Path, force: bool) -> None:
+    """Refuse an output path that exists and is not an empty folder (unless forced)."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output exists and is not a folder: {out}")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise OutputError(f"output folder is not empty: {out} (use --force to replace it)")
+
+
+def convert(
+    source: str | Path,
+    out: str | Path,
+    options: ConvertOptions | None = None,
+    *,
+    progress: Progress = no_progress,
+    warn: Callable[[str], None] = lambda message: None,
+) -> ConvertResult:
+    """Convert a label field into OUT (see manifest.py for the layout) and return a summary."""
+    options = options or ConvertOptions()
+    start = time.perf_counter()
+    source, out = Path(source), Path(out)
+    if options.smooth < 0:
+        raise InputError("--smooth must be 0 (hard edges) or a positive sigma in voxels")
+    check_output(out, options.force)
+    table = read_color_table(options.colors) if options.colors is not None else None
+    field_ = read_label_field(source)
+    groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
+    structures, warnings = resolve_structures(
+        (g.label for g in groups), table, field_.segments or None
+    )
+    for message in warnings:
+        warn(message)
+    tmp = _make_temp_sibling(out)
+    try:
+        manifest = _write_atlas(field_, groups, structures, tmp, options, progress)
+        manifest.source_path = str(source.resolve())
+        manifest.source_sha256 = file_sha256(source)
+        write_manifest(manifest, tmp)
+        size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
+        _move_into_place(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    voxels = sum(s.voxel_count for s in manifest.structures)
+    return ConvertResult(out, manifest, voxels, size, time.perf_counter() - start, warnings)
+
+
+def _select(
+    groups: list[LabelVoxels], wanted: set[int] | None, warn: Callable[[str], None]
+) -> list[LabelVoxels]:
+    if not groups:
+        raise InputError("the label field holds only background (every voxel is 0)")
+    if wanted is None:
+        return groups
+    chosen = [g for g in groups if g.label in wanted]
+    missing = sorted(wanted - {g.label for g in chosen})
+    if not chosen:
+        raise InputError("none of the labels asked for with --labels occur in the volume")
+    if missing:
+        shown = ", ".join(map(str, missing[:10])) + (" ..." if len(missing) > 10 else "")
+        warn(f"{len(missing)} labels asked for do not occur in the volume: {shown}")
+    return chosen
+
+
+def _write_atlas(
+    field_: LabelField,
+    groups: list[LabelVoxels],
+    structures: dict[int, tuple[str, tuple[float, float, float]]],
+    folder: Path,
+    options: ConvertOptions,
+    progress: Progress,
+) -> Manifest:
+    m = field_.index_to_world()
+    (folder / STRUCTURES_DIR).mkdir()
+    source_name = field_.source.name if field_.source else ""
+
+    def write(g: LabelVoxels, block) -> tuple[Structure, object]:
+        name, color = structures[g.label]
+        meta = {
+            "label": g.label,
+            "structure_name": name,
+            "color": tuple(float(c) for c in color),
+            "source": source_name,
+            "voxel_count": g.count,
+        }
+        grid = density_grid(block, m, meta, half=options.half)
+        rel = f"{STRUCTURES_DIR}/{g.label}_{safe_name(name)}.vdb"
+        openvdb().write(str(folder / rel), grids=[grid])
+        entry = Structure(g.label, name, [float(c) for c in color], rel, g.count, block.bbox_world)
+        return entry, (grid if options.combined else None)
+
+    # Cropping and smoothing (numpy, releases the GIL) run in worker threads, largest structure
+    # first; OpenVDB objects are made and freed on this thread only (its bindings crash at exit
+    # when a grid crosses threads). A bounded window keeps few blocks in memory at once.
+    order = sorted(range(len(groups)), key=lambda n: -groups[n].count)
+    results: dict[int, tuple[Structure, object]] = {}
+    with ThreadPoolExecutor(WORKERS) as pool:
+        pending = deque()
+        for n in order:
+            g = groups[n]
+            pending.append((n, pool.submit(density_block, g, field_.dims, options.smooth, m)))
+            if len(pending) > 2 * WORKERS:
+                _write_next(pending, groups, results, write, progress, structures)
+        while pending:
+            _write_next(pending, groups, results, write, progress, structures)
+    entries = [results[n][0] for n in range(len(groups))]
+    combined = None
+    if options.combined:
+        combined = COMBINED_NAME
+        grids = _named_copies([results[n][1] for n in range(len(groups))], entries)
+        openvdb().write(str(folder / COMBINED_NAME), grids=grids)
+    return Manifest(
+        source_path="",
+        source_sha256="",
+        dims=list(field_.dims),
+        spacing=[float(s) for s in field_.spacing],
+        origin=[float(o) for o in field_.origin],
+        direction=[[float(v) for v in row] for row in field_.direction],
+        space=field_.space,
+        index_to_world=[[float(v) for v in row] for row in m],
+        smooth_sigma_voxels=float(options.smooth),
+        half_float=options.half,
+        converter_version=__version__,
+        structures=entries,
+        combined_file=combined,
+    )
+
+
+def _write_next(pending, groups, results, write, progress, structures) -> None:
+    n, future = pending.popleft()
+    results[n] = write(groups[n], future.result())
+    progress(len(results), len(groups), structures[groups[n].label][0])
+
+
+def _named_copies(grids: Iterable, entries: list[Structure]) -> list:
+    """Shallow copies (shared trees) of the grids, each named after its structure, unique."""
+    used: set[str] = set()
+    copies = []
+    for grid, entry in zip(grids, entries, strict=True):
+        name = entry.name
+        if name in used:
+            name = f"{name}_{entry.label}"
+        used.add(name)
+        copy = grid.copy()
+        copy.name = name
+        copies.append(copy)
+    return copies
+
+
+def _make_temp_sibling(out: Path) -> Path:
+    parent = out.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
+    except OSError as exc:
+        raise OutputError(f"cannot create the output folder {out}: {exc.strerror}") from None
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
+    return tmp
+
+
+def _move_into_place(tmp: Path, out: Path) -> None:
+    old = None
+    if out.is_dir():
+        if any(out.iterdir()):
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(old)
+        else:
+            out.rmdir()
+    try:
+        tmp.rename(out)
+    except OSError:
+        if old is not None:
+            old.rename(out)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,225 @@
+"""The converter's grids and manifest, checked through OpenVDB and numpy on the sample."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+from conftest import DATA
+from label_volumes.convert import grids, smoothing
+from label_volumes.convert.errors import InputError, OutputError
+from label_volumes.convert.manifest import GRID_NAME, SCHEMA_VERSION, read_manifest
+from label_volumes.convert.pipeline import ConvertOptions, convert, parse_label_list
+from label_volumes.convert.readers import read_label_field
+from label_volumes.convert.vdb import openvdb
+from vdb_helpers import dense, read_grids
+
+
+def _make_sample_module():
+    spec = importlib.util.spec_from_file_location("make_sample", DATA / "make_sample.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def sample_truth():
+    """The sample's label array and geometry straight from its generator."""
+    return _make_sample_module().make_labels()
+
+
+@pytest.fixture(scope="module")
+def converted(tmp_path_factory):
+    """The sample converted once with default options and --combined."""
+    out = tmp_path_factory.mktemp("conv") / "atlas"
+    result = convert(
+        DATA / "sample_labels.mha",
+        out,
+        ConvertOptions(colors=DATA / "sample_colors.txt", combined=True),
+    )
+    return result
+
+
+def test_group_voxels_counts_each_label_exactly():
+    rng = np.random.default_rng(1)
+    a = rng.choice([0, 0, 0, 3, 7, 300, 70000], size=(9, 8, 7)).astype(np.int32)
+    a = np.asfortranarray(a)
+    got = {g.label: g.count for g in grids.group_voxels(a)}
+    want = {int(v): int((a == v).sum()) for v in np.unique(a) if v}
+    assert got == want
+    for g in grids.group_voxels(a):
+        i, j, k = grids.unravel(g.flat, a.shape)
+        assert np.all(a[i, j, k] == g.label)
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.6, 1.5])
+def test_smoothing_preserves_the_integral_and_range(sigma):
+    block = np.zeros((30, 30, 30), np.float32)
+    block[10:17, 10:20, 9:20] = 1  # at least the kernel radius from every side
+    pad = smoothing.kernel_radius(sigma)
+    assert pad >= (1 if sigma else 0)
+    out = smoothing.smooth(block, sigma)
+    assert out.sum() == pytest.approx(block.sum(), rel=1e-5)
+    assert out.min() >= 0 and out.max() <= 1 + 1e-6
+    if sigma:
+        assert 0 < out[9, 15, 15] < 0.5 < out[10, 15, 15] < 1  # soft edge straddles the boundary
+
+
+def test_every_structure_has_its_exact_voxel_count(converted, sample_truth):
+    labels, _ = sample_truth
+    manifest = converted.manifest
+    want = {int(v): int((labels == v).sum()) for v in np.unique(labels) if v}
+    assert {s.label: s.voxel_count for s in manifest.structures} == want
+    assert converted.voxels == labels.astype(bool).sum()
+
+
+def test_grid_integral_equals_voxel_count(converted):
+    for s in converted.manifest.structures:
+        (grid,) = read_grids(converted.out / s.file)
+        values, _ = dense(grid)
+        assert values.sum() == pytest.approx(s.voxel_count, rel=0.02), s.name
+        assert values.min() >= 0 and values.max() <= 1
+
+
+def test_grids_are_sparse_fog_volumes_with_metadata(converted):
+    s = converted.manifest.structure(300)
+    (grid,) = read_grids(converted.out / s.file)
+    assert grid.name == GRID_NAME
+    assert grid.gridClass == openvdb().GridClass.FOG_VOLUME
+    assert grid["label"] == 300
+    assert grid["structure_name"] == "corpus_callosum" == s.name
+    assert grid["color"] == pytest.approx(s.color)
+    assert grid["source"] == "sample_labels.mha"
+    values, _ = dense(grid)
+    active = grid.activeVoxelCount()
+    assert s.voxel_count <= active < values.size  # a shell of soft voxels, not the whole box
+    assert grid.background == 0
+
+
+def test_transform_puts_voxels_where_the_file_says(converted, sample_truth):
+    labels, geometry = sample_truth
+    direction = np.asarray(geometry["direction"])
+    spacing = np.asarray(geometry["spacing"])
+    origin = np.asarray(geometry["origin"])
+    s = converted.manifest.structure(1024)
+    (grid,) = read_grids(converted.out / s.file)
+    i, j, k = np.argwhere(labels == 1024)[0]
+    want = origin + direction @ (spacing * (i, j, k))
+    assert grid.transform.indexToWorld((int(i), int(j), int(k))) == pytest.approx(want, abs=1e-4)
+    # the hard voxel is among the densest of the grid at that index
+    acc = grid.getConstAccessor()
+    assert acc.getValue((int(i), int(j), int(k))) > 0.3
+
+
+def test_bbox_world_bounds_the_voxel_centres_tightly(converted, sample_truth):
+    labels, geometry = sample_truth
+    m = np.asarray(converted.manifest.index_to_world)
+    for s in converted.manifest.structures:
+        ijk = np.argwhere(labels == s.label)
+        world = ijk @ m[:3, :3].T + m[:3, 3]
+        assert np.allclose(s.bbox_world, [world.min(0), world.max(0)], atol=1e-6), s.name
+
+
+def test_manifest_records_geometry_and_provenance(converted):
+    data = json.loads((converted.out / "atlas.json").read_text())
+    assert data["schema_version"] == SCHEMA_VERSION
+    assert data["units"] == "mm"
+    assert data["dims"] == [96, 80, 64]
+    assert data["spacing"] == pytest.approx([0.8, 0.8, 1.2])
+    assert data["origin"] == pytest.approx([-40, -35, 10])
+    assert len(data["source"]["sha256"]) == 64
+    assert data["source"]["path"].endswith("sample_labels.mha")
+    m = np.asarray(data["index_to_world"])
+    assert m[:3, 3] == pytest.approx([-40, -35, 10])
+    assert np.linalg.norm(m[:3, 0]) == pytest.approx(0.8)
+    assert len(data["structures"]) == 12
+    first = data["structures"][0]
+    assert set(first) == {"label", "name", "color", "file", "voxel_count", "bbox_world"}
+    assert read_manifest(converted.out).structure(2).name == first["name"]
+
+
+def test_combined_file_holds_every_structure_by_name(converted):
+    combined = read_grids(converted.out / "atlas.vdb")
+    names = sorted(g.name for g in combined)
+    assert names == sorted(s.name for s in converted.manifest.structures)
+    assert all(g.activeVoxelCount() > 0 for g in combined)
+
+
+def test_half_floats_halve_the_files(tmp_path, converted):
+    result = convert(
+        DATA / "sample_labels.mha", tmp_path / "half", ConvertOptions(half=True, labels={2, 5})
+    )
+    full = sum(
+        (converted.out / converted.manifest.structure(n).file).stat().st_size for n in (2, 5)
+    )
+    half = sum((result.out / s.file).stat().st_size for s in result.manifest.structures)
+    assert half < 0.75 * full
+
+
+def test_label_subset_and_hard_edges(tmp_path, sample_truth):
+    labels, _ = sample_truth
+    result = convert(
+        DATA / "sample_labels.mha", tmp_path / "sub", ConvertOptions(smooth=0, labels={40, 41})
+    )
+    assert [s.label for s in result.manifest.structures] == [40, 41]
+    assert [s.name for s in result.manifest.structures] == ["label_40", "label_41"]  # no table
+    (grid,) = read_grids(result.out / result.manifest.structure(40).file)
+    values, _ = dense(grid)
+    assert set(np.unique(values)) == {0.0, 1.0}
+    assert grid.activeVoxelCount() == (labels == 40).sum()
+
+
+def test_parse_label_list():
+    assert parse_label_list("1,4,10-12") == {1, 4, 10, 11, 12}
+    for bad in ("a", "3-1", "0", "1,,2", "-4"):
+        with pytest.raises(InputError):
+            parse_label_list(bad)
+
+
+def test_output_folder_not_empty_is_refused_and_left_alone(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    with pytest.raises(OutputError, match="not empty"):
+        convert(DATA / "sample_labels.mha", out)
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+    convert(DATA / "sample_labels.mha", out, ConvertOptions(force=True, labels={1024}))
+    assert sorted(p.name for p in out.iterdir()) == ["atlas.json", "structures"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary siblings left
+
+
+def test_failure_midway_leaves_output_as_it_was(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    convert(DATA / "sample_labels.mha", out, ConvertOptions(labels={1024}))
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    calls = []
+    real_write = openvdb().write
+
+    def flaky_write(path, grids):
+        calls.append(path)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device", path)
+        real_write(path, grids=grids)
+
+    monkeypatch.setattr(openvdb(), "write", flaky_write)
+    with pytest.raises(OSError, match="No space"):
+        convert(DATA / "sample_labels.mha", out, ConvertOptions(force=True))
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_all_background_field_is_refused(tmp_path):
+    import SimpleITK as sitk
+
+    path = tmp_path / "empty.mha"
+    sitk.WriteImage(sitk.Image([5, 4, 3], sitk.sitkInt16), str(path))
+    with pytest.raises(InputError, match="background"):
+        convert(path, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_reader_and_converter_agree_on_geometry(converted):
+    field = read_label_field(DATA / "sample_labels.mha")
+    assert np.allclose(converted.manifest.index_to_world, field.index_to_world())
