@@ -39,7 +39,7 @@ class Atlas:
     @property
     def atlas_to_world(self) -> Any:
         """The root's world matrix: atlas millimetres to Blender world metres."""
-        return self.root.matrix_world.copy()
+        return world_matrix(self.root)
 
     def bounds_mm(self) -> tuple[list[float], list[float]]:
         """The box around every structure's voxel centres, in atlas mm."""
@@ -48,6 +48,19 @@ class Atlas:
         return [min(v[a] for v in lows) for a in range(3)], [
             max(v[a] for v in highs) for a in range(3)
         ]
+
+
+def world_matrix(obj: Any) -> Any:
+    """``obj``'s world matrix from its own and its parents' transforms.
+
+    Unlike ``matrix_world`` this is right before the depsgraph has been evaluated (for example
+    just after an object was created or moved from a script).
+    """
+    m = obj.matrix_basis.copy()
+    while obj.parent is not None:
+        m = obj.parent.matrix_basis @ obj.matrix_parent_inverse @ m
+        obj = obj.parent
+    return m
 
 
 def cache_root() -> Path:

@@ -114,9 +114,7 @@ SEED_CAMERA = VtkCamera(
 )
 
 
-def project_vtk(
-    points_mm: Any, cam: VtkCamera, width: int, height: int
-) -> np.ndarray:
+def project_vtk(points_mm: Any, cam: VtkCamera, width: int, height: int) -> np.ndarray:
     """Pixel coordinates ``(N, 2)`` where VTK's camera ``cam`` shows ``points_mm`` ``(N, 3)``.
 
     Image of ``width`` x ``height`` pixels; x grows to the right, y *down* from the top-left

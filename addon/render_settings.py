@@ -1,6 +1,47 @@
 """Cycles render settings for label volumes, and a safe way to render a still.
 
-MEASUREMENTS_PLACEHOLDER
+:func:`configure_render` sets a scene up for Cycles on the CPU with biased ray marching
+(``volume_biased``; Cycles 5.0's default null-scattering integrator is far slower and noisier for
+emission-absorption), neutral colour management (Standard, look None, exposure 0, gamma 1), the
+world Background node at the requested display colour (converted to scene-linear) and 8-bit PNG
+output. :func:`render_still` renders to a file atomically. Presets live in :data:`PRESETS`.
+
+Measurements behind the presets (bpy 5.0.1, 2 CPU cores shared with other jobs, so times are
++-30 %): five overlapping soft spheres (radius 5 mm, 0.5 mm voxels, sigma 0.288/mm,
+emission = sigma x density x colour) on white, 256 x 256, box filter; RMSE in 8-bit levels
+against an unbiased 1024-sample render (79 s; its own noise is about 0.4, from 256 vs 1024
+samples: 0.81).
+
+=========  =======  =======  ========  =========================================
+step rate  samples  denoise  time (s)  RMSE /255
+=========  =======  =======  ========  =========================================
+1          1        no       0.2       4.08
+1          4        no       0.7       2.14
+1          16       no       3.9-4.1   1.16 (same with Gaussian 1.0 and B-H 1.5)
+1          64       no       12.5      0.70
+2          4        no       0.7       2.87
+2          16       no       1.6       1.53
+4          1        no       0.1       7.30
+4          4        no       0.3-0.5   3.79   <- draft
+4          16       no       1.2       2.02
+8          4        no       0.3       4.76
+4          2        OIDN     0.7       1.23
+4          4        OIDN     0.9       1.07
+2          4        OIDN     1.2       0.92
+2          8        OIDN     1.6       0.85
+1          4        OIDN     1.1       0.85
+1          8        OIDN     3.2       0.80
+1          16       OIDN     4.7       0.74   <- final
+1          32       OIDN     6.3       0.70
+=========  =======  =======  ========  =========================================
+
+OpenImageDenoise is in the wheel (``_cycles.with_openimagedenoise``) and helps a lot: 4 samples
+denoised beat 64 without. It costs a roughly fixed ~0.4 s per 256^2 image (several seconds at
+800^2 on 2 cores), which is why the draft preset does not use it. Pixel filter: on a hard 3 mm
+sphere at 96 px (64 samples) the box filter of width 1 spreads the edge over 50 partially
+covered pixels, Gaussian 1.0 over 44, Gaussian 1.5 and Blackman-Harris 1.5 (Cycles' default)
+over 60; box 1.0 integrates exactly over each pixel's area, never leaks into neighbours and
+keeps flat regions exact, so both presets use it.
 """
 
 from __future__ import annotations
@@ -48,7 +89,7 @@ PRESETS: dict[str, RenderPreset] = {
     "draft": RenderPreset(
         samples=4,
         volume_step_rate=4.0,
-        volume_max_steps=256,
+        volume_max_steps=1024,
         use_denoising=False,
         pixel_filter_type="BOX",
         filter_width=1.0,
@@ -56,11 +97,11 @@ PRESETS: dict[str, RenderPreset] = {
         adaptive_threshold=0.0,
     ),
     "final": RenderPreset(
-        samples=32,
+        samples=16,
         volume_step_rate=1.0,
         volume_max_steps=1024,
-        use_denoising=False,
-        pixel_filter_type="GAUSSIAN",
+        use_denoising=True,
+        pixel_filter_type="BOX",
         filter_width=1.0,
         use_adaptive_sampling=False,
         adaptive_threshold=0.0,
@@ -68,8 +109,10 @@ PRESETS: dict[str, RenderPreset] = {
 }
 
 #: Bounces for emission-absorption (no scattering: nothing to bounce) and for lit volumes.
-#: Crossing a volume object's bounds is a transparent bounce in Cycles: with one object per
-#: structure a ray crosses two bounds per structure, hence the generous transparent limit.
+#: Measured on five overlapping volume objects (draft, 256 px): transparent_max_bounces 0, 2, 8
+#: or 1024 and max_bounces 0 or 12 give identical images: volume objects are marched as one
+#: volume stack and crossing their bounds costs no bounce. Transparent bounces only matter for
+#: transparent surfaces (e.g. a future clipping-plane helper mesh), so Cycles' default 8 stays.
 BOUNCES: dict[bool, dict[str, int]] = {
     False: {
         "max_bounces": 0,
@@ -77,7 +120,7 @@ BOUNCES: dict[bool, dict[str, int]] = {
         "glossy_bounces": 0,
         "transmission_bounces": 0,
         "volume_bounces": 0,
-        "transparent_max_bounces": 1024,
+        "transparent_max_bounces": 8,
     },
     True: {
         "max_bounces": 8,
@@ -85,7 +128,7 @@ BOUNCES: dict[bool, dict[str, int]] = {
         "glossy_bounces": 2,
         "transmission_bounces": 4,
         "volume_bounces": 2,
-        "transparent_max_bounces": 1024,
+        "transparent_max_bounces": 8,
     },
 }
 
@@ -123,7 +166,11 @@ def set_world_color(scene: Any, color: tuple[float, float, float]) -> None:
     if out is None:
         out = tree.nodes.new("ShaderNodeOutputWorld")
     links = out.inputs["Surface"].links
-    bg = links[0].from_node if links and links[0].from_node.bl_idname == "ShaderNodeBackground" else None
+    bg = (
+        links[0].from_node
+        if links and links[0].from_node.bl_idname == "ShaderNodeBackground"
+        else None
+    )
     if bg is None:
         bg = next((n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground"), None)
         if bg is None:
@@ -256,7 +303,9 @@ def render_still(scene: Any, path: str | os.PathLike[str]) -> Path:
         raise RenderError("cannot render: the scene has no camera (scene.camera is None)")
     ext = dest.suffix or ".png"
     try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{dest.stem}.", suffix=f".partial{ext}", dir=folder)
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{dest.stem}.", suffix=f".partial{ext}", dir=folder
+        )
     except OSError as exc:
         raise RenderError(f"cannot render to {dest}: {exc}") from exc
     os.close(fd)

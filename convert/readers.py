@@ -95,6 +95,10 @@ def read_label_field(path: str | Path) -> LabelField:
         raw = reader(path)
     except InputError:
         raise
+    except MemoryError:
+        raise InputError(
+            f"{path}: the volume its header describes does not fit in memory"
+        ) from None
     except (OSError, EOFError, ValueError, IndexError, struct.error, zlib.error) as exc:
         raise InputError(f"{path}: cannot read the file ({exc})") from exc
     labels = _as_labels(raw.data, path)

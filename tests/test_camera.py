@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from label_volumes.addon.camera import (
     SEED_CAMERA,
     VtkCamera,
@@ -108,7 +107,11 @@ BOX = ((-80.0, -60.0, 180.0), (100.0, 90.0, 320.0))
 
 def _corners(box) -> np.ndarray:
     lo, hi = box
-    return np.array([(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return np.array(
+        [(x, y, z) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
 # Patient directions as unit vectors in each space.
 DIRS = {
     "RAS": {"right": (1, 0, 0), "anterior": (0, 1, 0), "superior": (0, 0, 1)},
@@ -239,13 +242,15 @@ def _sphere_vdb(path: Path, centre_mm, radius_mm: float, voxel: float = 0.25) ->
 
     vdb = openvdb()
     c = np.asarray(centre_mm) / voxel
-    n = int(math.ceil((radius_mm + 1.0) / voxel)) + 1
+    n = math.ceil((radius_mm + 1.0) / voxel) + 1
     i0 = np.floor(c).astype(int) - n
     ijk = np.stack(np.meshgrid(*(np.arange(a, a + 2 * n + 1) for a in i0), indexing="ij"), -1)
     r = np.linalg.norm(ijk * voxel - np.asarray(centre_mm), axis=-1)
     a = np.clip((radius_mm - r) / voxel + 0.5, 0.0, 1.0)
     g = vdb.FloatGrid()
-    g.copyFromArray(np.ascontiguousarray(a, dtype=np.float32), ijk=tuple(int(v) for v in i0), tolerance=1e-4)
+    g.copyFromArray(
+        np.ascontiguousarray(a, dtype=np.float32), ijk=tuple(int(v) for v in i0), tolerance=1e-4
+    )
     g.gridClass = vdb.GridClass.FOG_VOLUME
     g.name = "density"
     g.transform = vdb.createLinearTransform(np.diag([voxel, voxel, voxel, 1.0]).tolist())
@@ -303,5 +308,4 @@ def test_rendered_blob_lands_where_vtk_projects_it(blender, tmp_path: Path, size
     want = _vtk_project(CAM, np.array([BLOB_MM]), w, h)[0]
     # Off-centre, so a flipped or mirrored axis cannot pass.
     assert np.linalg.norm(want - np.array([w, h]) / 2) > 12
-    print("centroid", centroid, "vtk", want)
     assert np.linalg.norm(centroid - want) < 1.5, (centroid, want)

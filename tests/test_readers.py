@@ -185,6 +185,16 @@ def test_nrrd_matches_simpleitk(tmp_path: Path, encoding: str, space: str, expec
         np.testing.assert_allclose(lf.world_of(ijk)[0], _expected_world(DIRECTION, ijk), atol=TOL)
 
 
+@pytest.mark.parametrize("compress", [False, True])
+def test_nrrd_written_by_itk(tmp_path: Path, compress: bool) -> None:
+    path = tmp_path / "labels.nrrd"
+    sitk.WriteImage(_sitk_image(_labels(np.uint16)), str(path), useCompression=compress)
+    lf = read_label_field(path)
+    assert lf.space == "LPS"
+    np.testing.assert_array_equal(lf.labels, _labels(np.uint16))
+    _assert_matches_sitk(path)
+
+
 def test_nrrd_big_endian_and_legacy_spacings(tmp_path: Path) -> None:
     path = tmp_path / "labels.nrrd"
     header = {"spacings": list(SPACING), "endian": "big", "encoding": "raw"}
@@ -295,6 +305,15 @@ def test_nifti_matches_nibabel(tmp_path: Path, name: str, transform: str, direct
     affine = loaded.get_sform() if transform == "sform" else loaded.get_qform()
     assert loaded.header["pixdim"][0] == (-1 if np.linalg.det(direction) < 0 else 1)
     _assert_matches_nibabel(path, affine)
+    np.testing.assert_array_equal(read_label_field(path).labels, _labels())
+
+
+@pytest.mark.parametrize("name", ["labels.nii", "labels.nii.gz"])
+def test_nifti_written_by_itk(tmp_path: Path, name: str) -> None:
+    """ITK writes LPS -> RAS itself; nibabel's affine is the reference for the file's RAS."""
+    path = tmp_path / name
+    sitk.WriteImage(_sitk_image(_labels()), str(path))
+    _assert_matches_nibabel(path, nib.load(str(path)).affine)
     np.testing.assert_array_equal(read_label_field(path).labels, _labels())
 
 
