@@ -13,7 +13,7 @@ import shutil
 import tempfile
 import time
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -113,6 +113,25 @@ def convert(
     warn: Callable[[str], None] = lambda message: None,
 ) -> ConvertResult:
     """Convert a label field into OUT (see manifest.py for the layout) and return a summary."""
+    steps = iter_convert(source, out, options, warn=warn)
+    while True:
+        try:
+            done, total, what = next(steps)
+        except StopIteration as stop:
+            return stop.value
+        progress(done, total, what)
+
+
+def iter_convert(
+    source: str | Path,
+    out: str | Path,
+    options: ConvertOptions | None = None,
+    *,
+    warn: Callable[[str], None] = lambda message: None,
+) -> Generator[tuple[int, int, str], None, ConvertResult]:
+    """The conversion as steps: yields (done, total, structure name) after each structure and
+    returns the ConvertResult. Closing the generator early (``.close()``, a cancel) removes
+    everything it wrote and leaves OUT as it was."""
     options = options or ConvertOptions()
     start = time.perf_counter()
     source, out = Path(source), Path(out)
@@ -127,15 +146,16 @@ def convert(
     )
     for message in warnings:
         warn(message)
+    yield 0, len(groups), "read " + source.name
     tmp = _make_temp_sibling(out)
     try:
-        manifest = _write_atlas(field_, groups, structures, tmp, options, progress)
+        manifest = yield from _write_atlas(field_, groups, structures, tmp, options)
         manifest.source_path = str(source.resolve())
         manifest.source_sha256 = file_sha256(source)
         write_manifest(manifest, tmp)
         size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
         _move_into_place(tmp, out)
-    except BaseException:
+    except BaseException:  # also GeneratorExit: a cancelled conversion leaves nothing behind
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     voxels = sum(s.voxel_count for s in manifest.structures)
@@ -165,8 +185,7 @@ def _write_atlas(
     structures: dict[int, tuple[str, tuple[float, float, float]]],
     folder: Path,
     options: ConvertOptions,
-    progress: Progress,
-) -> Manifest:
+) -> Generator[tuple[int, int, str], None, Manifest]:
     m = field_.index_to_world()
     (folder / STRUCTURES_DIR).mkdir()
     source_name = field_.source.name if field_.source else ""
@@ -197,9 +216,9 @@ def _write_atlas(
             g = groups[n]
             pending.append((n, pool.submit(density_block, g, field_.dims, options.smooth, m)))
             if len(pending) > 2 * WORKERS:
-                _write_next(pending, groups, results, write, progress, structures)
+                yield _write_next(pending, groups, results, write, structures)
         while pending:
-            _write_next(pending, groups, results, write, progress, structures)
+            yield _write_next(pending, groups, results, write, structures)
     entries = [results[n][0] for n in range(len(groups))]
     combined = None
     if options.combined:
@@ -223,10 +242,10 @@ def _write_atlas(
     )
 
 
-def _write_next(pending, groups, results, write, progress, structures) -> None:
+def _write_next(pending, groups, results, write, structures) -> tuple[int, int, str]:
     n, future = pending.popleft()
     results[n] = write(groups[n], future.result())
-    progress(len(results), len(groups), structures[groups[n].label][0])
+    return len(results), len(groups), structures[groups[n].label][0]
 
 
 def _named_copies(grids: Iterable, entries: list[Structure]) -> list:

@@ -223,3 +223,14 @@ def test_all_background_field_is_refused(tmp_path):
 def test_reader_and_converter_agree_on_geometry(converted):
     field = read_label_field(DATA / "sample_labels.mha")
     assert np.allclose(converted.manifest.index_to_world, field.index_to_world())
+
+
+def test_cancelled_conversion_leaves_nothing(tmp_path):
+    from label_volumes.convert.pipeline import iter_convert
+
+    steps = iter_convert(DATA / "sample_labels.mha", tmp_path / "out")
+    first = next(steps)
+    assert first[0] == 0 and first[1] == 12
+    assert next(steps)[0] == 1
+    steps.close()  # what the Blender operator does on Esc
+    assert list(tmp_path.iterdir()) == []
