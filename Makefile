@@ -33,5 +33,13 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/convert.py
 
+# Blender extension zips, one per platform in blender_manifest.toml (linux-x64, windows-x64,
+# macos-arm64): dist/label_volumes-<version>-<platform>.zip. The vtk wheels (80-140 MB each,
+# the version installed in .venv) are downloaded once into WHEEL_CACHE and linked into wheels/.
+# Another platform: add it and its vtk wheel file name to the manifest; nothing else changes.
+WHEEL_CACHE ?= $(HOME)/.cache/label-volumes/wheels
+extension: $(STAMP)
+	$(PY) .ci/build_extension.py --output-dir dist --cache $(WHEEL_CACHE)
+
 clean:
 	rm -rf build dist

@@ -11,15 +11,19 @@ import functools
 
 import numpy as np
 
-TRUNCATE = 3.0  # kernel radius in standard deviations
+MIN_TAP = 0.01  # taps weighing less than 1 % of the centre tap are dropped
 
 
 @functools.cache
 def gaussian_kernel(sigma: float) -> np.ndarray:
-    """The normalised 1D Gaussian taps (float32) for sigma in voxels; [1.0] for sigma <= 0."""
+    """The normalised 1D Gaussian taps (float32) for sigma in voxels; [1.0] for sigma <= 0.
+
+    The kernel keeps the taps of at least MIN_TAP of the centre weight (at sigma 0.6 that is
+    three taps: the next one would weigh 0.4 %), and at least one on each side.
+    """
     if sigma <= 0:
         return np.ones(1, dtype=np.float32)
-    radius = max(1, int(np.ceil(TRUNCATE * sigma)))
+    radius = max(1, int(sigma * np.sqrt(-2.0 * np.log(MIN_TAP))))
     x = np.arange(-radius, radius + 1, dtype=np.float64)
     k = np.exp(-0.5 * (x / sigma) ** 2)
     return (k / k.sum()).astype(np.float32)
@@ -49,18 +53,20 @@ def _smooth_axis(a: np.ndarray, taps: np.ndarray, axis: int) -> np.ndarray:
     n = a.shape[axis]
     out = a * taps[radius]
     tmp = np.empty_like(a)
-    for offset in range(1, radius + 1):
-        if offset >= n:
+    for t in range(1, radius + 1):
+        if t >= n:
             break
-        w = taps[radius + offset]
-        # out[x] += w * (a[x + offset] + a[x - offset]), zero beyond the edges
-        hi = _slices(axis, offset, n)
-        lo = _slices(axis, 0, n - offset)
-        t_hi = tmp[lo]
-        np.multiply(a[hi], w, out=t_hi)
-        out[lo] += t_hi
-        np.multiply(a[lo], w, out=t_hi)
-        out[hi] += t_hi
+        w = taps[radius + t]
+        # out[x] += w * (a[x - t] + a[x + t]), with zero beyond the edges: pairs in the middle,
+        # single neighbours in the t planes at each end.
+        if 2 * t < n:
+            pair = tmp[_slices(axis, 0, n - 2 * t)]
+            np.add(a[_slices(axis, 0, n - 2 * t)], a[_slices(axis, 2 * t, n)], out=pair)
+            pair *= w
+            out[_slices(axis, t, n - t)] += pair
+        edge = min(t, n - t)
+        out[_slices(axis, 0, edge)] += w * a[_slices(axis, t, t + edge)]
+        out[_slices(axis, n - edge, n)] += w * a[_slices(axis, n - t - edge, n - t)]
     return out
 
 

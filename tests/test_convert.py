@@ -147,15 +147,21 @@ def test_combined_file_holds_every_structure_by_name(converted):
     assert all(g.activeVoxelCount() > 0 for g in combined)
 
 
-def test_half_floats_halve_the_files(tmp_path, converted):
+def test_half_floats_are_stored_as_16_bit(tmp_path, converted):
     result = convert(
         DATA / "sample_labels.mha", tmp_path / "half", ConvertOptions(half=True, labels={2, 5})
     )
-    full = sum(
-        (converted.out / converted.manifest.structure(n).file).stat().st_size for n in (2, 5)
-    )
-    half = sum((result.out / s.file).stat().st_size for s in result.manifest.structures)
-    assert half < 0.75 * full
+    full_files = [converted.out / converted.manifest.structure(n).file for n in (2, 5)]
+    half_files = [result.out / result.manifest.structure(n).file for n in (2, 5)]
+    for full_file, half_file in zip(full_files, half_files, strict=True):
+        (full,) = read_grids(full_file)
+        (half,) = read_grids(half_file)
+        a, lo = dense(full)
+        b, lo_half = dense(half)
+        assert lo == lo_half
+        assert np.array_equal(b, a.astype(np.float16).astype(np.float32))
+        assert not np.array_equal(a, b)  # values really were rounded
+        assert half_file.stat().st_size < 0.85 * full_file.stat().st_size
 
 
 def test_label_subset_and_hard_edges(tmp_path, sample_truth):

@@ -1,0 +1,435 @@
+"""The add-on's properties: per-atlas settings on the atlas root, UI settings on the scene.
+
+Where the settings live: every atlas's structure list and atlas-wide look are a PointerProperty
+``label_volumes`` (:class:`LabelVolumesAtlasSettings`) on its *root empty* Object, not on the
+Scene. The settings then belong to the atlas they describe: several atlases in one scene each
+keep their own list, :func:`.atlas.remove_atlas` (or reloading) deletes them with the root so
+nothing goes stale, and appending or linking an atlas's collection into another .blend carries
+its settings along. The Scene only holds what is not per atlas (``Scene.label_volumes``,
+:class:`LabelVolumesSceneSettings`): which atlas the panel shows, render and export settings.
+
+Every property is an RNA property, so edits are undoable and saved with the .blend. The update
+callbacks write the structure objects' custom properties (:func:`.materials.set_structure_look`)
+or the shared material's value nodes (:func:`.materials.set_shading`,
+:func:`.materials.set_edge_emphasis`): no node tree is ever rebuilt.
+
+Paths: a ``save_pre`` handler makes the atlas volumes' file paths relative to the .blend (see
+:func:`make_paths_relative`), so a project folder holding the .blend and its atlas can move.
+"""
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import bpy
+from bpy.app.handlers import persistent
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    IntVectorProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+from ..convert.manifest import STRUCTURES_DIR, Manifest, is_atlas_folder, read_manifest
+from . import atlas as atlas_mod
+from . import materials
+from .render_settings import PRESETS
+from .transfer import MAX_ALPHA
+
+SHADING_ITEMS = [
+    ("emission", "Emission", "Colour is emitted, light only absorbed (VTK with shading off)"),
+    ("lit", "Lit", "Colour is the scattering albedo, lit by lights and the world"),
+]
+PRESET_ITEMS = [
+    ("draft", "Draft", "4 samples, coarse ray marching, no denoising: quick previews"),
+    ("final", "Final", "16 samples, fine ray marching, denoised"),
+]
+assert {p[0] for p in PRESET_ITEMS} == set(PRESETS)
+
+_suspended = 0  # > 0 while settings are filled in from the objects: updates do nothing
+
+
+@contextlib.contextmanager
+def updates_suspended() -> Iterator[None]:
+    """Within this block, property updates do not write to objects or materials."""
+    global _suspended
+    _suspended += 1
+    try:
+        yield
+    finally:
+        _suspended -= 1
+
+
+# --- lookups --------------------------------------------------------------------------------
+
+
+def is_atlas_root(obj: Any) -> bool:
+    """Whether ``obj`` is the root empty of a loaded atlas."""
+    return obj is not None and obj.type == "EMPTY" and atlas_mod.ATLAS_PROP in obj
+
+
+def structure_objects(root: Any) -> dict[int, Any]:
+    """The atlas's structure objects by label (children of the root with a label)."""
+    return {
+        int(c[atlas_mod.LABEL_PROP]): c
+        for c in root.children
+        if atlas_mod.LABEL_PROP in c and c.type == "VOLUME"
+    }
+
+
+def atlas_material_of(root: Any) -> Any | None:
+    """The atlas's shared transfer-function material (from its structure objects)."""
+    for obj in structure_objects(root).values():
+        mats = obj.data.materials
+        if len(mats) and mats[0] is not None:
+            return mats[0]
+    return None
+
+
+def atlas_folder(root: Any) -> Path:
+    """The converted folder of the atlas of ``root``.
+
+    The root records it as an absolute path; where that folder is gone (the project moved),
+    the folder is found from a structure volume's (possibly relative) file path.
+    """
+    recorded = Path(str(root.get(atlas_mod.ATLAS_PROP, "")))
+    if str(recorded) and is_atlas_folder(recorded):
+        return recorded
+    for obj in structure_objects(root).values():
+        path = Path(bpy.path.abspath(obj.data.filepath, library=obj.data.library))
+        if path.parent.name == STRUCTURES_DIR and is_atlas_folder(path.parent.parent):
+            return path.parent.parent.resolve()
+    return recorded
+
+
+def atlas_from_root(root: Any) -> atlas_mod.Atlas:
+    """An :class:`.atlas.Atlas` for an atlas already in the file (reads its manifest).
+
+    Raises InputError where the atlas folder is gone.
+    """
+    folder = atlas_folder(root)
+    manifest = read_manifest(folder)
+    collection = root.users_collection[0] if root.users_collection else None
+    name = collection.name if collection is not None else root.name
+    return atlas_mod.Atlas(
+        name, folder, manifest, collection, root, atlas_material_of(root), structure_objects(root)
+    )
+
+
+def name_matches(name: str, pattern: str) -> bool:
+    """The structure list's name filter: a case-insensitive substring, or a glob with * ? [."""
+    from fnmatch import fnmatchcase
+
+    pattern = pattern.strip().lower()
+    if not pattern:
+        return True
+    name = name.lower()
+    if any(c in pattern for c in "*?["):
+        return fnmatchcase(name, pattern)
+    return pattern in name
+
+
+def active_root(context: Any) -> Any | None:
+    """The atlas the panel works on: the scene's chosen atlas, else the active object's."""
+    scene = getattr(context, "scene", None)
+    if scene is None:
+        return None
+    root = scene.label_volumes.atlas
+    if is_atlas_root(root):
+        return root
+    obj = getattr(context, "active_object", None)
+    while obj is not None:
+        if is_atlas_root(obj):
+            return obj
+        obj = obj.parent
+    return None
+
+
+# --- update callbacks -----------------------------------------------------------------------
+
+
+def _apply_item(item: Any, unit_distance_mm: float) -> None:
+    obj = item.object
+    if obj is None:
+        return
+    materials.set_structure_look(
+        obj,
+        color_srgb=tuple(item.color),
+        alpha=item.opacity,
+        unit_distance_mm=unit_distance_mm,
+        visible=item.visible,
+        clipped=item.clipped,
+    )
+
+
+def _update_structure(self: Any, context: Any) -> None:
+    if _suspended:
+        return
+    _apply_item(self, self.id_data.label_volumes.unit_distance)
+
+
+def _update_opacity(self: Any, context: Any) -> None:
+    if _suspended:
+        return
+    with updates_suspended():
+        for item in self.structures:
+            item.opacity = self.opacity
+    _update_unit_distance(self, context)
+
+
+def _update_unit_distance(self: Any, context: Any) -> None:
+    if _suspended:
+        return
+    for item in self.structures:
+        _apply_item(item, self.unit_distance)
+
+
+def _update_shading(self: Any, context: Any) -> None:
+    if _suspended:
+        return
+    material = atlas_material_of(self.id_data)
+    if material is not None:
+        materials.set_shading(material, self.shading)
+
+
+def _update_edge(self: Any, context: Any) -> None:
+    if _suspended:
+        return
+    material = atlas_material_of(self.id_data)
+    if material is not None:
+        materials.set_edge_emphasis(material, self.edge_emphasis)
+
+
+def _poll_atlas(self: Any, obj: Any) -> bool:
+    return is_atlas_root(obj)
+
+
+# --- property groups ------------------------------------------------------------------------
+
+
+class LabelVolumesStructure(bpy.types.PropertyGroup):
+    """One structure of an atlas: its look, visibility and clipping."""
+
+    label: IntProperty(name="Label", description="The structure's label value", min=0)
+    name: StringProperty(name="Name", description="The structure's name")
+    object: PointerProperty(
+        name="Object", type=bpy.types.Object, description="The structure's volume object"
+    )
+    color: FloatVectorProperty(
+        name="Colour",
+        description="The structure's colour (sRGB, as in colour tables)",
+        subtype="COLOR_GAMMA",
+        size=3,
+        min=0.0,
+        max=1.0,
+        default=materials.DEFAULT_COLOR_SRGB,
+        update=_update_structure,
+    )
+    opacity: FloatProperty(
+        name="Opacity",
+        description="Opacity per unit distance (VTK's scalar opacity)",
+        min=0.0,
+        max=MAX_ALPHA,
+        default=materials.DEFAULT_ALPHA,
+        update=_update_structure,
+    )
+    visible: BoolProperty(
+        name="Visible",
+        description="Show the structure in the viewport and renders",
+        default=True,
+        update=_update_structure,
+    )
+    clipped: BoolProperty(
+        name="Clipped",
+        description="Cut the structure by the atlas's clip objects (off: never clipped)",
+        default=True,
+        update=_update_structure,
+    )
+    selected: BoolProperty(
+        name="Selected", description="Selected for 'apply opacity to selected'", default=False
+    )
+
+
+class LabelVolumesAtlasSettings(bpy.types.PropertyGroup):
+    """Per-atlas settings, on the atlas root empty (``Object.label_volumes``)."""
+
+    structures: CollectionProperty(type=LabelVolumesStructure)
+    active_index: IntProperty(name="Active Structure", default=0)
+    name_filter: StringProperty(
+        name="Filter",
+        description="Show only structures whose name contains this (or matches this glob); "
+        "select all/none/invert act on the shown structures",
+        options={"TEXTEDIT_UPDATE"},
+    )
+    opacity: FloatProperty(
+        name="Opacity",
+        description="Atlas-wide opacity per unit distance: sets every structure's opacity",
+        min=0.0,
+        max=MAX_ALPHA,
+        default=materials.DEFAULT_ALPHA,
+        update=_update_opacity,
+    )
+    selection_opacity: FloatProperty(
+        name="Selected Opacity",
+        description="The opacity 'apply opacity to selected' gives the selected structures",
+        min=0.0,
+        max=MAX_ALPHA,
+        default=materials.DEFAULT_ALPHA,
+    )
+    unit_distance: FloatProperty(
+        name="Unit Distance",
+        description="The distance (mm) over which a structure's opacity applies",
+        min=1e-4,
+        soft_max=100.0,
+        default=materials.DEFAULT_UNIT_DISTANCE_MM,
+        unit="NONE",
+        update=_update_unit_distance,
+    )
+    shading: EnumProperty(
+        name="Shading", items=SHADING_ITEMS, default="emission", update=_update_shading
+    )
+    edge_emphasis: FloatProperty(
+        name="Edge Emphasis",
+        description="0 = off; 1 = interiors transparent, only boundaries remain",
+        min=0.0,
+        max=1.0,
+        default=0.0,
+        subtype="FACTOR",
+        update=_update_edge,
+    )
+
+
+class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
+    """Scene-wide UI settings (``Scene.label_volumes``)."""
+
+    atlas: PointerProperty(
+        name="Atlas",
+        type=bpy.types.Object,
+        poll=_poll_atlas,
+        description="The atlas (its root empty) the panel shows",
+    )
+    render_preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default="draft")
+    render_size: IntVectorProperty(
+        name="Size", description="Render width and height in pixels", size=2, min=1,
+        soft_max=4096, default=(800, 800),
+    )  # fmt: skip
+    background: FloatVectorProperty(
+        name="Background",
+        description="The world colour behind the atlas (sRGB)",
+        subtype="COLOR_GAMMA",
+        size=3,
+        min=0.0,
+        max=1.0,
+        default=(1.0, 1.0, 1.0),
+    )
+    render_path: StringProperty(
+        name="Output",
+        description="The rendered still (// = next to the .blend)",
+        subtype="FILE_PATH",
+        default="//label_volumes.png",
+    )
+
+
+# --- filling the settings in ----------------------------------------------------------------
+
+
+def populate(root: Any, manifest: Manifest | None = None) -> None:
+    """Fill the root's settings from its structure objects (their current look).
+
+    Called after loading an atlas; the manifest (if given) orders the list and gives names.
+    """
+    objects = structure_objects(root)
+    order = [s.label for s in manifest.structures] if manifest is not None else sorted(objects)
+    settings = root.label_volumes
+    with updates_suspended():
+        settings.structures.clear()
+        for label in order:
+            obj = objects.get(label)
+            if obj is None:
+                continue
+            item = settings.structures.add()
+            item.label = label
+            item.name = str(obj.get(atlas_mod.NAME_PROP, obj.name))
+            item.object = obj
+            item.color = tuple(obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB))
+            item.opacity = min(float(obj.get(materials.ALPHA_PROP, 0.25)), MAX_ALPHA)
+            item.visible = not obj.hide_render
+            item.clipped = float(obj.get(materials.CLIPPED_PROP, 1.0)) > 0.5
+        first = next(iter(objects.values()), None)
+        if first is not None:
+            settings.opacity = min(float(first.get(materials.ALPHA_PROP, 0.25)), MAX_ALPHA)
+            settings.unit_distance = float(first.get(materials.UNIT_DISTANCE_PROP, 1.0))
+        material = atlas_material_of(root)
+        if material is not None:
+            settings.shading = materials.shading(material)
+            settings.edge_emphasis = float(material.get(materials.EDGE_PROP, 0.0))
+        settings.active_index = 0
+
+
+# --- relative paths -------------------------------------------------------------------------
+
+
+def make_paths_relative(base_dir: str) -> int:
+    """Make the file paths of every atlas volume relative to ``base_dir``; returns how many.
+
+    Paths on another drive (Windows) or already relative are left alone.
+    """
+    changed = 0
+    for obj in bpy.data.objects:
+        if obj.type != "VOLUME" or atlas_mod.LABEL_PROP not in obj or obj.library is not None:
+            continue
+        volume = obj.data
+        if volume.library is not None or volume.filepath.startswith("//"):
+            continue
+        try:
+            rel = bpy.path.relpath(volume.filepath, start=base_dir)
+        except ValueError:
+            continue
+        if rel != volume.filepath:
+            volume.filepath = rel
+            changed += 1
+    return changed
+
+
+@persistent
+def _save_pre(filepath: str = "", *args: Any) -> None:
+    """Before saving: atlas volume paths relative to the .blend.
+
+    A saved file's paths are made relative to its current folder: Blender then rebases
+    relative paths itself when "Save As" moves the file ("Remap Relative", on by default). An
+    unsaved file's paths are made relative to the folder it is being saved to.
+    """
+    base = bpy.data.filepath or filepath
+    if base:
+        make_paths_relative(os.path.dirname(os.path.abspath(base)))
+
+
+classes = (LabelVolumesStructure, LabelVolumesAtlasSettings, LabelVolumesSceneSettings)
+
+
+def on_register() -> None:
+    """Attach the settings to Object and Scene; install the save handler."""
+    bpy.types.Object.label_volumes = PointerProperty(type=LabelVolumesAtlasSettings)
+    bpy.types.Scene.label_volumes = PointerProperty(type=LabelVolumesSceneSettings)
+    if _save_pre not in bpy.app.handlers.save_pre:
+        bpy.app.handlers.save_pre.append(_save_pre)
+
+
+def on_unregister() -> None:
+    """Undo :func:`on_register`."""
+    for handler in list(bpy.app.handlers.save_pre):
+        if handler is _save_pre or (
+            getattr(handler, "__module__", None) == __name__
+            and getattr(handler, "__name__", None) == _save_pre.__name__
+        ):  # also a copy left by an earlier import of this module (a reload)
+            bpy.app.handlers.save_pre.remove(handler)
+    for owner in (bpy.types.Scene, bpy.types.Object):
+        if hasattr(owner, "label_volumes"):
+            del owner.label_volumes
