@@ -42,4 +42,4 @@ extension: $(STAMP)
 	$(PY) .ci/build_extension.py --output-dir dist --cache $(WHEEL_CACHE)
 
 clean:
-	rm -rf build dist
+	rm -rf build dist wheels

@@ -267,7 +267,10 @@ class LABEL_VOLUMES_OT_import_label_field(_Guarded, bpy.types.Operator):
     def _job_from_props(self) -> ConversionJob:
         source = _abspath(self.filepath, "label field")
         colors = _abspath(self.color_table, "colour table") if self.color_table else None
-        return ConversionJob(source, colors, self.smooth)
+        # The property is a 32-bit float: 0.6 reads back as 0.6000000238..., which would give
+        # another cache key than the converter's 0.6. Six significant digits undo that.
+        smooth = float(f"{self.smooth:.6g}") if self.properties.is_property_set("smooth") else None
+        return ConversionJob(source, colors, smooth)
 
     def run(self, context: Any) -> set[str]:
         job = self._job_from_props()
@@ -398,8 +401,7 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(_Guarded, _NeedsAtlas, bpy.types.O
         value = settings.selection_opacity if value is None else value
         chosen = [item for item in settings.structures if item.selected]
         if not chosen:
-            self.report({"WARNING"}, "no structure is selected")
-            return {"CANCELLED"}
+            raise InputError("no structure is selected: tick structures in the list first")
         for item in chosen:
             item.opacity = value
         return {"FINISHED"}
@@ -472,12 +474,17 @@ class LABEL_VOLUMES_OT_add_clip_box(_Guarded, _NeedsAtlas, bpy.types.Operator):
 
 
 def _select_only(context: Any, obj: Any) -> None:
+    """Make the new clip the active, only selected object (to move it right away)."""
     view_layer = getattr(context, "view_layer", None)
-    if view_layer is None or obj.name not in view_layer.objects:
+    if view_layer is None:
         return
-    for other in context.selected_objects:
-        other.select_set(False)
-    obj.select_set(True)
+    view_layer.update()  # the view layer learns about objects added since its last sync
+    if obj.name not in view_layer.objects:
+        return
+    for other in view_layer.objects:
+        if other.select_get(view_layer=view_layer):
+            other.select_set(False, view_layer=view_layer)
+    obj.select_set(True, view_layer=view_layer)
     view_layer.objects.active = obj
 
 

@@ -24,7 +24,9 @@ PRESET_NAMES = ("draft", "final")
 
 
 class RenderArgumentError(LabelVolumesError):
-    """A render argument or scene-file value is wrong (exit code 2)."""
+    """A render argument or scene-file value is wrong (exit code 2, like argparse's errors)."""
+
+    exit_code = 2
 
 
 @dataclass
@@ -243,8 +245,9 @@ def _job(values: dict[str, Any], base_dir: Path, where: str) -> RenderJob:
         if min(size) < 1 or max(size) > 16384 or any(s != int(s) for s in size):
             raise RenderArgumentError(f"{where}: size must be two whole numbers 1..16384")
         job.size = (int(size[0]), int(size[1]))
-    for key, kind in (("samples", int), ("turntable", int), ("opacity", float),
-                      ("unit_distance", float), ("edge", float), ("camera_view_angle", float)):  # fmt: skip
+    numbers = {"samples": int, "turntable": int, "opacity": float, "unit_distance": float,
+               "edge": float, "camera_view_angle": float}  # fmt: skip
+    for key, kind in numbers.items():
         if values.get(key) is not None:
             try:
                 setattr(job, key, kind(values[key]))
@@ -309,16 +312,13 @@ def _check(job: RenderJob, where: str) -> None:
 
 def run_render(args: argparse.Namespace) -> int:
     """Entry point of ``label-volumes render``."""
-    try:
-        jobs = jobs_from_args(args)
-    except RenderArgumentError as exc:
-        args.parser.error(str(exc))  # one line, exit 2
+    jobs = jobs_from_args(args)
     from .scene_build import render_jobs
 
     start = time.perf_counter()
     written = render_jobs(jobs, report=lambda line: print(line, file=sys.stderr, flush=True))
-    print(f"rendered {len(written)} images in {time.perf_counter() - start:.1f} s: "
-          + ", ".join(str(p) for p in written[:3]) + (" ..." if len(written) > 3 else ""))  # fmt: skip
+    shown = ", ".join(str(p) for p in written[:3]) + (" ..." if len(written) > 3 else "")
+    print(f"rendered {len(written)} images in {time.perf_counter() - start:.1f} s: {shown}")
     return 0
 
 

@@ -54,6 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.colors import srgb_to_linear
+from ..convert.errors import LabelVolumesError
 
 __all__ = [
     "PRESETS",
@@ -66,7 +67,7 @@ __all__ = [
 ]
 
 
-class RenderError(RuntimeError):
+class RenderError(LabelVolumesError, RuntimeError):
     """A render could not be written."""
 
 

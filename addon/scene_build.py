@@ -8,15 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from ..convert.errors import LabelVolumesError
 from . import atlas as atlas_mod
 from . import clip, materials
 from .camera import VtkCamera, frame_bounds_camera, set_vtk_camera, standard_view
+from .render_cli import RenderArgumentError
 from .render_settings import configure_render, render_still
 
 
-class SelectorError(LabelVolumesError):
-    """A --structure selector matches no structure."""
+class SelectorError(RenderArgumentError):
+    """A --structure selector matches no structure (a bad argument: exit code 2)."""
 
 
 def apply_looks(atlas: atlas_mod.Atlas, job: Any) -> None:
@@ -176,9 +176,8 @@ def render_jobs(jobs: list[Any], report: Callable[[str], None] = lambda line: No
         for path, view in views:
             place_camera(scene, atlas, view)
             path.parent.mkdir(parents=True, exist_ok=True)
-            report(
-                f"[{len(written) + 1}/{images}] rendering {path} ({job.size[0]}x{job.size[1]}, {job.preset})"
-            )
+            w, h = job.size
+            report(f"[{len(written) + 1}/{images}] rendering {path} ({w}x{h}, {job.preset})")
             written.append(render_still(scene, path))
         if job.save_blend is not None:
             job.save_blend.parent.mkdir(parents=True, exist_ok=True)

@@ -73,9 +73,9 @@ def naive_convert(labels: np.ndarray, m: np.ndarray, out: Path) -> None:
 
 def ours_convert(labels: np.ndarray, m: np.ndarray, out: Path) -> None:
     """Our conversion of the same in-memory array (reading excluded, like the naive one)."""
+    from label_volumes.convert import pipeline
     from label_volumes.convert.labelfield import LabelField
     from label_volumes.convert.pipeline import ConvertOptions, iter_convert
-    from label_volumes.convert import pipeline
 
     field = LabelField(labels, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), m[:3, :3], "unknown", SOURCE)
     real = pipeline.read_label_field
@@ -96,7 +96,7 @@ def main() -> int:
         return 0
     tmp = Path(tempfile.mkdtemp(prefix="lv-bench-"))
     floor, ours, ours_mem = [], [], []
-    for n in range(args.repeat):
+    for _ in range(args.repeat):
         floor.append(timed_process([sys.executable, "-c", FLOOR, str(SOURCE)])[0])
         wall, _ = timed_process(
             [str(BIN / "label-volumes"), "convert", str(SOURCE), "--colors", str(COLORS),
@@ -147,8 +147,10 @@ def main() -> int:
     print(f"  label-volumes convert (whole command)        {rows['convert_command_s']:7.2f} s"
           f"   ratio {rows['convert_over_floor']:.2f}x the floor (target <= 2.5x)")  # fmt: skip
     print(f"  peak memory of convert                       {ours_mem:7.0f} MB (target <= 1500)")
-    print(f"  2x-downsampled {tuple(small.shape)}: naive {rows['naive_s']:.2f} s, ours "
-          f"{rows['ours_same_array_s']:.2f} s, ratio {rows['naive_over_ours']:.1f}x (target >= 30x)")  # fmt: skip
+    print(
+        f"  2x-downsampled {tuple(small.shape)}: naive {rows['naive_s']:.2f} s, ours "
+        f"{rows['ours_same_array_s']:.2f} s, ratio {rows['naive_over_ours']:.1f}x (target >= 30x)"
+    )
     print(json.dumps(rows))
     return 0
 

@@ -52,7 +52,7 @@ def test_bad_input_gives_one_line_and_no_output(tmp_path, capsys, make_args, mes
     args = make_args(tmp_path)
     if args[0].endswith(".png"):
         (tmp_path / "x.png").write_bytes(b"\x89PNG")
-    code, out, err = run(capsys, "convert", *args, "-o", str(tmp_path / "out"))
+    code, _, err = run(capsys, "convert", *args, "-o", str(tmp_path / "out"))
     assert code == 1
     lines = err.strip().splitlines()
     assert lines[-1].startswith("label-volumes: error: ")
@@ -111,7 +111,7 @@ def test_warnings_name_labels_missing_from_the_table(tmp_path, capsys):
 
 
 def test_debug_shows_the_traceback(tmp_path, capsys):
-    with pytest.raises(Exception, match="not found|does not exist|no such"):
+    with pytest.raises(Exception, match=r"not found|does not exist|no such"):
         main(["convert", str(tmp_path / "missing.mha"), "-o", str(tmp_path / "o"), "--debug"])
 
 

@@ -114,7 +114,7 @@ def test_transform_puts_voxels_where_the_file_says(converted, sample_truth):
 
 
 def test_bbox_world_bounds_the_voxel_centres_tightly(converted, sample_truth):
-    labels, geometry = sample_truth
+    labels, _ = sample_truth
     m = np.asarray(converted.manifest.index_to_world)
     for s in converted.manifest.structures:
         ijk = np.argwhere(labels == s.label)

@@ -4,11 +4,13 @@ The install test runs Blender (the bpy module) in a subprocess that can see noth
 standard library, ``bpy`` and ``numpy``: ``python -I -S`` (no site-packages, no PYTHON* variables,
 no script or working folder on ``sys.path``) plus one temporary folder holding symlinks to just
 those two packages. So ``vtk`` and ``label_volumes`` can only come from the zip, which the
-subprocess checks before and after installing it. Deselect the slow part with ``-m "not extension"``.
+subprocess checks before and after installing it. Deselect the two slow tests with
+``-m "not extension"`` (once pyproject.toml registers the marker) or ``-k "not zip"``.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import json
 import os
@@ -18,9 +20,8 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-import pytest
-
 import label_volumes
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "blender_manifest.toml"
@@ -39,9 +40,11 @@ def _pytest_markers() -> set[str]:
 
 # The slow tests carry the `extension` marker once pyproject.toml registers it (the suite runs
 # with --strict-markers, so an unregistered marker would break collection for everybody).
-extension = (
-    pytest.mark.extension if "extension" in _pytest_markers() else pytest.mark.usefixtures()
-)
+def _no_mark(test):
+    return test
+
+
+extension = pytest.mark.extension if "extension" in _pytest_markers() else _no_mark
 
 
 def _bpy_dir() -> Path:
@@ -113,7 +116,7 @@ def test_tag_validation_is_really_applied(tmp_path):
     (tmp_path / "__init__.py").write_text("")
     text = MANIFEST.read_text("utf-8")
     (tmp_path / "blender_manifest.toml").write_text(
-        text.replace('tags = [', 'tags = ["No Such Tag", ', 1), "utf-8"
+        text.replace("tags = [", 'tags = ["No Such Tag", ', 1), "utf-8"
     )
     result = _run_ext("validate", "--valid-tags", str(_valid_tags()), str(tmp_path))
     assert result.returncode != 0
@@ -172,12 +175,14 @@ def test_zips_hold_only_runtime_files_and_their_own_wheel(built):
         wheels = sorted(n for n in names if n.startswith("wheels/"))
         assert len(wheels) == 1 and wheels[0].endswith(wheel_suffix[platform]), wheels
         assert manifest["build"]["generated"]["platforms"] == [platform]
+        result = _run_ext("validate", "--valid-tags", str(_valid_tags()), str(path))
+        assert result.returncode == 0, result.stdout + result.stderr
 
 
 # --- installing into a clean Blender ------------------------------------------------------------
 
 # Runs under `python -I -S` with argv: site_dir zip user_resources repo out_dir.
-INSTALL_SCRIPT = r'''
+INSTALL_SCRIPT = r"""
 import json, os, sys, time
 
 site_dir, zip_path, user_resources, repo, out_dir = sys.argv[1:6]
@@ -230,7 +235,7 @@ report["convert_structures"] = len(result.manifest.structures)
 report["convert_seconds"] = time.perf_counter() - t
 
 # The import operator (File > Import); it may still be missing while the add-on grows.
-report["operator"] = hasattr(bpy.ops.label_volumes, "import_label_field")
+report["operator"] = "import_label_field" in dir(bpy.ops.label_volumes)
 if report["operator"]:
     t = time.perf_counter()
     report["import"] = sorted(bpy.ops.label_volumes.import_label_field(
@@ -240,15 +245,18 @@ if report["operator"]:
     report["import_seconds"] = time.perf_counter() - t
     volumes = [o for o in bpy.data.objects if o.type == "VOLUME"]
     report["volumes"] = len(volumes)
-    report["volumes_loaded"] = sum(
-        1 for o in volumes if o.data.grids.load() and o.data.grids.is_loaded)
+    for o in volumes:
+        o.data.grids.load()
+    report["volumes_loaded"] = sum(1 for o in volumes if o.data.grids.is_loaded)
 
-report["modules_from_outside"] = sorted(
-    m for m, mod in list(sys.modules.items())
+# Every loaded module whose file is inside the repository (bpy and numpy are, via .venv).
+report["modules_in_repo"] = sorted(
+    os.path.relpath(os.path.realpath(f), repo)
+    for mod in list(sys.modules.values())
     if (f := getattr(mod, "__file__", None)) and os.path.realpath(f).startswith(repo + os.sep)
 )
 print("REPORT " + json.dumps(report), flush=True)
-'''
+"""
 
 
 def _isolated_site(folder: Path) -> Path:
@@ -279,11 +287,10 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     script.write_text(INSTALL_SCRIPT, "utf-8")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
     env["BLENDER_USER_RESOURCES"] = str(user_resources)
+    env["LABEL_VOLUMES_CACHE"] = str(out_dir / "cache")  # where the import operator converts
     cmd = [sys.executable, "-I", "-S", str(script), str(site), str(built["linux-x64"])]
     cmd += [str(user_resources), str(ROOT), str(out_dir)]
-    result = subprocess.run(
-        cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env
-    )
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env)
     lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
     log = result.stdout[-3000:] + result.stderr[-3000:]
     # Checked first: a crash at interpreter exit (e.g. OpenVDB grids that crossed threads)
@@ -303,7 +310,11 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     assert Path(report["vtk_dist"]).is_relative_to(user_resources), report["vtk_dist"]
     assert report["vtk_version"] == importlib.metadata.version("vtk")
     assert report["convert_structures"] == EXPECTED_STRUCTURES
-    assert not report["modules_from_outside"], report["modules_from_outside"]
+    # Only bpy and numpy may load from this environment (through the symlinks).
+    site = os.path.relpath(_bpy_dir().parent.resolve(), ROOT)
+    allowed = tuple(f"{site}/{name}/" for name in ("bpy", "numpy", "numpy.libs"))
+    outside = [f for f in report["modules_in_repo"] if not f.startswith(allowed)]
+    assert not outside, outside
 
     assert report["operator"], "bpy.ops.label_volumes.import_label_field is not registered"
     assert report["import"] == ["FINISHED"], log

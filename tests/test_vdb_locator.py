@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import pytest
-
 from label_volumes.convert import vdb
 from label_volumes.convert.errors import LabelVolumesError
 

@@ -1,0 +1,197 @@
+"""`label-volumes render` end to end: arguments, scene files, and pixels of real renders."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import DATA
+from image_helpers import read_png, srgb8
+from label_volumes.addon.render_cli import (
+    RenderArgumentError,
+    add_render_parser,
+    jobs_from_args,
+    parse_structure_spec,
+)
+from label_volumes.cli import main
+
+SAMPLE = str(DATA / "sample_labels.mha")
+COLORS = str(DATA / "sample_colors.txt")
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_render_parser(parser.add_subparsers())
+    return parser.parse_args(["render", *argv])
+
+
+def run(capsys, *args: str) -> tuple[int, str, str]:
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def cube_field(tmp_path):
+    """A 40 mm cube of label 7 at 1 mm spacing, centred at (10, 20, 30) mm, and a red table."""
+    import SimpleITK as sitk
+
+    a = np.zeros((60, 60, 60), np.int16)
+    a[10:50, 10:50, 10:50] = 7
+    img = sitk.GetImageFromArray(a)
+    img.SetOrigin((10 - 29.5, 20 - 29.5, 30 - 29.5))
+    path = tmp_path / "cube.mha"  # MetaImage keeps the coordinates as written
+    sitk.WriteImage(img, str(path))
+    table = tmp_path / "red.txt"
+    table.write_text("7,cube,255,0,0\n")
+    return path, table
+
+
+def test_structure_specs():
+    s = parse_structure_spec("left_*=0.05,not-clipped,#ff8000")
+    assert (s.selector, s.alpha, s.clipped, s.color) == (
+        "left_*",
+        0.05,
+        False,
+        (1.0, 128 / 255, 0.0),
+    )
+    assert parse_structure_spec("17=hidden").visible is False
+    for bad in ("17", "=0.1", "x=2", "x=bogus", "x=#12"):
+        with pytest.raises(RenderArgumentError):
+            parse_structure_spec(bad)
+
+
+def test_scene_file_with_several_renders(tmp_path):
+    scene = tmp_path / "views.toml"
+    scene.write_text(
+        f"""
+source = "{SAMPLE}"
+colors = "{COLORS}"
+size = [64, 48]
+preset = "draft"
+structure = {{ "left_*" = "0.05", "300" = "hidden" }}
+[[render]]
+output = "front.png"
+view = "anterior"
+[[render]]
+output = "turn.png"
+turntable = 3
+clip_plane = [0, 0, 40, 0, 0, -1]
+"""
+    )
+    jobs = jobs_from_args(parse("--scene", str(scene)))
+    assert [j.output for j in jobs] == [tmp_path / "front.png", tmp_path / "turn.png"]
+    assert jobs[0].size == (64, 48) and jobs[0].view == "anterior"
+    assert [s.selector for s in jobs[1].structures] == ["left_*", "300"]
+    assert jobs[1].clip_planes == [(0, 0, 40, 0, 0, -1)] and jobs[1].turntable == 3
+    scene.write_text(scene.read_text() + "\nbogus = 1\n")
+    with pytest.raises(RenderArgumentError, match="unknown keys"):
+        jobs_from_args(parse("--scene", str(scene)))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--opacity", "2"], "opacity"),
+        (["--size", "0", "10"], "size"),
+        (["--structure", "nothing*=0.1"], "matches no structure"),
+        (["--structure", "x=loud"], "not an opacity"),
+        (["--clip-box", "1", "0", "0", "1", "0", "1"], "clip-box"),
+        (["--camera-view-angle", "200"], "view-angle"),
+        (["--background", "2", "0", "0"], "background"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, args, message):
+    out = tmp_path / "x.png"
+    code, _, err = run(capsys, "render", SAMPLE, "-o", str(out), "--size", "32", "32", *args)
+    assert code == 2, err
+    assert message in err.strip().splitlines()[-1]
+    assert not out.exists()
+
+
+def test_missing_source_exits_1(tmp_path, capsys):
+    code, _, err = run(capsys, "render", str(tmp_path / "none.mha"), "-o", str(tmp_path / "x.png"))
+    assert code == 1 and "source not found" in err
+
+
+def test_opacity_through_a_40mm_cube_matches_the_transfer_function(tmp_path, capsys, cube_field):
+    """Acceptance 1: alpha 0.05 per 1 mm, red, emission, white: centre G = B = sRGB(0.95^40)."""
+    path, table = cube_field
+    out = tmp_path / "cube.png"
+    code, _, err = run(
+        capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "64", "64",
+        "--preset", "final", "--opacity", "0.05", "--background", "1", "1", "1",
+        "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
+        "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+    )  # fmt: skip
+    assert code == 0, err
+    px = read_png(out)[30:34, 30:34, :3].reshape(-1, 3).mean(0)
+    want = srgb8(0.95**40)
+    assert px[0] == pytest.approx(255, abs=4)
+    assert px[1] == pytest.approx(want, abs=4) and px[2] == pytest.approx(want, abs=4)
+    corner = read_png(out)[0, 0, :3]
+    assert np.all(corner >= 254)  # white background
+
+
+def test_opaque_structure_shows_its_table_colour(tmp_path, capsys, cube_field):
+    """Acceptance 2 through the command: alpha 1 on black gives the table colour."""
+    path, _ = cube_field
+    table = path.parent / "teal.txt"
+    table.write_text("7,cube,40,160,200\n")
+    out = tmp_path / "opaque.png"
+    code, _, err = run(
+        capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "48", "48",
+        "--preset", "draft", "--opacity", "1", "--background", "0", "0", "0",
+        "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
+        "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+    )  # fmt: skip
+    assert code == 0, err
+    px = read_png(out)[22:26, 22:26, :3].reshape(-1, 3).mean(0)
+    assert px == pytest.approx((40, 160, 200), abs=4)
+
+
+def test_sample_renders_hidden_transparent_and_scene_files(tmp_path):
+    """One process: the sample, every structure hidden, transparent film, a turntable."""
+    scene = tmp_path / "scene.toml"
+    scene.write_text(
+        f"""
+source = "{SAMPLE}"
+colors = "{COLORS}"
+size = [48, 48]
+preset = "draft"
+[[render]]
+output = "plain.png"
+[[render]]
+output = "hidden.png"
+structure = {{ "*" = "hidden" }}
+[[render]]
+output = "transparent.png"
+transparent = true
+[[render]]
+output = "turn_{{frame}}.png"
+turntable = 2
+save_blend = "scene.blend"
+"""
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "label_volumes", "render", "--scene", str(scene)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "[5/5] rendering" in proc.stderr
+    plain = read_png(tmp_path / "plain.png")
+    assert plain.shape == (48, 48, 3)
+    coloured = (np.abs(plain.astype(int) - 255).sum(-1) > 30).mean()
+    assert 0.1 < coloured < 0.9  # the atlas is framed: there and not filling the picture
+    assert np.all(read_png(tmp_path / "hidden.png") >= 254)
+    rgba = read_png(tmp_path / "transparent.png")
+    assert rgba.shape[-1] == 4 and rgba[0, 0, 3] == 0 and rgba[..., 3].max() > 200
+    a, b = read_png(tmp_path / "turn_0.png"), read_png(tmp_path / "turn_1.png")
+    assert np.abs(a.astype(int) - b.astype(int)).mean() > 2  # the view turned
+    assert (tmp_path / "scene.blend").stat().st_size > 10_000
