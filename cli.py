@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .convert.errors import LabelVolumesError
+from .convert.smoothing import DEFAULT_SMOOTH
 
 PROG = "label-volumes"
 
@@ -31,7 +32,7 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         "--smooth",
         type=float,
         metavar="SIGMA",
-        default=None,
+        default=DEFAULT_SMOOTH,
         help="anti-aliasing sigma in voxels, 0 for hard edges (default %(default)s)",
     )
     p.add_argument("--combined", action="store_true", help="also write atlas.vdb, all grids")
@@ -42,12 +43,12 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_convert(args: argparse.Namespace) -> int:
-    from .convert.pipeline import DEFAULT_SMOOTH, ConvertOptions, convert, parse_label_list
+    from .convert.pipeline import ConvertOptions, convert, parse_label_list
     from .convert.progress import terminal_progress
 
     options = ConvertOptions(
         colors=args.colors,
-        smooth=DEFAULT_SMOOTH if args.smooth is None else args.smooth,
+        smooth=args.smooth,
         combined=args.combined,
         half=args.half,
         labels=parse_label_list(args.labels) if args.labels else None,

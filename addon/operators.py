@@ -32,10 +32,14 @@ from . import camera, clip
 from . import properties as props
 from .render_settings import RenderError, configure_render, render_still
 
+UNDOABLE = {"REGISTER", "UNDO"}  # operators that change data
+REGISTER_ONLY = {"REGISTER"}  # renders and exports: nothing in the .blend to undo
 ERRORS = (LabelVolumesError, RenderError, ValueError, OSError)
 LABEL_FIELD_GLOB = "*.mha;*.mhd;*.nrrd;*.nii;*.nii.gz;*.vti"
 COLOR_TABLE_GLOB = "*.txt;*.ctbl;*.csv;*.lut"
-VIEW_ITEMS = [(k, k.capitalize(), f"Look at the atlas from the {k} side") for k in camera.STANDARD_VIEWS]
+VIEW_ITEMS = [
+    (k, k.capitalize(), f"Look at the atlas from the {k} side") for k in camera.STANDARD_VIEWS
+]
 
 
 # --- plain helpers --------------------------------------------------------------------------
@@ -228,7 +232,7 @@ class LABEL_VOLUMES_OT_import_label_field(_Guarded, bpy.types.Operator):
 
     bl_idname = "label_volumes.import_label_field"
     bl_label = "Import Label Field"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     filepath: StringProperty(name="Label Field", subtype="FILE_PATH")
     filter_glob: StringProperty(default=LABEL_FIELD_GLOB, options={"HIDDEN"})
@@ -341,7 +345,7 @@ class LABEL_VOLUMES_OT_load_atlas(_Guarded, bpy.types.Operator):
 
     bl_idname = "label_volumes.load_atlas"
     bl_label = "Load Atlas Folder"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     directory: StringProperty(name="Atlas Folder", subtype="DIR_PATH")
     filter_folder: BoolProperty(default=True, options={"HIDDEN"})
@@ -366,7 +370,7 @@ class LABEL_VOLUMES_OT_select_structures(_Guarded, _NeedsAtlas, bpy.types.Operat
 
     bl_idname = "label_volumes.select_structures"
     bl_label = "Select Structures"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     action: EnumProperty(
         name="Action",
@@ -391,7 +395,7 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(_Guarded, _NeedsAtlas, bpy.types.O
 
     bl_idname = "label_volumes.apply_opacity_selected"
     bl_label = "Apply Opacity to Selected"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     opacity: FloatProperty(name="Opacity", min=0.0, max=props.MAX_ALPHA, default=0.25)
 
@@ -419,7 +423,7 @@ class LABEL_VOLUMES_OT_add_clip_plane(_Guarded, _NeedsAtlas, bpy.types.Operator)
 
     bl_idname = "label_volumes.add_clip_plane"
     bl_label = "Add Clip Plane"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     normal: FloatVectorProperty(name="Normal", size=3, default=(1.0, 0.0, 0.0))
     origin_mm: FloatVectorProperty(
@@ -450,7 +454,7 @@ class LABEL_VOLUMES_OT_add_clip_box(_Guarded, _NeedsAtlas, bpy.types.Operator):
 
     bl_idname = "label_volumes.add_clip_box"
     bl_label = "Add Clip Box"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     min_mm: FloatVectorProperty(name="Min", size=3, options={"SKIP_SAVE"})
     max_mm: FloatVectorProperty(name="Max", size=3, options={"SKIP_SAVE"})
@@ -460,9 +464,7 @@ class LABEL_VOLUMES_OT_add_clip_box(_Guarded, _NeedsAtlas, bpy.types.Operator):
         import numpy as np
 
         root = _root_or_error(context)
-        if self.properties.is_property_set("min_mm") and self.properties.is_property_set(
-            "max_mm"
-        ):
+        if self.properties.is_property_set("min_mm") and self.properties.is_property_set("max_mm"):
             lo, hi = tuple(self.min_mm), tuple(self.max_mm)
         else:
             lo, hi = _bounds(root)
@@ -500,7 +502,7 @@ class LABEL_VOLUMES_OT_remove_clip(_Guarded, bpy.types.Operator):
 
     bl_idname = "label_volumes.remove_clip"
     bl_label = "Remove Clip"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     name: StringProperty(name="Clip", description="The clip object's name")
 
@@ -514,7 +516,7 @@ class LABEL_VOLUMES_OT_invert_clip(_Guarded, bpy.types.Operator):
 
     bl_idname = "label_volumes.invert_clip"
     bl_label = "Invert Clip"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     name: StringProperty(name="Clip", description="The clip object's name")
 
@@ -532,7 +534,7 @@ class LABEL_VOLUMES_OT_frame_atlas(_Guarded, _NeedsAtlas, bpy.types.Operator):
 
     bl_idname = "label_volumes.frame_atlas"
     bl_label = "Frame Atlas"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     def run(self, context: Any) -> set[str]:
         root = _root_or_error(context)
@@ -547,7 +549,7 @@ class LABEL_VOLUMES_OT_standard_view(_Guarded, _NeedsAtlas, bpy.types.Operator):
 
     bl_idname = "label_volumes.standard_view"
     bl_label = "Standard View"
-    bl_options = {"REGISTER", "UNDO"}
+    bl_options = UNDOABLE
 
     view: EnumProperty(name="View", items=VIEW_ITEMS, default="anterior")
 
@@ -575,7 +577,7 @@ class LABEL_VOLUMES_OT_render_still(_Guarded, bpy.types.Operator):
 
     bl_idname = "label_volumes.render_still"
     bl_label = "Render Still"
-    bl_options = {"REGISTER"}
+    bl_options = REGISTER_ONLY
 
     filepath: StringProperty(
         name="Output", description="The image (default: the panel's output path)",
@@ -610,7 +612,7 @@ class LABEL_VOLUMES_OT_export_vdb(_Guarded, _NeedsAtlas, bpy.types.Operator):
 
     bl_idname = "label_volumes.export_vdb"
     bl_label = "Export VDB"
-    bl_options = {"REGISTER"}
+    bl_options = REGISTER_ONLY
 
     directory: StringProperty(name="Folder", subtype="DIR_PATH")
     filter_folder: BoolProperty(default=True, options={"HIDDEN"})

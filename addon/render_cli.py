@@ -118,31 +118,38 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         "Coordinates are world mm of the atlas, as in VTK.",
     )
     p.add_argument("source", type=Path, nargs="?", help="converted folder or label field")
-    p.add_argument("-o", "--output", type=Path, metavar="OUT.png")
+    p.add_argument("-o", "--output", type=Path, metavar="OUT.png", help="the PNG to write")
     p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table for a label field")
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"))
+    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="pixels (800 800)")
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
     p.add_argument("--preset", choices=PRESET_NAMES, help="draft or final (default final)")
     p.add_argument("--shading", choices=SHADINGS, help="emission (VTK, default) or lit")
     p.add_argument("--opacity", type=float, metavar="A", help="opacity per unit distance")
     p.add_argument("--unit-distance", type=float, metavar="D", help="in mm (default 1)")
     p.add_argument("--edge", type=float, metavar="S", help="edge emphasis 0..1 (default 0)")
-    p.add_argument("--structure", action="append", metavar="SELECTOR=SPEC", default=None)
+    p.add_argument(
+        "--structure",
+        action="append",
+        metavar="SELECTOR=SPEC",
+        help="per structure: SELECTOR a label, name or glob; SPEC comma-separated: an opacity, "
+        "hidden, visible, #rrggbb, not-clipped, clipped (e.g. 'left_*'=0.05, 17=hidden)",
+    )
     p.add_argument(
         "--clip-plane",
         type=float,
         nargs=6,
         action="append",
         metavar=("OX", "OY", "OZ", "NX", "NY", "NZ"),
+        help="keep the side the normal points into, like a VTK plane (repeatable)",
     )
-    p.add_argument(
-        "--clip-box", type=float, nargs=6, metavar=("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX")
-    )
-    p.add_argument("--clip-box-invert", action="store_true", default=None)
-    p.add_argument("--camera-position", type=float, nargs=3, metavar=("X", "Y", "Z"))
-    p.add_argument("--camera-focal-point", type=float, nargs=3, metavar=("X", "Y", "Z"))
-    p.add_argument("--camera-view-up", type=float, nargs=3, metavar=("X", "Y", "Z"))
-    p.add_argument("--camera-view-angle", type=float, metavar="DEG")
+    box = ("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX")
+    p.add_argument("--clip-box", type=float, nargs=6, metavar=box, help="keep the inside")
+    p.add_argument("--clip-box-invert", action="store_true", default=None, help="keep outside")
+    xyz = ("X", "Y", "Z")
+    p.add_argument("--camera-position", type=float, nargs=3, metavar=xyz, help="mm")
+    p.add_argument("--camera-focal-point", type=float, nargs=3, metavar=xyz, help="mm")
+    p.add_argument("--camera-view-up", type=float, nargs=3, metavar=xyz, help="direction")
+    p.add_argument("--camera-view-angle", type=float, metavar="DEG", help="vertical (30)")
     p.add_argument(
         "--view",
         choices=("anterior", "posterior", "left", "right", "superior", "inferior"),
@@ -150,9 +157,11 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--turntable", type=int, metavar="N", help="N frames around the view up")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--background", type=float, nargs=3, metavar=("R", "G", "B"))
-    group.add_argument("--transparent", action="store_true", default=None)
-    p.add_argument("--save-blend", type=Path, metavar="FILE")
+    group.add_argument(
+        "--background", type=float, nargs=3, metavar=("R", "G", "B"), help="0..1 (white)"
+    )
+    group.add_argument("--transparent", action="store_true", default=None, help="alpha film")
+    p.add_argument("--save-blend", type=Path, metavar="FILE", help="also save the .blend")
     p.add_argument("--scene", type=Path, metavar="FILE.toml", help="render jobs from TOML")
     p.set_defaults(run=run_render, parser=p)
 

@@ -32,9 +32,9 @@ from .manifest import (
 )
 from .progress import Progress, no_progress
 from .readers import read_label_field
+from .smoothing import DEFAULT_SMOOTH
 from .vdb import openvdb
 
-DEFAULT_SMOOTH = 0.6  # voxels: smooth sub-voxel boundaries, keeps thin structures
 WORKERS = max(1, min(2, os.cpu_count() or 1))  # numpy and OpenVDB release the GIL
 
 

@@ -11,6 +11,7 @@ import functools
 
 import numpy as np
 
+DEFAULT_SMOOTH = 0.6  # voxels: smooth sub-voxel boundaries, keeps thin structures
 MIN_TAP = 0.01  # taps weighing less than 1 % of the centre tap are dropped
 
 

@@ -5,7 +5,7 @@ standard library, ``bpy`` and ``numpy``: ``python -I -S`` (no site-packages, no 
 no script or working folder on ``sys.path``) plus one temporary folder holding symlinks to just
 those two packages. So ``vtk`` and ``label_volumes`` can only come from the zip, which the
 subprocess checks before and after installing it. Deselect the two slow tests with
-``-m "not extension"`` (once pyproject.toml registers the marker) or ``-k "not zip"``.
+``-m "not extension"``.
 """
 
 from __future__ import annotations
@@ -32,19 +32,7 @@ WHEEL_CACHE = Path(
 EXPECTED_STRUCTURES = 12  # labels in data/sample_colors.txt besides background
 
 
-def _pytest_markers() -> set[str]:
-    config = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))
-    lines = config.get("tool", {}).get("pytest", {}).get("ini_options", {}).get("markers", [])
-    return {line.split(":")[0].strip() for line in lines}
-
-
-# The slow tests carry the `extension` marker once pyproject.toml registers it (the suite runs
-# with --strict-markers, so an unregistered marker would break collection for everybody).
-def _no_mark(test):
-    return test
-
-
-extension = pytest.mark.extension if "extension" in _pytest_markers() else _no_mark
+extension = pytest.mark.extension  # deselect with -m "not extension"
 
 
 def _bpy_dir() -> Path:

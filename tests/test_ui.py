@@ -120,6 +120,67 @@ def test_panels_live_in_the_sidebar_tab(addon):
     assert issubclass(bpy.types.LABEL_VOLUMES_UL_structures, bpy.types.UIList)
 
 
+class FakeLayout:
+    """Records what a panel draws; checks every property and operator it names exists."""
+
+    def __init__(self, calls):
+        self.calls = calls
+        self.use_property_split = False
+        self.ui_units_x = 0
+
+    def _sub(self, *args, **kwargs):
+        return FakeLayout(self.calls)
+
+    row = column = box = split = grid_flow = _sub
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, f"{data} has no property {name!r}"
+        self.calls.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        import bpy
+
+        module, op = idname.split(".")
+        assert op in dir(getattr(bpy.ops, module)), f"no operator {idname}"
+        self.calls.append(("operator", idname))
+        return SimpleNamespace()
+
+    def label(self, **kwargs):
+        self.calls.append(("label", kwargs.get("text", "")))
+
+    def template_list(self, listtype, list_id, data, propname, active_data, active_prop, **kw):
+        import bpy
+
+        assert hasattr(bpy.types, listtype)
+        assert propname in data.bl_rna.properties and active_prop in data.bl_rna.properties
+        self.calls.append(("list", propname))
+
+
+def test_panels_draw_existing_properties_and_operators(loaded):
+    import bpy
+    from label_volumes.addon import operators, panel
+
+    bpy.ops.label_volumes.add_clip_plane()
+    bpy.ops.label_volumes.add_clip_box()
+    calls = []
+    for cls in panel.classes[1:]:
+        assert cls.poll(bpy.context) if hasattr(cls, "poll") else True
+        cls.draw(SimpleNamespace(layout=FakeLayout(calls)), bpy.context)
+    drawn = {name for kind, name in calls if kind == "operator"}
+    assert drawn == {
+        o.bl_idname
+        for o in __import__("label_volumes.addon.operators", fromlist=["classes"]).classes
+    }
+    assert ("list", "structures") in calls
+    for item in loaded.label_volumes.structures:
+        panel.LABEL_VOLUMES_UL_structures.draw_item(
+            None, bpy.context, FakeLayout(calls), None, item, 0, None, "", 0
+        )
+    props = {name for kind, name in calls if kind == "prop"}
+    assert {"color", "opacity", "visible", "clipped", "selected", "edge_emphasis", "shading",
+            "unit_distance", "render_preset", "atlas"} <= props  # fmt: skip
+
+
 def test_structure_list_filters_by_name(loaded):
     from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
 
@@ -130,9 +191,7 @@ def test_structure_list_filters_by_name(loaded):
     )  # fmt: skip
 
     def shown():
-        flags, order = LABEL_VOLUMES_UL_structures.filter_items(
-            ul, None, settings, "structures"
-        )
+        flags, order = LABEL_VOLUMES_UL_structures.filter_items(ul, None, settings, "structures")
         assert order == []
         return {it.name for it, f in zip(settings.structures, flags, strict=True) if f}
 
@@ -158,7 +217,8 @@ def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels
     from label_volumes.addon import atlas, operators
     from label_volumes.convert.manifest import read_manifest
 
-    bpy = __import__("bpy")
+    import bpy
+
     root = loaded
     assert root is not None and root.type == "EMPTY"
     folder = Path(root["lv_atlas"])
@@ -259,7 +319,6 @@ def test_property_updates_change_the_values_the_shader_reads(loaded):
 
     root = loaded
     settings = root.label_volumes
-    material = root.children[0].data.materials[0] if root.children[0].type == "VOLUME" else None
     material = next(c for c in root.children if c.type == "VOLUME").data.materials[0]
     nodes_before = [(n.name, n.as_pointer()) for n in material.node_tree.nodes]
     item = _items(root)[13]
@@ -303,7 +362,8 @@ def test_property_updates_change_the_values_the_shader_reads(loaded):
 
 
 def test_select_all_none_invert_and_apply_opacity(loaded):
-    bpy = __import__("bpy")
+    import bpy
+
     settings = loaded.label_volumes
     settings.name_filter = "left_*"
     bpy.ops.label_volumes.select_structures(action="ALL")
@@ -327,7 +387,8 @@ def test_select_all_none_invert_and_apply_opacity(loaded):
 
 
 def test_undo_restores_operator_and_property_edits(loaded):
-    bpy = __import__("bpy")
+    import bpy
+
     name = loaded.name
 
     def state():
@@ -369,7 +430,8 @@ def test_undo_restores_operator_and_property_edits(loaded):
 def test_clip_operators(loaded):
     from label_volumes.addon import clip
 
-    bpy = __import__("bpy")
+    import bpy
+
     root = loaded
     assert bpy.ops.label_volumes.add_clip_plane(normal=(0.0, 0.0, 1.0)) == {"FINISHED"}
     assert bpy.ops.label_volumes.add_clip_box() == {"FINISHED"}
@@ -393,7 +455,8 @@ def test_clip_operators(loaded):
 def test_standard_views_follow_the_atlas_orientation(loaded):
     from label_volumes.addon.properties import atlas_from_root
 
-    bpy = __import__("bpy")
+    import bpy
+
     atlas = atlas_from_root(loaded)
     assert atlas.manifest.space == "LPS"  # the sample: +x left, +y posterior
     lo, hi = atlas.bounds_mm()
@@ -417,7 +480,8 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     from label_volumes.convert.manifest import read_manifest
     from label_volumes.convert.vdb import openvdb
 
-    bpy = __import__("bpy")
+    import bpy
+
     src = atlas_folder(loaded)
     out = tmp_path / "export"
     assert bpy.ops.label_volumes.export_vdb(directory=str(out)) == {"FINISHED"}
@@ -428,9 +492,10 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     grids, _meta = openvdb().readAll(str(out / "atlas.vdb"))
     assert sorted(g.name for g in grids) == sorted(s.name for s in manifest.structures)
     one = next(g for g in grids if g.name == "brainstem")
-    assert one.activeVoxelCount() == openvdb().read(
-        str(src / manifest.structure(100).file), "density"
-    ).activeVoxelCount()
+    assert (
+        one.activeVoxelCount()
+        == openvdb().read(str(src / manifest.structure(100).file), "density").activeVoxelCount()
+    )
     assert json.loads((src / "atlas.json").read_text())["combined_file"] is None  # untouched
     with pytest.raises(RuntimeError, match="export folder is not empty"):
         bpy.ops.label_volumes.export_vdb(directory=str(out))
@@ -452,14 +517,16 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
 
 
 def test_render_operator_needs_a_saved_blend_for_relative_output(loaded):
-    bpy = __import__("bpy")
+    import bpy
+
     with pytest.raises(RuntimeError, match="not saved yet"):
         bpy.ops.label_volumes.render_still()
 
 
 @pytest.mark.render
 def test_save_reopen_render_gives_the_same_pixels(loaded, tmp_path):
-    bpy = __import__("bpy")
+    import bpy
+
     scene = bpy.context.scene
     settings = loaded.label_volumes
     items = _items(loaded)
@@ -505,9 +572,12 @@ def test_save_reopen_render_gives_the_same_pixels(loaded, tmp_path):
         diff = np.abs(_render_pixels(bpy, path) - before).max()
         assert diff <= 1.0 / 255.0 + 1e-6, (path.name, diff)
 
-    # An edit after reopening still updates the material's inputs (the callbacks are live).
-    items[13].opacity = 0.9
+    # An edit after reopening still updates the look (the callbacks are live), and shows.
+    root.label_volumes.opacity = 0.9
     assert items[13].object["lv_alpha"] == pytest.approx(0.9)
+    fourth = tmp_path / "fourth.png"
+    bpy.ops.label_volumes.render_still(filepath=str(fourth))
+    assert np.abs(_render_pixels(bpy, fourth) - before).max() > 0.1
 
 
 def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, sample_labels,
@@ -522,6 +592,7 @@ def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, 
     bpy.ops.label_volumes.load_atlas(directory=str(folder))
     paths = {v.filepath for v in bpy.data.volumes}
     assert all(p.startswith("//atlas/structures/") for p in paths), paths
+    bpy.ops.wm.save_mainfile()  # Ctrl+S: the atlas is in a.blend too
     # Save As into another folder: Blender rebases the relative paths.
     other = tmp_path / "elsewhere"
     other.mkdir()
@@ -541,3 +612,25 @@ def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, 
     root = bpy.context.scene.label_volumes.atlas
     assert atlas_folder(root) == (moved / "atlas").resolve()
     assert bpy.ops.label_volumes.standard_view(view="anterior") == {"FINISHED"}
+
+
+def test_saving_makes_absolute_atlas_paths_relative(addon, tmp_path, sample_labels,
+                                                    sample_colors):  # fmt: skip
+    from label_volumes.addon import atlas
+    from label_volumes.convert.pipeline import ConvertOptions, convert
+
+    bpy = addon
+    folder = tmp_path / "atlas"
+    convert(sample_labels, folder, ConvertOptions(colors=sample_colors))
+    project = tmp_path / "project"
+    project.mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(project / "scene.blend"))
+    atlas.load_atlas(folder)  # a script's load: absolute paths, file already saved
+    assert all(Path(v.filepath).is_absolute() for v in bpy.data.volumes)
+    bpy.ops.wm.save_mainfile()  # same folder: Blender itself would remap nothing
+    assert all(v.filepath.startswith("//../atlas/structures/") for v in bpy.data.volumes)
+    bpy.ops.wm.open_mainfile(filepath=str(project / "scene.blend"))
+    for vol in bpy.data.volumes:
+        assert vol.filepath.startswith("//../atlas/structures/")
+        vol.grids.load()
+        assert vol.grids.is_loaded, vol.grids.error_message
