@@ -27,6 +27,7 @@ from ..convert.manifest import (
     read_manifest,
     write_manifest,
 )
+from ..convert.smoothing import DEFAULT_SMOOTH
 from . import atlas as atlas_mod
 from . import camera, clip
 from . import properties as props
@@ -52,7 +53,7 @@ def cache_folder(source: Path, colors: Path | None = None, smooth: float | None 
     it inline; tests/test_operators.py checks both agree. (Should move into atlas.py as the
     function ``cached_conversion`` calls.)
     """
-    from ..convert.pipeline import DEFAULT_SMOOTH, file_sha256
+    from ..convert.pipeline import file_sha256
 
     source = Path(source)
     if not source.is_file():
@@ -77,7 +78,7 @@ class ConversionJob:
     """
 
     def __init__(self, source: Path, colors: Path | None = None, smooth: float | None = None):
-        from ..convert.pipeline import DEFAULT_SMOOTH, ConvertOptions, iter_convert
+        from ..convert.pipeline import ConvertOptions, iter_convert
 
         self.source = Path(source)
         self.colors = Path(colors) if colors else None
@@ -246,7 +247,7 @@ class LABEL_VOLUMES_OT_import_label_field(_Guarded, bpy.types.Operator):
         description="Anti-aliasing sigma in voxels, 0 for hard edges",
         min=0.0,
         soft_max=3.0,
-        default=0.6,
+        default=DEFAULT_SMOOTH,
     )
     modal: BoolProperty(
         name="Modal",

@@ -6,11 +6,13 @@ import shutil
 
 import numpy as np
 import pytest
-from conftest import DATA
+
 from label_volumes.addon import atlas as atlas_mod
 from label_volumes.addon import materials
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.pipeline import ConvertOptions, convert
+
+from conftest import DATA
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from label_volumes.addon.camera import (
     SEED_CAMERA,
     VtkCamera,

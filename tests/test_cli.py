@@ -6,8 +6,10 @@ import subprocess
 import sys
 
 import pytest
-from conftest import DATA
+
 from label_volumes.cli import main
+
+from conftest import DATA
 
 SAMPLE = str(DATA / "sample_labels.mha")
 COLORS = str(DATA / "sample_colors.txt")

@@ -112,8 +112,9 @@ def test_clip_group_snapshot(two):
 
 
 def test_plane_orientation_and_validation(blender, tmp_path):
-    from label_volumes.addon import clip
     from mathutils import Vector
+
+    from label_volumes.addon import clip
 
     s = Scene(blender, tmp_path)
     plane = clip.add_clip_plane(s.root, (1.0, 2.0, 3.0), (0.0, 0.0, -1.0))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from label_volumes.convert.colors import (
     distinct_colors,
     linear_to_srgb,

@@ -7,13 +7,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import DATA
+
 from label_volumes.convert import grids, smoothing
 from label_volumes.convert.errors import InputError, OutputError
 from label_volumes.convert.manifest import GRID_NAME, SCHEMA_VERSION, read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert, parse_label_list
 from label_volumes.convert.readers import read_label_field
 from label_volumes.convert.vdb import openvdb
+
+from conftest import DATA
 from vdb_helpers import dense, read_grids
 
 
@@ -240,3 +242,26 @@ def test_cancelled_conversion_leaves_nothing(tmp_path):
     assert next(steps)[0] == 1
     steps.close()  # what the Blender operator does on Esc
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.seed
+def test_seed_atlas_converts_faithfully(seed_atlas, tmp_path):
+    result = convert(
+        seed_atlas / "brain_segmentation.mha",
+        tmp_path / "seed",
+        ConvertOptions(colors=seed_atlas / "colorfile.txt"),
+    )
+    structures = result.manifest.structures
+    assert len(structures) == 149
+    assert result.voxels == 10_401_976
+    lo = np.min([s.bbox_world[0] for s in structures], axis=0)
+    hi = np.max([s.bbox_world[1] for s in structures], axis=0)
+    # the seed README's world box of the non-zero voxels
+    assert lo == pytest.approx([-82, -66, 188]) and hi == pytest.approx([97.5, 86.5, 317.5])
+    ventricle = result.manifest.structure(2)
+    assert ventricle.name == "left_lateral_ventricle"
+    assert ventricle.color == pytest.approx([88 / 255, 106 / 255, 215 / 255])
+    for s in (ventricle, structures[0], max(structures, key=lambda s: s.voxel_count)):
+        (grid,) = read_grids(result.out / s.file)
+        values, _ = dense(grid)
+        assert values.sum() == pytest.approx(s.voxel_count, rel=0.02)

@@ -20,8 +20,9 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-import label_volumes
 import pytest
+
+import label_volumes
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "blender_manifest.toml"

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from label_volumes.addon.transfer import MAX_ALPHA, extinction_per_mm, opacity_per_unit
 from label_volumes.convert.colors import linear_to_srgb
 

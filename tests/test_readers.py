@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.readers import read_label_field
 

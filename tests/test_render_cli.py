@@ -8,8 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import DATA
-from image_helpers import read_png, srgb8
+
 from label_volumes.addon.render_cli import (
     RenderArgumentError,
     add_render_parser,
@@ -17,6 +16,9 @@ from label_volumes.addon.render_cli import (
     parse_structure_spec,
 )
 from label_volumes.cli import main
+
+from conftest import DATA
+from image_helpers import read_png, srgb8
 
 SAMPLE = str(DATA / "sample_labels.mha")
 COLORS = str(DATA / "sample_colors.txt")

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from label_volumes.addon import render_settings as rs
 from label_volumes.addon.camera import VtkCamera, set_vtk_camera
 from label_volumes.addon.render_settings import (

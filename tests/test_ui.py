@@ -158,6 +158,7 @@ class FakeLayout:
 
 def test_panels_draw_existing_properties_and_operators(loaded):
     import bpy
+
     from label_volumes.addon import operators, panel
 
     bpy.ops.label_volumes.add_clip_plane()
@@ -167,10 +168,7 @@ def test_panels_draw_existing_properties_and_operators(loaded):
         assert cls.poll(bpy.context) if hasattr(cls, "poll") else True
         cls.draw(SimpleNamespace(layout=FakeLayout(calls)), bpy.context)
     drawn = {name for kind, name in calls if kind == "operator"}
-    assert drawn == {
-        o.bl_idname
-        for o in __import__("label_volumes.addon.operators", fromlist=["classes"]).classes
-    }
+    assert drawn == {o.bl_idname for o in operators.classes}
     assert ("list", "structures") in calls
     for item in loaded.label_volumes.structures:
         panel.LABEL_VOLUMES_UL_structures.draw_item(
@@ -214,10 +212,10 @@ def test_structure_list_filters_by_name(loaded):
 
 
 def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels, sample_colors):
+    import bpy
+
     from label_volumes.addon import atlas, operators
     from label_volumes.convert.manifest import read_manifest
-
-    import bpy
 
     root = loaded
     assert root is not None and root.type == "EMPTY"
@@ -428,9 +426,9 @@ def test_undo_restores_operator_and_property_edits(loaded):
 
 
 def test_clip_operators(loaded):
-    from label_volumes.addon import clip
-
     import bpy
+
+    from label_volumes.addon import clip
 
     root = loaded
     assert bpy.ops.label_volumes.add_clip_plane(normal=(0.0, 0.0, 1.0)) == {"FINISHED"}
@@ -453,9 +451,9 @@ def test_clip_operators(loaded):
 
 
 def test_standard_views_follow_the_atlas_orientation(loaded):
-    from label_volumes.addon.properties import atlas_from_root
-
     import bpy
+
+    from label_volumes.addon.properties import atlas_from_root
 
     atlas = atlas_from_root(loaded)
     assert atlas.manifest.space == "LPS"  # the sample: +x left, +y posterior
@@ -476,11 +474,11 @@ def test_standard_views_follow_the_atlas_orientation(loaded):
 
 
 def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
+    import bpy
+
     from label_volumes.addon.properties import atlas_folder
     from label_volumes.convert.manifest import read_manifest
     from label_volumes.convert.vdb import openvdb
-
-    import bpy
 
     src = atlas_folder(loaded)
     out = tmp_path / "export"
@@ -634,3 +632,54 @@ def test_saving_makes_absolute_atlas_paths_relative(addon, tmp_path, sample_labe
         assert vol.filepath.startswith("//../atlas/structures/")
         vol.grids.load()
         assert vol.grids.is_loaded, vol.grids.error_message
+
+
+def test_modal_import_steps_on_timer_and_esc_cancels(addon, tmp_path, sample_labels,
+                                                     sample_colors):  # fmt: skip
+    """The modal path (file browser -> timer steps) driven with stand-in context and events:
+    headless Blender has no event loop to send timer events."""
+    import bpy
+
+    from label_volumes.addon.operators import ConversionJob
+    from label_volumes.addon.operators import LABEL_VOLUMES_OT_import_label_field as Op
+
+    status, progress, reports = [], [], []
+    wm = SimpleNamespace(
+        event_timer_remove=lambda timer: status.append("timer removed"),
+        progress_update=progress.append,
+        progress_end=lambda: status.append("progress ended"),
+    )
+    context = SimpleNamespace(
+        window_manager=wm, workspace=SimpleNamespace(status_text_set=status.append),
+        scene=bpy.context.scene,
+    )  # fmt: skip
+    timer = object()
+
+    def operator():
+        op = SimpleNamespace(_job=ConversionJob(sample_labels, sample_colors), _timer=timer,
+                             report=lambda kind, text: reports.append((kind, text)))  # fmt: skip
+        for name in ("_end", "_status", "_load"):
+            setattr(op, name, getattr(Op, name).__get__(op))
+        return op
+
+    tick = SimpleNamespace(type="TIMER", timer=timer)
+    op = operator()
+    assert Op.modal(op, context, SimpleNamespace(type="MOUSEMOVE")) == {"PASS_THROUGH"}
+    assert Op.modal(op, context, tick) == {"RUNNING_MODAL"}
+    assert Op.modal(op, context, tick) == {"RUNNING_MODAL"}
+    assert "Esc: cancel" in status[-1] and "(1/12)" in status[-1]
+    assert Op.modal(op, context, SimpleNamespace(type="ESC")) == {"CANCELLED"}
+    assert status[-3:] == ["timer removed", "progress ended", None]
+    assert reports[-1][0] == {"WARNING"} and "cancelled" in reports[-1][1]
+    assert list((tmp_path / "cache").iterdir()) == []  # no half-written cache
+    assert len(bpy.data.objects) == 0
+
+    progress.clear()
+    op = operator()
+    for _ in range(100):
+        result = Op.modal(op, context, tick)
+        if result != {"RUNNING_MODAL"}:
+            break
+    assert result == {"FINISHED"}
+    assert progress == sorted(progress) and progress[-1] <= 1000
+    assert len(bpy.context.scene.label_volumes.atlas.label_volumes.structures) == 12

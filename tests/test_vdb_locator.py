@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import pytest
+
 from label_volumes.convert import vdb
 from label_volumes.convert.errors import LabelVolumesError
 
