@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.errors import InputError
-from ..convert.manifest import Manifest, is_atlas_folder, read_manifest
+from ..convert.manifest import STRUCTURES_DIR, Manifest, is_atlas_folder, read_manifest
+from ..convert.smoothing import DEFAULT_SMOOTH
 from . import materials
 from .clip import CLIP_GROUP_PROP
 
@@ -72,11 +73,11 @@ def cache_root() -> Path:
     return Path(base) / "label-volumes" / "atlases"
 
 
-def cached_conversion(
-    source: Path, colors: Path | None = None, smooth: float | None = None, progress=None
-) -> Path:
-    """Convert ``source`` into the cache (keyed by the content of source, table and options)."""
-    from ..convert.pipeline import DEFAULT_SMOOTH, ConvertOptions, convert, file_sha256
+def cache_folder(source: Path, colors: Path | None = None, smooth: float | None = None) -> Path:
+    """The cache folder of a label field: keyed by the content of the file and the colour
+    table and by the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6).
+    """
+    from ..convert.pipeline import file_sha256
 
     source = Path(source)
     if not source.is_file():
@@ -88,8 +89,18 @@ def cached_conversion(
         if not Path(colors).is_file():
             raise InputError(f"colour table not found: {colors}")
         key.update(file_sha256(Path(colors)).encode())
-    key.update(f"smooth={smooth}".encode())
-    folder = cache_root() / f"{_stem(source)}-{key.hexdigest()[:16]}"
+    key.update(f"smooth={smooth:.6g}".encode())
+    return cache_root() / f"{stem(source)}-{key.hexdigest()[:16]}"
+
+
+def cached_conversion(
+    source: Path, colors: Path | None = None, smooth: float | None = None, progress=None
+) -> Path:
+    """Convert ``source`` into its cache folder unless it is there already; return the folder."""
+    from ..convert.pipeline import ConvertOptions, convert
+
+    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
+    folder = cache_folder(source, colors, smooth)
     if not is_atlas_folder(folder):
         options = ConvertOptions(colors=colors, smooth=smooth, force=True)
         kwargs = {"progress": progress} if progress is not None else {}
@@ -97,7 +108,8 @@ def cached_conversion(
     return folder
 
 
-def _stem(path: Path) -> str:
+def stem(path: Path) -> str:
+    """A label field's name without its (possibly double) extension."""
     name = path.name
     for ext in (".seg.nrrd", ".nii.gz"):
         if name.endswith(ext):
@@ -114,7 +126,7 @@ def load(
         return load_atlas(source, **kwargs)
     smooth = kwargs.pop("smooth", None)
     folder = cached_conversion(source, Path(colors) if colors else None, smooth)
-    kwargs.setdefault("name", _stem(source))
+    kwargs.setdefault("name", stem(source))
     return load_atlas(folder, **kwargs)
 
 
@@ -183,6 +195,52 @@ def _structure_object(s: Any, folder: Path, collection: Any, root: Any, material
     collection.objects.link(obj)
     materials.assign_material(obj, material)
     return obj
+
+
+def structure_objects(root: Any) -> dict[int, Any]:
+    """The atlas's structure objects by label (children of the root with a label)."""
+    return {int(c[LABEL_PROP]): c for c in root.children if LABEL_PROP in c and c.type == "VOLUME"}
+
+
+def atlas_material_of(root: Any) -> Any | None:
+    """The atlas's shared transfer-function material (from its structure objects)."""
+    for obj in structure_objects(root).values():
+        mats = obj.data.materials
+        if len(mats) and mats[0] is not None:
+            return mats[0]
+    return None
+
+
+def atlas_folder(root: Any) -> Path:
+    """The converted folder of the atlas of ``root``.
+
+    The root records it as an absolute path; where that folder is gone (the project moved),
+    the folder is found from a structure volume's (possibly relative) file path.
+    """
+    import bpy
+
+    recorded = Path(str(root.get(ATLAS_PROP, "")))
+    if str(recorded) and is_atlas_folder(recorded):
+        return recorded
+    for obj in structure_objects(root).values():
+        path = Path(bpy.path.abspath(obj.data.filepath, library=obj.data.library))
+        if path.parent.name == STRUCTURES_DIR and is_atlas_folder(path.parent.parent):
+            return path.parent.parent.resolve()
+    return recorded
+
+
+def atlas_from_root(root: Any) -> Atlas:
+    """An :class:`Atlas` for an atlas already in the file (reads its manifest).
+
+    Raises InputError where the atlas folder is gone.
+    """
+    folder = atlas_folder(root)
+    manifest = read_manifest(folder)
+    collection = root.users_collection[0] if root.users_collection else None
+    name = collection.name if collection is not None else root.name
+    return Atlas(
+        name, folder, manifest, collection, root, atlas_material_of(root), structure_objects(root)
+    )
 
 
 def find_atlas_collection(folder: str | os.PathLike[str]) -> Any | None:

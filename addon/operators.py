@@ -9,23 +9,17 @@ Two plain (bpy-free) helpers live here too, used by the import and export operat
 and :func:`export_atlas` (per-structure VDBs + combined ``atlas.vdb`` into a folder, atomic).
 """
 
-import hashlib
 import os
-import shutil
 from pathlib import Path
 from typing import Any
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, StringProperty
 
-from ..convert.errors import InputError, LabelVolumesError, OutputError
+from ..convert.errors import InputError, LabelVolumesError
+from ..convert.export import export_atlas
 from ..convert.manifest import (
-    COMBINED_NAME,
-    GRID_NAME,
-    STRUCTURES_DIR,
     is_atlas_folder,
-    read_manifest,
-    write_manifest,
 )
 from ..convert.smoothing import DEFAULT_SMOOTH
 from . import atlas as atlas_mod
@@ -46,29 +40,6 @@ VIEW_ITEMS = [
 # --- plain helpers --------------------------------------------------------------------------
 
 
-def cache_folder(source: Path, colors: Path | None = None, smooth: float | None = None) -> Path:
-    """The cache folder :func:`.atlas.cached_conversion` converts ``source`` into.
-
-    The same key (source, colour table and smoothing) as ``cached_conversion``, which computes
-    it inline; tests/test_operators.py checks both agree. (Should move into atlas.py as the
-    function ``cached_conversion`` calls.)
-    """
-    from ..convert.pipeline import file_sha256
-
-    source = Path(source)
-    if not source.is_file():
-        raise InputError(f"label field not found: {source}")
-    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
-    key = hashlib.sha256()
-    key.update(file_sha256(source).encode())
-    if colors is not None:
-        if not Path(colors).is_file():
-            raise InputError(f"colour table not found: {colors}")
-        key.update(file_sha256(Path(colors)).encode())
-    key.update(f"smooth={smooth}".encode())
-    return atlas_mod.cache_root() / f"{atlas_mod._stem(source)}-{key.hexdigest()[:16]}"
-
-
 class ConversionJob:
     """A label field converted into the cache step by step; :meth:`cancel` leaves nothing.
 
@@ -83,8 +54,8 @@ class ConversionJob:
         self.source = Path(source)
         self.colors = Path(colors) if colors else None
         self.smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
-        self.folder = cache_folder(self.source, self.colors, self.smooth)
-        self.name = atlas_mod._stem(self.source)
+        self.folder = atlas_mod.cache_folder(self.source, self.colors, self.smooth)
+        self.name = atlas_mod.stem(self.source)
         self.done, self.total, self.what = 0, 0, f"reading {self.source.name}"
         self._steps = None
         if not is_atlas_folder(self.folder):
@@ -123,48 +94,6 @@ class ConversionJob:
         if self._steps is not None:
             self._steps.close()
             self._steps = None
-
-
-def export_atlas(folder: Path, out: Path, *, overwrite: bool = False) -> Path:
-    """Write the atlas of ``folder`` to ``out``: atlas.json, structures/*.vdb and atlas.vdb.
-
-    The per-structure files are copied byte for byte (they are what the .blend renders);
-    ``atlas.vdb`` holds every structure's grid named after it, as ``convert --combined``
-    writes it. Written into a temporary sibling renamed into place: a failure leaves ``out``
-    as it was. ``out`` must not exist or be empty unless ``overwrite``.
-    """
-    from ..convert.pipeline import _make_temp_sibling, _move_into_place, _named_copies
-    from ..convert.vdb import openvdb
-
-    folder, out = Path(folder).resolve(), Path(out).absolute()
-    manifest = read_manifest(folder)
-    if out.resolve() == folder:
-        raise OutputError(f"cannot export the atlas onto itself: {out}")
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"export target exists and is not a folder: {out}")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise OutputError(f"export folder is not empty: {out} (choose an empty folder)")
-    vdb = openvdb()
-    tmp = _make_temp_sibling(out)
-    try:
-        (tmp / STRUCTURES_DIR).mkdir()
-        grids = []
-        for s in manifest.structures:
-            src = folder / s.file
-            if not src.is_file():
-                raise InputError(f"the atlas's grid file is missing: {src}")
-            shutil.copyfile(src, tmp / s.file)
-            grid = vdb.read(str(src), GRID_NAME)
-            grid.saveFloatAsHalf = bool(manifest.half_float)
-            grids.append(grid)
-        vdb.write(str(tmp / COMBINED_NAME), grids=_named_copies(grids, manifest.structures))
-        manifest.combined_file = COMBINED_NAME
-        write_manifest(manifest, tmp)
-        _move_into_place(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return out
 
 
 def _abspath(path: str, what: str) -> Path:
@@ -416,7 +345,7 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(_Guarded, _NeedsAtlas, bpy.types.O
 
 
 def _bounds(root: Any) -> tuple[list[float], list[float]]:
-    return props.atlas_from_root(root).bounds_mm()
+    return atlas_mod.atlas_from_root(root).bounds_mm()
 
 
 class LABEL_VOLUMES_OT_add_clip_plane(_Guarded, _NeedsAtlas, bpy.types.Operator):
@@ -556,7 +485,7 @@ class LABEL_VOLUMES_OT_standard_view(_Guarded, _NeedsAtlas, bpy.types.Operator):
 
     def run(self, context: Any) -> set[str]:
         root = _root_or_error(context)
-        atlas = props.atlas_from_root(root)
+        atlas = atlas_mod.atlas_from_root(root)
         lo, hi = atlas.bounds_mm()
         scene = context.scene
         r = scene.render
@@ -598,7 +527,7 @@ class LABEL_VOLUMES_OT_render_still(_Guarded, bpy.types.Operator):
             background=tuple(settings.background), lit=lit,
         )  # fmt: skip
         if lit:
-            ensure_default_light(scene, None)
+            ensure_default_light(scene)
         if scene.camera is None and root is not None:
             lo, hi = _bounds(root)
             camera.frame_bounds_camera(scene, lo, hi, atlas_mod.world_matrix(root))
@@ -628,7 +557,7 @@ class LABEL_VOLUMES_OT_export_vdb(_Guarded, _NeedsAtlas, bpy.types.Operator):
     def run(self, context: Any) -> set[str]:
         root = _root_or_error(context)
         out = export_atlas(
-            props.atlas_folder(root),
+            atlas_mod.atlas_folder(root),
             _abspath(self.directory, "export folder"),
             overwrite=self.overwrite,
         )

@@ -20,7 +20,6 @@ Paths: a ``save_pre`` handler makes the atlas volumes' file paths relative to th
 import contextlib
 import os
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import bpy
@@ -37,7 +36,7 @@ from bpy.props import (
     StringProperty,
 )
 
-from ..convert.manifest import STRUCTURES_DIR, Manifest, is_atlas_folder, read_manifest
+from ..convert.manifest import Manifest
 from . import atlas as atlas_mod
 from . import materials
 from .render_settings import PRESETS
@@ -73,54 +72,6 @@ def updates_suspended() -> Iterator[None]:
 def is_atlas_root(obj: Any) -> bool:
     """Whether ``obj`` is the root empty of a loaded atlas."""
     return obj is not None and obj.type == "EMPTY" and atlas_mod.ATLAS_PROP in obj
-
-
-def structure_objects(root: Any) -> dict[int, Any]:
-    """The atlas's structure objects by label (children of the root with a label)."""
-    return {
-        int(c[atlas_mod.LABEL_PROP]): c
-        for c in root.children
-        if atlas_mod.LABEL_PROP in c and c.type == "VOLUME"
-    }
-
-
-def atlas_material_of(root: Any) -> Any | None:
-    """The atlas's shared transfer-function material (from its structure objects)."""
-    for obj in structure_objects(root).values():
-        mats = obj.data.materials
-        if len(mats) and mats[0] is not None:
-            return mats[0]
-    return None
-
-
-def atlas_folder(root: Any) -> Path:
-    """The converted folder of the atlas of ``root``.
-
-    The root records it as an absolute path; where that folder is gone (the project moved),
-    the folder is found from a structure volume's (possibly relative) file path.
-    """
-    recorded = Path(str(root.get(atlas_mod.ATLAS_PROP, "")))
-    if str(recorded) and is_atlas_folder(recorded):
-        return recorded
-    for obj in structure_objects(root).values():
-        path = Path(bpy.path.abspath(obj.data.filepath, library=obj.data.library))
-        if path.parent.name == STRUCTURES_DIR and is_atlas_folder(path.parent.parent):
-            return path.parent.parent.resolve()
-    return recorded
-
-
-def atlas_from_root(root: Any) -> atlas_mod.Atlas:
-    """An :class:`.atlas.Atlas` for an atlas already in the file (reads its manifest).
-
-    Raises InputError where the atlas folder is gone.
-    """
-    folder = atlas_folder(root)
-    manifest = read_manifest(folder)
-    collection = root.users_collection[0] if root.users_collection else None
-    name = collection.name if collection is not None else root.name
-    return atlas_mod.Atlas(
-        name, folder, manifest, collection, root, atlas_material_of(root), structure_objects(root)
-    )
 
 
 def name_matches(name: str, pattern: str) -> bool:
@@ -194,7 +145,7 @@ def _update_unit_distance(self: Any, context: Any) -> None:
 def _update_shading(self: Any, context: Any) -> None:
     if _suspended:
         return
-    material = atlas_material_of(self.id_data)
+    material = atlas_mod.atlas_material_of(self.id_data)
     if material is not None:
         materials.set_shading(material, self.shading)
 
@@ -202,7 +153,7 @@ def _update_shading(self: Any, context: Any) -> None:
 def _update_edge(self: Any, context: Any) -> None:
     if _suspended:
         return
-    material = atlas_material_of(self.id_data)
+    material = atlas_mod.atlas_material_of(self.id_data)
     if material is not None:
         materials.set_edge_emphasis(material, self.edge_emphasis)
 
@@ -345,7 +296,7 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
 
     Called after loading an atlas; the manifest (if given) orders the list and gives names.
     """
-    objects = structure_objects(root)
+    objects = atlas_mod.structure_objects(root)
     order = [s.label for s in manifest.structures] if manifest is not None else sorted(objects)
     settings = root.label_volumes
     with updates_suspended():
@@ -366,7 +317,7 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
         if first is not None:
             settings.opacity = min(float(first.get(materials.ALPHA_PROP, 0.25)), MAX_ALPHA)
             settings.unit_distance = float(first.get(materials.UNIT_DISTANCE_PROP, 1.0))
-        material = atlas_material_of(root)
+        material = atlas_mod.atlas_material_of(root)
         if material is not None:
             settings.shading = materials.shading(material)
             settings.edge_emphasis = float(material.get(materials.EDGE_PROP, 0.0))

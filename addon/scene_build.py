@@ -133,11 +133,11 @@ def build_scene(job: Any, scene: Any | None = None, loaded: dict | None = None) 
         lit=job.shading == "lit",
     )  # fmt: skip
     if job.shading == "lit":
-        ensure_default_light(scene, atlas)
+        ensure_default_light(scene)
     return atlas
 
 
-def ensure_default_light(scene: Any, atlas: atlas_mod.Atlas) -> Any:
+def ensure_default_light(scene: Any) -> Any:
     """A sun light for lit shading where the scene has no light."""
     import bpy
 

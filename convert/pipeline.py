@@ -9,18 +9,17 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-import shutil
-import tempfile
 import time
 from collections import deque
-from collections.abc import Callable, Generator, Iterable
+from collections.abc import Callable, Generator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
 from .colortables import read_color_table, resolve_structures, safe_name
-from .errors import InputError, OutputError
+from .errors import InputError
+from .export import write_combined
 from .grids import LabelVoxels, density_block, density_grid, group_voxels
 from .labelfield import LabelField
 from .manifest import (
@@ -30,6 +29,7 @@ from .manifest import (
     Structure,
     write_manifest,
 )
+from .output import atomic_folder, check_output
 from .progress import Progress, no_progress
 from .readers import read_label_field
 from .smoothing import DEFAULT_SMOOTH
@@ -96,14 +96,6 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def check_output(out: Path, force: bool) -> None:
-    """Refuse an output path that exists and is not an empty folder (unless forced)."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"output exists and is not a folder: {out}")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise OutputError(f"output folder is not empty: {out} (use --force to replace it)")
-
-
 def convert(
     source: str | Path,
     out: str | Path,
@@ -137,7 +129,7 @@ def iter_convert(
     source, out = Path(source), Path(out)
     if options.smooth < 0:
         raise InputError("--smooth must be 0 (hard edges) or a positive sigma in voxels")
-    check_output(out, options.force)
+    check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
     field_ = read_label_field(source)
     groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
@@ -147,17 +139,13 @@ def iter_convert(
     for message in warnings:
         warn(message)
     yield 0, len(groups), "read " + source.name
-    tmp = _make_temp_sibling(out)
-    try:
+    # atomic_folder also cleans up on GeneratorExit: a cancelled conversion leaves nothing
+    with atomic_folder(out, options.force) as tmp:
         manifest = yield from _write_atlas(field_, groups, structures, tmp, options)
         manifest.source_path = str(source.resolve())
         manifest.source_sha256 = file_sha256(source)
         write_manifest(manifest, tmp)
         size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
-        _move_into_place(tmp, out)
-    except BaseException:  # also GeneratorExit: a cancelled conversion leaves nothing behind
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     voxels = sum(s.voxel_count for s in manifest.structures)
     return ConvertResult(out, manifest, voxels, size, time.perf_counter() - start, warnings)
 
@@ -223,8 +211,7 @@ def _write_atlas(
     combined = None
     if options.combined:
         combined = COMBINED_NAME
-        grids = _named_copies([results[n][1] for n in range(len(groups))], entries)
-        openvdb().write(str(folder / COMBINED_NAME), grids=grids)
+        write_combined([results[n][1] for n in range(len(groups))], entries, folder / COMBINED_NAME)
     return Manifest(
         source_path="",
         source_sha256="",
@@ -246,49 +233,3 @@ def _write_next(pending, groups, results, write, structures) -> tuple[int, int, 
     n, future = pending.popleft()
     results[n] = write(groups[n], future.result())
     return len(results), len(groups), structures[groups[n].label][0]
-
-
-def _named_copies(grids: Iterable, entries: list[Structure]) -> list:
-    """Shallow copies (shared trees) of the grids, each named after its structure, unique."""
-    used: set[str] = set()
-    copies = []
-    for grid, entry in zip(grids, entries, strict=True):
-        name = entry.name
-        if name in used:
-            name = f"{name}_{entry.label}"
-        used.add(name)
-        copy = grid.copy()
-        copy.name = name
-        copies.append(copy)
-    return copies
-
-
-def _make_temp_sibling(out: Path) -> Path:
-    parent = out.absolute().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
-    except OSError as exc:
-        raise OutputError(f"cannot create the output folder {out}: {exc.strerror}") from None
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder
-    return tmp
-
-
-def _move_into_place(tmp: Path, out: Path) -> None:
-    old = None
-    if out.is_dir():
-        if any(out.iterdir()):
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
-            out.rename(old)
-        else:
-            out.rmdir()
-    try:
-        tmp.rename(out)
-    except OSError:
-        if old is not None:
-            old.rename(out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)

@@ -214,14 +214,14 @@ def test_structure_list_filters_by_name(loaded):
 def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels, sample_colors):
     import bpy
 
-    from label_volumes.addon import atlas, operators
+    from label_volumes.addon import atlas
     from label_volumes.convert.manifest import read_manifest
 
     root = loaded
     assert root is not None and root.type == "EMPTY"
     folder = Path(root["lv_atlas"])
-    # The operator's cache key agrees with atlas.cached_conversion's (which finds it cached).
-    assert folder == operators.cache_folder(sample_labels, sample_colors).resolve()
+    # The import operator converted into the cache folder that cached_conversion reuses.
+    assert folder == atlas.cache_folder(sample_labels, sample_colors).resolve()
     assert atlas.cached_conversion(sample_labels, sample_colors).resolve() == folder
     manifest = read_manifest(folder)
     items = _items(root)
@@ -453,7 +453,7 @@ def test_clip_operators(loaded):
 def test_standard_views_follow_the_atlas_orientation(loaded):
     import bpy
 
-    from label_volumes.addon.properties import atlas_from_root
+    from label_volumes.addon.atlas import atlas_from_root
 
     atlas = atlas_from_root(loaded)
     assert atlas.manifest.space == "LPS"  # the sample: +x left, +y posterior
@@ -476,7 +476,7 @@ def test_standard_views_follow_the_atlas_orientation(loaded):
 def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     import bpy
 
-    from label_volumes.addon.properties import atlas_folder
+    from label_volumes.addon.atlas import atlas_folder
     from label_volumes.convert.manifest import read_manifest
     from label_volumes.convert.vdb import openvdb
 
@@ -504,7 +504,7 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     broken = tmp_path / "broken"
     shutil.copytree(src, broken)
     (broken / manifest.structures[3].file).unlink()
-    from label_volumes.addon.operators import export_atlas
+    from label_volumes.convert.export import export_atlas
 
     with pytest.raises(Exception, match="missing"):
         export_atlas(broken, tmp_path / "export2")
@@ -602,7 +602,7 @@ def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, 
         assert vol.grids.is_loaded, vol.grids.error_message
     # The project moved as a whole (the recorded absolute folder is gone): the atlas folder is
     # found from the relative paths, and the views still work.
-    from label_volumes.addon.properties import atlas_folder
+    from label_volumes.addon.atlas import atlas_folder
 
     moved = tmp_path / "moved"
     project.rename(moved)
