@@ -253,6 +253,10 @@ def configure_render(
     cy.use_denoising = p.use_denoising
     if p.use_denoising:
         cy.denoiser = "OPENIMAGEDENOISE"
+        # Volumes give the denoiser no meaningful albedo or normal (emission mode's albedo is
+        # black): with those guide passes OIDN tinted flat white backgrounds by up to 16/255
+        # near the image corners (measured, 64 px); colour alone keeps them within 1/255.
+        cy.denoising_input_passes = "RGB"
     cy.volume_biased = True
     cy.volume_step_rate = p.volume_step_rate
     cy.volume_max_steps = p.volume_max_steps
