@@ -212,12 +212,17 @@ def _parse_seed(p: _Parser, lines: list[tuple[int, str]]) -> None:
                 f"expected 5 or 6 comma-separated fields (index,name,R,G,B[,A]), "
                 f"found {len(fields)}",
             )
-        label = p.index(fields[0], number)
-        name = p.name(fields[1], number)
-        color = p.channels(fields[2:5], number)
-        if len(fields) == 6:
-            p.alphas.append((label, p.alpha(fields[5], number, 255.0)))
-        p.add(label, name, color, number)
+        _add_row(p, fields, number)
+
+
+def _add_row(p: _Parser, fields: list[str], number: int) -> None:
+    """Add an ``index name R G B [A]`` row (0..255 channels), as the seed and Slicer write."""
+    label = p.index(fields[0], number)
+    name = p.name(fields[1], number)
+    color = p.channels(fields[2:5], number)
+    if len(fields) == 6:
+        p.alphas.append((label, p.alpha(fields[5], number, 255.0)))
+    p.add(label, name, color, number)
 
 
 def _parse_slicer(p: _Parser, lines: list[tuple[int, str]]) -> None:
@@ -228,12 +233,7 @@ def _parse_slicer(p: _Parser, lines: list[tuple[int, str]]) -> None:
                 number,
                 f"expected 6 whitespace-separated fields (index name R G B A), found {len(fields)}",
             )
-        label = p.index(fields[0], number)
-        name = p.name(fields[1], number)
-        color = p.channels(fields[2:5], number)
-        if len(fields) == 6:
-            p.alphas.append((label, p.alpha(fields[5], number, 255.0)))
-        p.add(label, name, color, number)
+        _add_row(p, fields, number)
 
 
 def _parse_itksnap(p: _Parser, lines: list[tuple[int, str]]) -> None:
