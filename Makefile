@@ -16,7 +16,8 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/label-volumes convert data/sample_labels.mha --colors data/sample_colors.txt -o build/demo/atlas --force
-	$(VENV)/bin/label-volumes render build/demo/atlas -o build/demo/sample.png --size 512 512
+	$(VENV)/bin/label-volumes render build/demo/atlas -o build/demo/sample.png --size 512 512 \
+		--clip-plane -12.8 2.8 48.8 0 1 0
 	@echo "demo picture: build/demo/sample.png"
 
 test: $(STAMP)
