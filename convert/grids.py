@@ -9,6 +9,7 @@ voxels above a small tolerance active.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,26 +36,42 @@ class LabelVoxels:
         return int(self.flat.size)
 
 
-def group_voxels(labels: np.ndarray) -> Iterator[LabelVoxels]:
+def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
     """Yield every non-zero label with its voxels, in increasing label order.
 
-    ``labels`` is indexed [i, j, k]; flat indices are ``i + nx * (j + ny * k)``.
+    ``labels`` is indexed [i, j, k]; flat indices are ``i + nx * (j + ny * k)``, increasing
+    within each label. The volume is cut into ``workers`` slabs sorted in parallel threads
+    (numpy releases the GIL), whose groups are then joined label by label.
     """
     buf = np.ravel(labels, order="F")  # a view for the Fortran-ordered arrays readers give
-    flat = np.flatnonzero(buf)
-    values = buf[flat]
-    if values.size == 0:
+    edges = np.linspace(0, buf.size, max(1, workers) + 1).astype(np.int64)
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        parts = list(pool.map(_sorted_slab, [buf] * workers, edges[:-1], edges[1:]))
+    parts = [p for p in parts if p[1].size]
+    if not parts:
         return
-    if values.dtype.itemsize > 2 and values.min() >= 0 and values.max() < 65536:
-        values = values.astype(np.uint16)
+    labels_all = np.unique(np.concatenate([p[1][p[2]] for p in parts]))
+    for label in labels_all:
+        pieces = []
+        for flat, values, starts in parts:
+            n = np.searchsorted(values[starts], label)
+            if n < len(starts) and values[starts[n]] == label:
+                end = starts[n + 1] if n + 1 < len(starts) else values.size
+                pieces.append(flat[starts[n] : end])
+        yield LabelVoxels(int(label), pieces[0] if len(pieces) == 1 else np.concatenate(pieces))
+
+
+def _sorted_slab(buf: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, ...]:
+    """Flat indices of the slab's non-zero voxels sorted by label, the labels, group starts."""
+    flat = np.flatnonzero(buf[lo:hi])
+    values = buf[lo:hi][flat]
+    flat += lo
+    if values.dtype.itemsize > 2 and values.size and values.min() >= 0 and values.max() < 65536:
+        values = values.astype(np.uint16)  # 16-bit keys take numpy's radix sort
     order = np.argsort(values, kind="stable")
-    flat = flat[order]
-    values = values[order]
-    bounds = np.flatnonzero(np.diff(values)) + 1
-    starts = np.concatenate(([0], bounds))
-    ends = np.concatenate((bounds, [values.size]))
-    for s, e in zip(starts, ends, strict=True):
-        yield LabelVoxels(int(values[s]), flat[s:e])
+    flat, values = flat[order], values[order]
+    starts = np.concatenate(([0], np.flatnonzero(np.diff(values)) + 1)) if values.size else values
+    return flat, values, starts.astype(np.int64)
 
 
 def unravel(flat: np.ndarray, dims: tuple[int, int, int]) -> tuple[np.ndarray, ...]:
