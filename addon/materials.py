@@ -44,11 +44,10 @@ import contextlib
 from collections.abc import Sequence
 from typing import Any
 
+from ..convert.manifest import GRID_NAME
 from . import nodes as nd
 from .clip import MASK_SOCKET, clip_group
 from .transfer import extinction_per_mm
-
-GRID_NAME = "density"  # == convert.manifest.GRID_NAME (kept literal: no convert import here)
 
 COLOR_PROP = "lv_color"
 EXTINCTION_PROP = "lv_extinction"
