@@ -6,42 +6,70 @@ emission-absorption), neutral colour management (Standard, look None, exposure 0
 world Background node at the requested display colour (converted to scene-linear) and 8-bit PNG
 output. :func:`render_still` renders to a file atomically. Presets live in :data:`PRESETS`.
 
-Measurements behind the presets (bpy 5.0.1, 2 CPU cores shared with other jobs, so times are
-+-30 %): five overlapping soft spheres (radius 5 mm, 0.5 mm voxels, sigma 0.288/mm,
-emission = sigma x density x colour) on white, 256 x 256, box filter; RMSE in 8-bit levels
-against an unbiased 1024-sample render (79 s; its own noise is about 0.4, from 256 vs 1024
-samples: 0.81).
+Measurements behind the presets: the seed scene (149 structures of the seed brain atlas, seed
+camera, clip plane z <= 255.25, opacity 0.25 per mm, emission, white background), 400 x 400,
+box filter, bpy 5.0.1 on 2 CPU cores shared with other jobs (times are single renders inside
+one warm process, +-15 %; 21 % of the image is brain). RMSE in 8-bit sRGB levels over the
+whole image (inside the silhouette in brackets) against a reference of the same scene: biased
+ray marching at step rate 0.25 (max steps 4096), 2 x 16 samples with seeds 0 and 1 averaged
+(566 s under load); its own noise, RMSE(half A, half B) / 2, is 0.34 (0.74). Why not an unbiased
+reference: Cycles 5.0's unbiased (null-scattering) volumes spend about 6 s *per volume object*
+preparing before the first sample, whatever the resolution (1, 4, 8 structures at 32 px, 1 spp:
+6.4, 25.0, 50.6 s under load; 3.5 s per structure in a quieter run), i.e. 9-15 min for this
+scene per render. ``benchmarks/render.py`` checks on a 4-structure part of the scene that
+unbiased renders converge to the biased reference without a plateau (RMSE 4.18, 2.90, 1.78,
+1.07, 0.69 at 1, 4, 16, 64, 256 spp, 200 px): its bias is below 0.7.
 
-=========  =======  =======  ========  =========================================
-step rate  samples  denoise  time (s)  RMSE /255
-=========  =======  =======  ========  =========================================
-1          1        no       0.2       4.08
-1          4        no       0.7       2.14
-1          16       no       3.9-4.1   1.16 (same with Gaussian 1.0 and B-H 1.5)
-1          64       no       12.5      0.70
-2          4        no       0.7       2.87
-2          16       no       1.6       1.53
-4          1        no       0.1       7.30
-4          4        no       0.3-0.5   3.79   <- draft
-4          16       no       1.2       2.02
-8          4        no       0.3       4.76
-4          2        OIDN     0.7       1.23
-4          4        OIDN     0.9       1.07
-2          4        OIDN     1.2       0.92
-2          8        OIDN     1.6       0.85
-1          4        OIDN     1.1       0.85
-1          8        OIDN     3.2       0.80
-1          16       OIDN     4.7       0.74   <- final
-1          32       OIDN     6.3       0.70
-=========  =======  =======  ========  =========================================
+=========  =======  =======  ========  ============  ==================================
+step rate  samples  denoise  time (s)  RMSE /255     notes
+=========  =======  =======  ========  ============  ==================================
+4          1        no       2.1       3.49 (7.57)   <- draft
+4          1        OIDN     2.8       2.03 (4.38)
+4          2        no       4.0       2.60 (5.64)
+4          4        no       6.7       1.72 (3.74)
+2          1        no       2.4       2.16 (4.69)
+2          1        OIDN     2.6       1.50 (3.24)   <- final
+2          2        OIDN     5.0       1.44 (3.10)
+2          4        OIDN     9.1       1.04 (2.21)
+2          8        OIDN     16.4      0.72 (1.52)
+1          1        no       3.2       1.75 (3.80)
+1          1        OIDN     3.4       1.36 (2.94)
+1          2        no       6.2       1.72 (3.74)
+1          2        OIDN     6.5       1.38 (2.98)
+1          4        no       11.6      1.06 (2.29)
+1          4        OIDN     11.9      0.95 (2.02)
+1          8        OIDN     23.0      0.63 (1.31)   (old final was 16 spp: 98 s)
+0.5        1        OIDN     5.1       1.30 (2.80)
+0.5        2        OIDN     9.7       1.36 (2.93)
+0.5        4        no       18.0      1.01 (2.19)
+=========  =======  =======  ========  ============  ==================================
 
-OpenImageDenoise is in the wheel (``_cycles.with_openimagedenoise``) and helps a lot: 4 samples
-denoised beat 64 without. It costs a roughly fixed ~0.4 s per 256^2 image (several seconds at
-800^2 on 2 cores), which is why the draft preset does not use it. Pixel filter: on a hard 3 mm
-sphere at 96 px (64 samples) the box filter of width 1 spreads the edge over 50 partially
-covered pixels, Gaussian 1.0 over 44, Gaussian 1.5 and Blackman-Harris 1.5 (Cycles' default)
-over 60; box 1.0 integrates exactly over each pixel's area, never leaks into neighbours and
-keeps flat regions exact, so both presets use it.
+Without denoising: rate 2 at 2, 4, 8 spp 1.90, 1.19, 0.75; rate 0.5 at 1 and 2 spp 1.62, 1.67.
+Pixel filter (rate 1, 1 spp, OIDN): box 1.36, Gaussian 1.5 1.42, Blackman-Harris 1.5 1.44
+(against the box-filtered reference, so partly a filter mismatch; at 4 spp without OIDN
+Gaussian/B-H blur to 1.34/1.47 against box 1.06): box stays. Render time is about
+1.3 s + 1.9 s / step rate per sample at 400 px plus a small scene sync, and about 4x that at
+800 px (rate 2, 1 spp: 8.3-8.4 s; rate 1: 11.6 s). 2 samples hardly
+beat 1 (measured, not investigated); 4 cut the error by 30-40 % at 4x the cost. OIDN
+(``_cycles.with_openimagedenoise``) costs only 0.2-0.5 s here and gives the best error per
+second at 1 spp.
+
+``final`` (rate 2, 1 spp, OIDN) is the cheapest setting with an error at the level of rate 1
+and 1 spp (1.50 vs 1.36-1.75) and renders the seed scene at 800 px in 8.9-9.8 s (rate 1,
+1 spp, OIDN: 12.6-12.9 s; rate 1 without OIDN 11.6 s; measured side by side, two runs each),
+which keeps the whole ``label-volumes render`` command, conversion included, under 20 s
+(``benchmarks/render.py``: 12.9-13.2 s with an empty cache, 10.0-10.3 s warm).
+Its 800 px render box-averaged to 400 px scores 0.95 (1.98) against the 400 px reference
+(rate 1, 1 spp, OIDN: 0.86; rate 1 without OIDN: 1.08; rate 2 without OIDN: 1.26). For
+higher quality pass ``--samples 4`` (4x the time, error -30 %). ``draft`` (rate 4, 1 spp, no
+denoising) is for previews: 2.1 s at 400 px against 2.6 s, at about twice the error; the
+per-sample cost has a floor (about 1.3 s at 400 px), so no setting is much faster. Side by
+side at 400 px, rate 1 and 2 at 1 spp with OIDN and the reference are hard to tell apart.
+
+Earlier measurements on five overlapping soft spheres (256 px, against an unbiased 1024-sample
+render) agree: OIDN at 4 spp beat 64 spp without it; on a hard 3 mm sphere the box filter of
+width 1 spreads an edge over fewer pixels than Gaussian 1.5 or Blackman-Harris 1.5 (Cycles'
+default), integrates exactly over each pixel's area and keeps flat regions exact.
 """
 
 from __future__ import annotations
@@ -83,12 +111,15 @@ class RenderPreset:
     filter_width: float
     use_adaptive_sampling: bool
     adaptive_threshold: float
+    #: Samples for ``lit`` shading, always denoised: scattering is noisy where emission is not
+    #: (the sample cut open, 256 px: 1 spp is speckled, 8 spp denoised is clean, 7.6 s).
+    lit_samples: int = 8
 
 
 #: The preset table, in one place. Values chosen from the measurements in the module docstring.
 PRESETS: dict[str, RenderPreset] = {
     "draft": RenderPreset(
-        samples=4,
+        samples=1,
         volume_step_rate=4.0,
         volume_max_steps=1024,
         use_denoising=False,
@@ -96,16 +127,18 @@ PRESETS: dict[str, RenderPreset] = {
         filter_width=1.0,
         use_adaptive_sampling=False,
         adaptive_threshold=0.0,
+        lit_samples=2,
     ),
     "final": RenderPreset(
-        samples=16,
-        volume_step_rate=1.0,
+        samples=1,
+        volume_step_rate=2.0,
         volume_max_steps=1024,
         use_denoising=True,
         pixel_filter_type="BOX",
         filter_width=1.0,
         use_adaptive_sampling=False,
         adaptive_threshold=0.0,
+        lit_samples=8,
     ),
 }
 
@@ -217,6 +250,8 @@ def configure_render(
     if preset not in PRESETS:
         raise ValueError(f"unknown render preset {preset!r}; expected one of {sorted(PRESETS)}")
     p = PRESETS[preset]
+    if lit:
+        p = replace(p, samples=p.lit_samples, use_denoising=True)
     if samples is not None:
         if int(samples) < 1:
             raise ValueError(f"samples must be >= 1, got {samples}")

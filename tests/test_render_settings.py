@@ -69,8 +69,11 @@ def test_preset_values_are_applied(blender, preset: str) -> None:
 
 def test_presets_are_ordered_draft_faster_final_cleaner() -> None:
     draft, final = PRESETS["draft"], PRESETS["final"]
-    assert draft.samples < final.samples
-    assert draft.volume_step_rate > final.volume_step_rate == 1.0
+    # emission-absorption ray marching is nearly noise-free at 1 spp: final spends its time on
+    # a finer step and the denoiser (benchmarks/results/render.md), draft on neither
+    assert draft.volume_step_rate > final.volume_step_rate
+    assert final.use_denoising and not draft.use_denoising
+    assert draft.samples <= final.samples and draft.lit_samples < final.lit_samples
 
 
 def test_overrides_and_options(blender) -> None:
@@ -197,3 +200,13 @@ def test_a_failed_render_leaves_nothing_behind(blender, tmp_path: Path, monkeypa
         render_still(scene, dest)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["still.png"]
     assert dest.read_bytes() == b"previous image"
+
+
+def test_lit_shading_takes_more_samples_and_denoises(blender) -> None:
+    scene = blender.data.scenes[0]
+    applied = configure_render(scene, preset="draft", lit=True)
+    assert scene.cycles.samples == PRESETS["draft"].lit_samples == applied.samples > 1
+    assert scene.cycles.use_denoising == rs.denoising_available()
+    assert scene.cycles.volume_bounces > 0
+    configure_render(scene, preset="draft", lit=False)
+    assert scene.cycles.samples == PRESETS["draft"].samples and not scene.cycles.use_denoising
