@@ -30,6 +30,7 @@ ATLAS = ROOT.parent / "shared" / "seed" / "nac_brain_atlas"
 SOURCE = ATLAS / "brain_segmentation.mha"
 COLORS = ATLAS / "colorfile.txt"
 BIN = Path(sys.executable).parent
+RESULTS = ROOT / "benchmarks" / "results"
 
 FLOOR = """
 import sys, numpy as np, vtk
@@ -152,6 +153,37 @@ def main() -> int:
         f"{rows['ours_same_array_s']:.2f} s, ratio {rows['naive_over_ours']:.1f}x (target >= 30x)"
     )
     print(json.dumps(rows))
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    table = [
+        ("floor: VTK read + count labels, own process", f"{med(floor):.2f} s", ""),
+        (
+            "`label-volumes convert` (whole command, 149 structures)",
+            f"{med(ours):.2f} s = {rows['convert_over_floor']:.2f}x the floor",
+            "<= 2.5x",
+        ),
+        ("peak memory (max RSS) of convert", f"{ours_mem:.0f} MB", "<= 1500 MB"),
+        ("naive (a full-volume mask per label), 2x-downsampled", f"{med(naive_t):.1f} s", ""),
+        (
+            "ours on the same array",
+            f"{med(ours_t):.2f} s = {rows['naive_over_ours']:.0f}x faster",
+            ">= 30x",
+        ),
+    ]
+    lines = [
+        "# Conversion benchmark: the seed atlas",
+        "",
+        f"Written by `benchmarks/convert.py --repeat {args.repeat}` "
+        f"({time.strftime('%Y-%m-%d %H:%M')}, 2 CPU cores; medians).",
+        "",
+        "| measurement | result | target |",
+        "| --- | --- | --- |",
+        *(f"| {a} | {b} | {c} |" for a, b, c in table),
+        "",
+        "```json",
+        json.dumps(rows, indent=1),
+        "```",
+    ]
+    (RESULTS / "convert.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     return 0
 
 

@@ -52,8 +52,8 @@ def panel_picture() -> Path:
             if "ventricle" in item.name or "nucleus" in item.name:
                 item.opacity = 0.6
                 item.clipped = False
-        ops.add_clip_plane(normal=(0.0, -1.0, 0.0))
-        ops.standard_view(view="left")
+        ops.add_clip_plane(normal=(0.0, 1.0, 0.0))
+        ops.frame_atlas()
         scene.label_volumes.render_preset = "final"
         scene.label_volumes.render_size = (512, 512)
         out = RESULTS / "panel_result.png"
