@@ -207,6 +207,25 @@ def set_shading(material: Any, mode: str) -> None:
     material.node_tree.nodes[LIT_NODE].outputs[0].default_value = 1.0 if mode == "lit" else 0.0
 
 
+COMPOSITING_MODES = ("linear", "display")
+COMPOSITING_PROP = "lv_compositing"
+
+
+def set_compositing(material: Any, mode: str) -> None:
+    """Blend colours in ``"linear"`` light (physically right, the default) or on ``"display"``
+    values as VTK 5 did (its pictures are darker where structures are semi-transparent).
+
+    ``display`` makes the shader read the structure's sRGB colour as is; the render settings
+    then write the film without the sRGB curve (view transform Raw, see
+    :func:`.render_settings.configure_render`), so the 0..1 numbers VTK blended are blended here.
+    """
+    if mode not in COMPOSITING_MODES:
+        raise ValueError(f"compositing must be one of {COMPOSITING_MODES}, got {mode!r}")
+    material[COMPOSITING_PROP] = mode
+    node = material.node_tree.nodes["Structure Color"]
+    node.attribute_name = COLOR_SRGB_PROP if mode == "display" else COLOR_PROP
+
+
 def shading(material: Any) -> str:
     """The material's current shading mode."""
     return str(material.get(SHADING_PROP, "emission"))

@@ -20,6 +20,7 @@ from typing import Any
 from ..convert.errors import InputError, LabelVolumesError
 
 SHADINGS = ("emission", "lit")
+COMPOSITINGS = ("linear", "display")
 PRESET_NAMES = ("draft", "final")
 
 
@@ -51,6 +52,7 @@ class RenderJob:
     samples: int | None = None
     preset: str = "final"
     shading: str = "emission"
+    compositing: str = "linear"
     opacity: float = 0.25
     unit_distance: float = 1.0
     edge: float = 0.0
@@ -124,6 +126,12 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
     p.add_argument("--preset", choices=PRESET_NAMES, help="draft or final (default final)")
     p.add_argument("--shading", choices=SHADINGS, help="emission (VTK, default) or lit")
+    p.add_argument(
+        "--compositing",
+        choices=COMPOSITINGS,
+        help="blend colours in linear light (default, physically right) or on display values "
+        "as VTK 5 did (darker where structures are semi-transparent)",
+    )
     p.add_argument("--opacity", type=float, metavar="A", help="opacity per unit distance")
     p.add_argument("--unit-distance", type=float, metavar="D", help="in mm (default 1)")
     p.add_argument("--edge", type=float, metavar="S", help="edge emphasis 0..1 (default 0)")
@@ -167,7 +175,7 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
 
 
 _CLI_KEYS = {
-    "source", "output", "colors", "size", "samples", "preset", "shading", "opacity",
+    "source", "output", "colors", "size", "samples", "preset", "shading", "compositing", "opacity",
     "unit_distance", "edge", "structure", "clip_plane", "clip_box", "clip_box_invert",
     "camera_position", "camera_focal_point", "camera_view_up", "camera_view_angle", "view",
     "turntable", "background", "transparent", "save_blend",
@@ -262,7 +270,8 @@ def _job(values: dict[str, Any], base_dir: Path, where: str) -> RenderJob:
                 setattr(job, key, kind(values[key]))
             except (TypeError, ValueError):
                 raise RenderArgumentError(f"{where}: {key} must be a number") from None
-    for key, choices in (("preset", PRESET_NAMES), ("shading", SHADINGS)):
+    for key, choices in (("preset", PRESET_NAMES), ("shading", SHADINGS),
+                         ("compositing", COMPOSITINGS)):  # fmt: skip
         if values.get(key) is not None:
             if values[key] not in choices:
                 raise RenderArgumentError(f"{where}: {key} must be one of {', '.join(choices)}")

@@ -81,6 +81,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..convert.colors import srgb_to_linear
 from ..convert.errors import LabelVolumesError
 
@@ -177,7 +179,9 @@ def denoising_available() -> bool:
         return False
 
 
-def set_world_color(scene: Any, color: tuple[float, float, float]) -> None:
+def set_world_color(
+    scene: Any, color: tuple[float, float, float], *, display_values: bool = False
+) -> None:
     """Make the scene's world a plain Background of display (sRGB 0..1) ``color``, strength 1.
 
     Cycles reads the world from its node tree (not ``world.color``); the colour is converted
@@ -213,7 +217,8 @@ def set_world_color(scene: Any, color: tuple[float, float, float]) -> None:
     for sock in bg.inputs:
         for link in list(sock.links):
             tree.links.remove(link)
-    lin = srgb_to_linear(tuple(float(c) for c in color[:3]))
+    rgb = tuple(float(c) for c in color[:3])
+    lin = rgb if display_values else srgb_to_linear(rgb)
     bg.inputs["Color"].default_value = (*lin, 1.0)
     bg.inputs["Strength"].default_value = 1.0
     world.color = lin  # for the viewport's solid mode; Cycles ignores it
@@ -230,6 +235,7 @@ def configure_render(
     threads: int | None = None,
     lit: bool = False,
     denoise: bool | None = None,
+    compositing: str = "linear",
 ) -> RenderPreset:
     """Set ``scene`` up for Cycles CPU renders of label volumes; returns the preset applied.
 
@@ -303,7 +309,11 @@ def configure_render(
     cy.use_animated_seed = False
 
     view = scene.view_settings
-    view.view_transform = "Standard"
+    if compositing not in ("linear", "display"):
+        raise ValueError(f"compositing must be 'linear' or 'display', got {compositing!r}")
+    # display: the shader already blends sRGB numbers (materials.set_compositing); write them
+    # without applying the sRGB curve a second time
+    view.view_transform = "Raw" if compositing == "display" else "Standard"
     view.look = "None"
     view.exposure = 0.0
     view.gamma = 1.0
@@ -320,11 +330,17 @@ def configure_render(
         img.color_management = "FOLLOW_SCENE"
 
     if background is not None:
-        set_world_color(scene, background)
+        set_world_color(scene, background, display_values=compositing == "display")
     return p
 
 
-def render_still(scene: Any, path: str | os.PathLike[str]) -> Path:
+#: Pixels rendered beyond each edge of a denoised image and cut off afterwards:
+#: OpenImageDenoise corrupts the 2-3 pixels at each image corner (measured: up to 26/255 on a
+#: flat background, at every size from 64 to 256 px, whatever its quality or prefilter).
+OVERSCAN_PX = 8
+
+
+def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | None = None) -> Path:
     """Render ``scene``'s current frame to ``path`` (format from the scene) and return the path.
 
     The render goes to a temporary file in the destination folder, renamed into place once it
@@ -332,7 +348,12 @@ def render_still(scene: Any, path: str | os.PathLike[str]) -> Path:
     existing file at ``path`` is replaced only on success. Raises :class:`RenderError` when the
     folder does not exist or is not writable, when the scene has no camera, or when Blender
     writes nothing. This is the one function in the add-on's library code that uses bpy.ops.
+
+    ``overscan`` pixels (default :data:`OVERSCAN_PX` when denoising, else 0) are rendered
+    around the image with the same camera geometry and cut off before the file is placed.
     """
+    if overscan is None:
+        overscan = OVERSCAN_PX if scene.cycles.use_denoising else 0
     dest = Path(path).expanduser().resolve()
     folder = dest.parent
     if not folder.is_dir():
@@ -356,9 +377,12 @@ def render_still(scene: Any, path: str | os.PathLike[str]) -> Path:
         tmp.unlink()  # Blender must create the file itself: its existence then means success
         render.filepath = str(tmp)
         render.use_file_extension = False
-        result = _render_operator(scene)
+        with _overscanned(scene, overscan):
+            result = _render_operator(scene)
         if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
+        if overscan:
+            _crop_png(tmp, overscan)
         os.replace(tmp, dest)
     except RenderError:
         raise
@@ -369,6 +393,60 @@ def render_still(scene: Any, path: str | os.PathLike[str]) -> Path:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     return dest
+
+
+@contextlib.contextmanager
+def _overscanned(scene: Any, margin: int):
+    """Enlarge the image by ``margin`` pixels on every side, keeping every pixel where it was:
+    the sensor (or orthographic scale) along the fitted axis grows with the pixel count."""
+    if margin <= 0:
+        yield
+        return
+    render, cam = scene.render, scene.camera.data
+    width, height = render.resolution_x, render.resolution_y
+    fit = cam.sensor_fit
+    if fit == "AUTO":
+        fit = "HORIZONTAL" if width >= height else "VERTICAL"
+    pixels = width if fit == "HORIZONTAL" else height
+    k = (pixels + 2 * margin) / pixels
+    sensor = "sensor_width" if fit == "HORIZONTAL" or cam.sensor_fit == "AUTO" else "sensor_height"
+    saved = (getattr(cam, sensor), cam.ortho_scale, cam.shift_x, cam.shift_y, width, height)
+    try:
+        setattr(cam, sensor, saved[0] * k)
+        cam.ortho_scale = saved[1] * k
+        cam.shift_x, cam.shift_y = saved[2] / k, saved[3] / k
+        render.resolution_x, render.resolution_y = width + 2 * margin, height + 2 * margin
+        yield
+    finally:
+        setattr(cam, sensor, saved[0])
+        cam.ortho_scale, cam.shift_x, cam.shift_y = saved[1:4]
+        render.resolution_x, render.resolution_y = width, height
+
+
+def _crop_png(path: Path, margin: int) -> None:
+    """Cut ``margin`` pixels off every side of a PNG, bit for bit (through VTK's PNG codec)."""
+    import vtk
+    from vtk.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+
+    reader = vtk.vtkPNGReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    image = reader.GetOutput()
+    w, h, _ = image.GetDimensions()
+    scalars = image.GetPointData().GetScalars()
+    if scalars is None:
+        raise RenderError(f"cannot read back the rendered image {path}")
+    channels = scalars.GetNumberOfComponents()
+    a = vtk_to_numpy(scalars).reshape(h, w, channels)[margin:-margin, margin:-margin]
+    out = vtk.vtkImageData()
+    out.SetDimensions(w - 2 * margin, h - 2 * margin, 1)
+    cropped = numpy_to_vtk(np.ascontiguousarray(a).reshape(-1, channels), deep=True)
+    cropped.SetNumberOfComponents(channels)
+    out.GetPointData().SetScalars(cropped)
+    writer = vtk.vtkPNGWriter()
+    writer.SetFileName(str(path))
+    writer.SetInputData(out)
+    writer.Write()
 
 
 def _render_operator(scene: Any) -> set[str]:

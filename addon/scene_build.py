@@ -22,6 +22,7 @@ class SelectorError(RenderArgumentError):
 def apply_looks(atlas: atlas_mod.Atlas, job: Any) -> None:
     """Atlas-wide opacity and shading, then each --structure spec in order."""
     materials.set_shading(atlas.material, job.shading)
+    materials.set_compositing(atlas.material, job.compositing)
     materials.set_edge_emphasis(atlas.material, job.edge)
     table = {s.label: s for s in atlas.manifest.structures}
     for label, obj in atlas.structures.items():
@@ -131,6 +132,7 @@ def build_scene(job: Any, scene: Any | None = None, loaded: dict | None = None) 
         scene, preset=job.preset, size=job.size, samples=job.samples,
         background=None if job.transparent else job.background, transparent=job.transparent,
         lit=job.shading == "lit",
+        compositing=job.compositing,
     )  # fmt: skip
     if job.shading == "lit":
         ensure_default_light(scene)

@@ -141,6 +141,24 @@ def test_opacity_through_a_40mm_cube_matches_the_transfer_function(tmp_path, cap
     assert np.all(corner >= 254)  # white background
 
 
+def test_display_compositing_blends_like_vtk(tmp_path, capsys, cube_field):
+    """--compositing display blends the 0..255 numbers as VTK 5 did: G = B = 255 * 0.95^40."""
+    path, table = cube_field
+    out = tmp_path / "cube.png"
+    code, _, err = run(
+        capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "64", "64",
+        "--opacity", "0.05", "--compositing", "display", "--background", "1", "1", "0.5",
+        "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
+        "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+    )  # fmt: skip
+    assert code == 0, err
+    image = read_png(out)
+    px = image[30:34, 30:34, :3].reshape(-1, 3).mean(0)
+    t = 0.95**40
+    assert px == pytest.approx((255, 255 * t, 0.5 * 255 * t), abs=4)
+    assert image[0, 0, :3] == pytest.approx((255, 255, 128), abs=1)  # background as given
+
+
 def test_opaque_structure_shows_its_table_colour(tmp_path, capsys, cube_field):
     """Acceptance 2 through the command: alpha 1 on black gives the table colour."""
     path, _ = cube_field
@@ -197,3 +215,31 @@ save_blend = "scene.blend"
     a, b = read_png(tmp_path / "turn_0.png"), read_png(tmp_path / "turn_1.png")
     assert np.abs(a.astype(int) - b.astype(int)).mean() > 2  # the view turned
     assert (tmp_path / "scene.blend").stat().st_size > 10_000
+
+
+def test_denoised_renders_keep_geometry_and_clean_corners(tmp_path, capsys, cube_field):
+    """final (denoised) is rendered with an overscan border that is cut off: the cube lands on
+    the same pixels as in draft, and no corner pixel is tinted (OIDN corrupts corners)."""
+    path, table = cube_field
+    masks = {}
+    for preset in ("draft", "final"):
+        out = tmp_path / f"{preset}.png"
+        code, _, err = run(
+            capsys, "render", str(path), "--colors", str(table), "-o", str(out),
+            "--size", "72", "56", "--preset", preset, "--opacity", "0.5",
+            "--background", "0.2", "0.4", "0.6", "--camera-position", "30", "20", "-170",
+            "--camera-focal-point", "10", "20", "30", "--camera-view-up", "0", "1", "0",
+        )  # fmt: skip
+        assert code == 0, err
+        image = read_png(out).astype(int)
+        assert image.shape == (56, 72, 3)
+        background = np.round(255 * np.array([0.2, 0.4, 0.6]))
+        for corner in (image[0, 0], image[0, -1], image[-1, 0], image[-1, -1]):
+            assert np.abs(corner - background).max() <= 2, (preset, corner)
+        masks[preset] = np.abs(image - background).max(-1) > 60
+    box = {
+        p: (np.nonzero(m.any(1))[0][[0, -1]], np.nonzero(m.any(0))[0][[0, -1]])
+        for p, m in masks.items()
+    }
+    assert masks["draft"].mean() > 0.1  # the cube is there
+    assert np.abs(np.subtract(box["draft"], box["final"])).max() <= 1

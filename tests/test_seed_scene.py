@@ -100,3 +100,28 @@ def test_seed_scene_matches_reference(seed_atlas, blender, tmp_path, monkeypatch
     iou, colour = compare(ours, ref)
     assert iou >= IOU_MIN, f"silhouette IoU {iou:.3f} < {IOU_MIN}"
     assert colour <= COLOUR_MAX, f"mean colour difference {colour:.1f} > {COLOUR_MAX}"
+
+
+def test_display_compositing_comes_closer_to_vtk(seed_atlas, blender, tmp_path, monkeypatch):
+    """VTK 5 blended display values: with ``compositing="display"`` our mean colour inside the
+    silhouette moves onto the reference's (measured: 132/159/150 against 137/147/141, where
+    linear blending gives 151/171/160) and the mean difference drops from 25.6 to 22.8."""
+    from label_volumes.addon.scene_build import render_jobs
+
+    reference = SEED_REFERENCE / "4-gpu-raycast-clipped.png"
+    if not reference.is_file():
+        pytest.skip(f"{reference} not found")
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    ref = downsample(read_png(reference), SIZE)
+    results = {}
+    for mode in ("linear", "display"):
+        out = tmp_path / f"{mode}.png"
+        job = seed_job(seed_atlas / "brain_segmentation.mha", seed_atlas / "colorfile.txt", out)
+        job.compositing = mode
+        render_jobs([job])
+        ours = read_png(out)
+        both = (ours.min(-1) < WHITE_THRESHOLD) & (ref.min(-1) < WHITE_THRESHOLD)
+        brightness_gap = abs(ours[both].mean() - ref[both].mean())
+        results[mode] = (compare(ours, ref)[1], brightness_gap)
+    assert results["display"][0] < results["linear"][0] - 1.5
+    assert results["display"][1] < 8 < results["linear"][1]
