@@ -337,7 +337,7 @@ def configure_render(
 #: Pixels rendered beyond each edge of a denoised image and cut off afterwards:
 #: OpenImageDenoise corrupts the 2-3 pixels at each image corner (measured: up to 26/255 on a
 #: flat background, at every size from 64 to 256 px, whatever its quality or prefilter).
-OVERSCAN_PX = 8
+OVERSCAN_PX = 4
 
 
 def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | None = None) -> Path:

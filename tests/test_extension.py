@@ -130,7 +130,7 @@ def built(tmp_path_factory) -> dict[str, Path]:
     return zips
 
 
-RUNTIME_TOP = {"__init__.py", "__main__.py", "cli.py", "blender_manifest.toml"}
+RUNTIME_TOP = {"__init__.py", "__main__.py", "cli.py", "blender_manifest.toml", "LICENSE"}
 RUNTIME_DIRS = {"convert", "addon", "wheels"}
 
 
