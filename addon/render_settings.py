@@ -81,8 +81,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..convert.colors import srgb_to_linear
 from ..convert.errors import LabelVolumesError
 
@@ -424,29 +422,14 @@ def _overscanned(scene: Any, margin: int):
 
 
 def _crop_png(path: Path, margin: int) -> None:
-    """Cut ``margin`` pixels off every side of a PNG, bit for bit (through VTK's PNG codec)."""
-    import vtk
-    from vtk.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+    """Cut ``margin`` pixels off every side of a PNG, bit for bit."""
+    from .png import read_png, write_png
 
-    reader = vtk.vtkPNGReader()
-    reader.SetFileName(str(path))
-    reader.Update()
-    image = reader.GetOutput()
-    w, h, _ = image.GetDimensions()
-    scalars = image.GetPointData().GetScalars()
-    if scalars is None:
-        raise RenderError(f"cannot read back the rendered image {path}")
-    channels = scalars.GetNumberOfComponents()
-    a = vtk_to_numpy(scalars).reshape(h, w, channels)[margin:-margin, margin:-margin]
-    out = vtk.vtkImageData()
-    out.SetDimensions(w - 2 * margin, h - 2 * margin, 1)
-    cropped = numpy_to_vtk(np.ascontiguousarray(a).reshape(-1, channels), deep=True)
-    cropped.SetNumberOfComponents(channels)
-    out.GetPointData().SetScalars(cropped)
-    writer = vtk.vtkPNGWriter()
-    writer.SetFileName(str(path))
-    writer.SetInputData(out)
-    writer.Write()
+    try:
+        image = read_png(path)
+    except OSError as exc:
+        raise RenderError(f"cannot read back the rendered image: {exc}") from exc
+    write_png(path, image[margin:-margin, margin:-margin])
 
 
 def _render_operator(scene: Any) -> set[str]:

@@ -85,37 +85,18 @@ WHITE_THRESHOLD = 250  # a pixel is "brain" when some channel is below this (whi
 
 
 def read_png(path: Path) -> np.ndarray:
-    """RGB as float64 in 8-bit levels (0..255; 16-bit PNGs are scaled), shape (rows, cols, 3),
-    row 0 at the top."""
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-    from vtkmodules.vtkIOImage import vtkPNGReader
+    """RGB as float64 in 8-bit levels (16-bit PNGs scaled), row 0 at the top."""
+    from label_volumes.addon.png import read_png as read
+    from label_volumes.addon.png import to_levels
 
-    r = vtkPNGReader()
-    r.SetFileName(str(path))
-    r.Update()
-    img = r.GetOutput()
-    w, h, _ = img.GetDimensions()
-    a = vtk_to_numpy(img.GetPointData().GetScalars()).reshape(h, w, -1)[::-1]
-    scale = 255.0 / 65535.0 if a.dtype == np.uint16 else 1.0
-    return a[..., :3].astype(np.float64) * scale
+    return to_levels(read(path))
 
 
 def write_png(path: Path, rgb: np.ndarray) -> None:
-    """Write an 8-bit RGB image (rows, cols, 3), row 0 at the top."""
-    from vtkmodules.util.numpy_support import numpy_to_vtk
-    from vtkmodules.vtkCommonDataModel import vtkImageData
-    from vtkmodules.vtkIOImage import vtkPNGWriter
+    """Write RGB in 8-bit levels (rows, cols, 3), row 0 at the top, as an 8-bit PNG."""
+    from label_volumes.addon.png import write_png as write
 
-    a = np.ascontiguousarray(np.clip(np.rint(rgb), 0, 255).astype(np.uint8)[::-1])
-    h, w, _ = a.shape
-    img = vtkImageData()
-    img.SetDimensions(w, h, 1)
-    arr = numpy_to_vtk(a.reshape(-1, 3), deep=True)
-    img.GetPointData().SetScalars(arr)
-    wr = vtkPNGWriter()
-    wr.SetFileName(str(path))
-    wr.SetInputData(img)
-    wr.Write()
+    write(path, np.clip(np.rint(rgb), 0, 255).astype(np.uint8))
 
 
 def downsample(rgb: np.ndarray, size: int) -> np.ndarray:

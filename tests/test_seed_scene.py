@@ -42,18 +42,11 @@ COLOUR_MAX = 30.0
 
 
 def read_png(path: Path) -> np.ndarray:
-    """RGB float64 in 8-bit levels, row 0 at the top (VTK's PNG reader: a core dependency)."""
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-    from vtkmodules.vtkIOImage import vtkPNGReader
+    """RGB float64 in 8-bit levels, row 0 at the top."""
+    from label_volumes.addon.png import read_png as read
+    from label_volumes.addon.png import to_levels
 
-    r = vtkPNGReader()
-    r.SetFileName(str(path))
-    r.Update()
-    img = r.GetOutput()
-    w, h, _ = img.GetDimensions()
-    a = vtk_to_numpy(img.GetPointData().GetScalars()).reshape(h, w, -1)[::-1]
-    scale = 255.0 / 65535.0 if a.dtype == np.uint16 else 1.0
-    return a[..., :3].astype(np.float64) * scale
+    return to_levels(read(path))
 
 
 def downsample(rgb: np.ndarray, size: int) -> np.ndarray:
