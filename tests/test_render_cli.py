@@ -39,6 +39,13 @@ def run(capsys, *args: str) -> tuple[int, str, str]:
     return code, out, err
 
 
+#: A camera 200 mm in front of the cube's centre, looking straight through it.
+CUBE_CAMERA = (
+    "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
+    "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+)  # fmt: skip
+
+
 @pytest.fixture
 def cube_field(tmp_path):
     """A 40 mm cube of label 7 at 1 mm spacing, centred at (10, 20, 30) mm, and a red table."""
@@ -129,8 +136,7 @@ def test_opacity_through_a_40mm_cube_matches_the_transfer_function(tmp_path, cap
     code, _, err = run(
         capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "64", "64",
         "--preset", "final", "--opacity", "0.05", "--background", "1", "1", "1",
-        "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
-        "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+        *CUBE_CAMERA,
     )  # fmt: skip
     assert code == 0, err
     px = read_png(out)[30:34, 30:34, :3].reshape(-1, 3).mean(0)
@@ -148,8 +154,7 @@ def test_display_compositing_blends_like_vtk(tmp_path, capsys, cube_field):
     code, _, err = run(
         capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "64", "64",
         "--opacity", "0.05", "--compositing", "display", "--background", "1", "1", "0.5",
-        "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
-        "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+        *CUBE_CAMERA,
     )  # fmt: skip
     assert code == 0, err
     image = read_png(out)
@@ -168,8 +173,7 @@ def test_opaque_structure_shows_its_table_colour(tmp_path, capsys, cube_field):
     code, _, err = run(
         capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "48", "48",
         "--preset", "draft", "--opacity", "1", "--background", "0", "0", "0",
-        "--camera-position", "10", "20", "-170", "--camera-focal-point", "10", "20", "30",
-        "--camera-view-up", "0", "1", "0", "--camera-view-angle", "20",
+        *CUBE_CAMERA,
     )  # fmt: skip
     assert code == 0, err
     px = read_png(out)[22:26, 22:26, :3].reshape(-1, 3).mean(0)
