@@ -195,8 +195,10 @@ def camera_as_vtk(scene: Any, atlas: atlas_mod.Atlas) -> VtkCamera:
     to_atlas = atlas.atlas_to_world.inverted()
     m = to_atlas @ cam.matrix_world
     position = m.translation
-    forward = (m.to_3x3() @ __import__("mathutils").Vector((0, 0, -1))).normalized()
-    up = (m.to_3x3() @ __import__("mathutils").Vector((0, 1, 0))).normalized()
+    from mathutils import Vector
+
+    forward = (m.to_3x3() @ Vector((0, 0, -1))).normalized()
+    up = (m.to_3x3() @ Vector((0, 1, 0))).normalized()
     lo, hi = atlas.bounds_mm()
     centre = np.add(lo, hi) / 2
     distance = float(np.dot(np.subtract(centre, position), forward))

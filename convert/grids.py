@@ -86,7 +86,6 @@ def world_bounds(ijk: tuple[np.ndarray, ...], index_to_world: np.ndarray) -> lis
     """Exact [[xmin, ymin, zmin], [xmax, ymax, zmax]] of the voxel centres' world positions."""
     lo, hi = [], []
     for row in np.asarray(index_to_world, dtype=float)[:3]:
-        w = np.full(1, row[3])
         if np.count_nonzero(row[:3]) <= 1:  # axis-aligned: the extreme indices suffice
             axis = int(np.argmax(np.abs(row[:3])))
             c = ijk[axis]

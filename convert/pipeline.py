@@ -35,7 +35,7 @@ from .readers import read_label_field
 from .smoothing import DEFAULT_SMOOTH
 from .vdb import openvdb
 
-WORKERS = max(1, min(2, os.cpu_count() or 1))  # numpy and OpenVDB release the GIL
+WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)
 
 
 @dataclass
@@ -198,15 +198,21 @@ def _write_atlas(
     # when a grid crosses threads). A bounded window keeps few blocks in memory at once.
     order = sorted(range(len(groups)), key=lambda n: -groups[n].count)
     results: dict[int, tuple[Structure, object]] = {}
+    pending: deque = deque()
+
+    def write_next() -> tuple[int, int, str]:
+        n, future = pending.popleft()
+        results[n] = write(groups[n], future.result())
+        return len(results), len(groups), results[n][0].name
+
     with ThreadPoolExecutor(WORKERS) as pool:
-        pending = deque()
         for n in order:
             g = groups[n]
             pending.append((n, pool.submit(density_block, g, field_.dims, options.smooth, m)))
             if len(pending) > 2 * WORKERS:
-                yield _write_next(pending, groups, results, write, structures)
+                yield write_next()
         while pending:
-            yield _write_next(pending, groups, results, write, structures)
+            yield write_next()
     entries = [results[n][0] for n in range(len(groups))]
     combined = None
     if options.combined:
@@ -227,9 +233,3 @@ def _write_atlas(
         structures=entries,
         combined_file=combined,
     )
-
-
-def _write_next(pending, groups, results, write, structures) -> tuple[int, int, str]:
-    n, future = pending.popleft()
-    results[n] = write(groups[n], future.result())
-    return len(results), len(groups), structures[groups[n].label][0]
