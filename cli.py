@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .convert.errors import LabelVolumesError
+from .convert.labelcheck import INSIST_FLAG
 from .convert.smoothing import DEFAULT_SMOOTH
 
 PROG = "label-volumes"
@@ -39,6 +40,11 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--half", action="store_true", help="store 16-bit floats (half the size)")
     p.add_argument("--labels", metavar="LIST", help="convert only these, e.g. 1,4,10-20")
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
+    p.add_argument(
+        INSIST_FLAG,
+        action="store_true",
+        help="convert even a field that looks like an intensity image (MRI/CT)",
+    )
     p.set_defaults(run=_run_convert)
 
 
@@ -53,6 +59,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         half=args.half,
         labels=parse_label_list(args.labels) if args.labels else None,
         force=args.force,
+        treat_as_labels=args.treat_as_labels,
     )
     result = convert(
         args.input,

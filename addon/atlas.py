@@ -14,7 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.errors import InputError
-from ..convert.manifest import STRUCTURES_DIR, Manifest, is_atlas_folder, read_manifest
+from ..convert.manifest import (
+    SCHEMA_VERSION,
+    STRUCTURES_DIR,
+    Manifest,
+    is_atlas_folder,
+    read_manifest,
+)
 from ..convert.smoothing import DEFAULT_SMOOTH
 from . import materials
 from .clip import CLIP_GROUP_PROP
@@ -75,7 +81,8 @@ def cache_root() -> Path:
 
 def cache_folder(source: Path, colors: Path | None = None, smooth: float | None = None) -> Path:
     """The cache folder of a label field: keyed by the content of the file and the colour
-    table and by the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6).
+    table, the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6) and
+    the manifest's schema version (so that a cache an older converter wrote is never reused).
     """
     from ..convert.pipeline import file_sha256
 
@@ -89,7 +96,7 @@ def cache_folder(source: Path, colors: Path | None = None, smooth: float | None 
         if not Path(colors).is_file():
             raise InputError(f"colour table not found: {colors}")
         key.update(file_sha256(Path(colors)).encode())
-    key.update(f"smooth={smooth:.6g}".encode())
+    key.update(f"smooth={smooth:.6g};schema={SCHEMA_VERSION}".encode())
     return cache_root() / f"{stem(source)}-{key.hexdigest()[:16]}"
 
 

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-
-SPACES = ("RAS", "LPS", "unknown")
 
 
 @dataclass
@@ -35,6 +33,10 @@ class LabelField:
     space: str = "unknown"
     source: Path | None = None
     segments: dict[int, Segment] = field(default_factory=dict)
+    #: Which index axis :meth:`right_handed` reversed (None: the file's own index order).
+    reversed_axis: int | None = None
+    #: The file's own index-to-world matrix, where :meth:`right_handed` changed it.
+    file_index_to_world: np.ndarray | None = None
 
     @property
     def dims(self) -> tuple[int, int, int]:
@@ -53,3 +55,34 @@ class LabelField:
         ijk = np.asarray(ijk, dtype=float).reshape(-1, 3)
         m = self.index_to_world()
         return ijk @ m[:3, :3].T + m[:3, 3]
+
+    def is_mirrored(self) -> bool:
+        """True where the index-to-world matrix mirrors (negative determinant)."""
+        return bool(np.linalg.det(np.asarray(self.direction, dtype=float)) < 0)
+
+    def right_handed(self) -> LabelField:
+        """The same voxels in the same world places, indexed by a right-handed frame.
+
+        Most NIfTI files (LAS, LIA orders) and FreeSurfer volumes are stored mirrored, and
+        Cycles renders a grid whose own transform mirrors almost empty. Here index axis 0 is
+        reversed: the data is a reversed view (no copy), the axis' direction is negated and the
+        origin moves to the old last voxel, so every voxel keeps its world position exactly.
+        A field that is already right-handed is returned unchanged.
+        """
+        if not self.is_mirrored():
+            return self
+        axis = 0
+        direction = np.array(self.direction, dtype=float)
+        step = direction[:, axis] * self.spacing[axis]
+        origin = np.asarray(self.origin, dtype=float) + step * (self.dims[axis] - 1)
+        direction[:, axis] *= -1.0
+        index = [slice(None)] * 3
+        index[axis] = slice(None, None, -1)
+        return replace(
+            self,
+            labels=self.labels[tuple(index)],
+            origin=(float(origin[0]), float(origin[1]), float(origin[2])),
+            direction=direction,
+            reversed_axis=axis,
+            file_index_to_world=self.index_to_world(),
+        )

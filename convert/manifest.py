@@ -18,7 +18,8 @@ from typing import Any
 from .errors import InputError
 
 SCHEMA = "label-volumes-atlas"
-SCHEMA_VERSION = 1
+#: 2: every grid is right-handed (``reversed_axis``, ``file_index_to_world`` record how).
+SCHEMA_VERSION = 2
 MANIFEST_NAME = "atlas.json"
 STRUCTURES_DIR = "structures"
 COMBINED_NAME = "atlas.vdb"
@@ -40,7 +41,11 @@ class Structure:
 
 @dataclass
 class Manifest:
-    """Everything atlas.json records; geometry matrices are row-major nested lists."""
+    """Everything atlas.json records; geometry matrices are row-major nested lists.
+
+    ``dims``, ``spacing``, ``origin``, ``direction`` and ``index_to_world`` describe the grids
+    as written (always right-handed); ``file_index_to_world`` is the label field's own matrix.
+    """
 
     source_path: str
     source_sha256: str
@@ -55,6 +60,10 @@ class Manifest:
     converter_version: str
     structures: list[Structure] = field(default_factory=list)
     combined_file: str | None = None
+    #: The file's own index-to-world matrix (it mirrors where ``reversed_axis`` is set).
+    file_index_to_world: list[list[float]] | None = None
+    #: The index axis (0, 1, 2) stored reversed to make the grids right-handed, or None.
+    reversed_axis: int | None = None
     units: str = UNITS
     grid_name: str = GRID_NAME
     schema: str = SCHEMA
@@ -97,10 +106,16 @@ def read_manifest(folder: Path) -> Manifest:
         raise InputError(f"cannot read {path}: {exc}") from None
     if data.get("schema") != SCHEMA:
         raise InputError(f"{path} is not a Label Volumes manifest")
-    if data.get("schema_version", 0) > SCHEMA_VERSION:
+    version = data.get("schema_version", 0)
+    if not isinstance(version, int) or version > SCHEMA_VERSION:
         raise InputError(
-            f"{path} has schema version {data['schema_version']}; this version reads up to "
+            f"{path} has schema version {version}; this version reads up to "
             f"{SCHEMA_VERSION}: update Label Volumes"
+        )
+    if version < SCHEMA_VERSION:
+        raise InputError(
+            f"{folder} was converted by an older Label Volumes (schema version {version}, "
+            f"now {SCHEMA_VERSION}): convert the label field again"
         )
     try:
         source = data.pop("source")

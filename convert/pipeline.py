@@ -21,6 +21,7 @@ from .colortables import read_color_table, resolve_structures, safe_name
 from .errors import InputError
 from .export import write_combined
 from .grids import LabelVoxels, density_block, density_grid, group_voxels
+from .labelcheck import check_label_field
 from .labelfield import LabelField
 from .manifest import (
     COMBINED_NAME,
@@ -48,6 +49,8 @@ class ConvertOptions:
     half: bool = False
     labels: set[int] | None = None
     force: bool = False
+    #: Skip the intensity-image check (see labelcheck.py); also skipped when labels are chosen.
+    treat_as_labels: bool = False
 
 
 @dataclass
@@ -132,6 +135,9 @@ def iter_convert(
     check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
     field_ = read_label_field(source)
+    if options.labels is None and not options.treat_as_labels:
+        check_label_field(field_.labels, source)  # before the heavy work: fail fast
+    field_ = field_.right_handed()
     groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
     structures, warnings = resolve_structures(
         (g.label for g in groups), table, field_.segments or None
@@ -224,12 +230,21 @@ def _write_atlas(
         dims=list(field_.dims),
         spacing=[float(s) for s in field_.spacing],
         origin=[float(o) for o in field_.origin],
-        direction=[[float(v) for v in row] for row in field_.direction],
+        direction=_rows(field_.direction),
         space=field_.space,
-        index_to_world=[[float(v) for v in row] for row in m],
+        index_to_world=_rows(m),
         smooth_sigma_voxels=float(options.smooth),
         half_float=options.half,
         converter_version=__version__,
         structures=entries,
         combined_file=combined,
+        file_index_to_world=_rows(
+            field_.file_index_to_world if field_.file_index_to_world is not None else m
+        ),
+        reversed_axis=field_.reversed_axis,
     )
+
+
+def _rows(matrix) -> list[list[float]]:
+    """A matrix as row-major nested lists of Python floats (for JSON)."""
+    return [[float(v) for v in row] for row in matrix]

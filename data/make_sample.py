@@ -8,7 +8,9 @@ from below) and two small separate blobs (the left and right caudate nuclei).
 Shapes are ellipsoids defined in the image's index space, measured in millimetres (index offset
 times spacing), so they look round in the world despite the anisotropic spacing. The geometry is
 deliberately awkward: anisotropic spacing, a non-zero origin and a rotated, tilted direction
-matrix.
+matrix that mirrors: index j is stored reversed (j grows towards anterior), so the
+index-to-world matrix has a negative determinant, as most NIfTI atlases do. The world content is
+the same as that of the right-handed layout the shapes are painted in.
 
 The MetaImage is written with numpy and zlib only, so the output is the same bytes on every run.
 Usage::
@@ -30,7 +32,8 @@ import numpy as np
 
 DIMS = (96, 80, 64)
 SPACING = (0.8, 0.8, 1.2)
-ORIGIN = (-40.0, -35.0, 10.0)
+ORIGIN = (-40.0, -35.0, 10.0)  # world of voxel (0, 0, 0) of the painted, right-handed layout
+MIRRORED_AXIS = 1  # the index axis stored reversed in the file
 ROTATION_Z_DEG = 20.0
 TILT_X_DEG = 6.0
 
@@ -71,12 +74,26 @@ STRUCTURES: tuple[Structure, ...] = (
 )
 
 
-def direction_matrix() -> np.ndarray:
-    """The 3x3 direction: a rotation about z then a small tilt about x; columns are axes."""
+def rotation_matrix() -> np.ndarray:
+    """The painted layout's direction: a rotation about z then a small tilt about x."""
     a, b = math.radians(ROTATION_Z_DEG), math.radians(TILT_X_DEG)
     rz = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0, 0, 1]])
     rx = np.array([[1, 0, 0], [0.0, math.cos(b), -math.sin(b)], [0.0, math.sin(b), math.cos(b)]])
     return rz @ rx
+
+
+def direction_matrix() -> np.ndarray:
+    """The file's 3x3 direction (columns are the index axes): the rotation with j reversed."""
+    flip = np.ones(3)
+    flip[MIRRORED_AXIS] = -1.0
+    return rotation_matrix() @ np.diag(flip)
+
+
+def file_origin() -> tuple[float, float, float]:
+    """World mm of the file's voxel (0, 0, 0): the painted layout's last voxel along j."""
+    step = rotation_matrix()[:, MIRRORED_AXIS] * SPACING[MIRRORED_AXIS]
+    o = np.asarray(ORIGIN) + step * (DIMS[MIRRORED_AXIS] - 1)
+    return (float(o[0]), float(o[1]), float(o[2]))
 
 
 def mm_grid() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,7 +129,7 @@ def paint_ellipsoid(
 def paint_hemispheres(labels: np.ndarray, grid: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
     """Cortex shell and white matter, split into hemispheres sharing the mid-sagittal plane.
 
-    Index i grows towards the patient's left (the file's orientation is RAI, i.e. LPS).
+    In the painted layout index i grows towards the patient's left, j posterior, k superior (LPS).
     """
     r = ellipsoid_radius(grid, (0.0, 0.0, 0.0), BRAIN_SEMI_AXES_MM)
     left = grid[0] > 0.0
@@ -125,7 +142,7 @@ def paint_hemispheres(labels: np.ndarray, grid: tuple[np.ndarray, np.ndarray, np
 
 
 def make_labels() -> tuple[np.ndarray, dict]:
-    """The sample label array, indexed [i, j, k], and its geometry.
+    """The sample label array as the file stores it, indexed [i, j, k], and its geometry.
 
     The geometry dict has ``spacing`` and ``origin`` (3-tuples, mm) and ``direction`` (3x3, the
     columns are the world directions of the index axes), so that a voxel centre is at
@@ -144,8 +161,9 @@ def make_labels() -> tuple[np.ndarray, dict]:
     paint_ellipsoid(labels, grid, 40, (16.0, -8.0, 2.0), (3.3, 3.3, 3.3))
     paint_ellipsoid(labels, grid, 41, (-16.0, -8.0, 2.0), (2.8, 2.8, 2.8))
     paint_ellipsoid(labels, grid, 1024, (0.0, 16.0, 2.0), (2.1, 2.1, 2.1))
-    geometry = {"spacing": SPACING, "origin": ORIGIN, "direction": direction_matrix()}
-    return labels, geometry
+    stored = np.ascontiguousarray(np.flip(labels, axis=MIRRORED_AXIS))
+    geometry = {"spacing": SPACING, "origin": file_origin(), "direction": direction_matrix()}
+    return stored, geometry
 
 
 def fmt(values: np.ndarray | tuple[float, ...]) -> str:
@@ -170,7 +188,7 @@ def metaimage_header(geometry: dict, compressed_size: int) -> str:
         f"TransformMatrix = {fmt(direction.T)}",
         f"Offset = {fmt(geometry['origin'])}",
         "CenterOfRotation = 0 0 0",
-        "AnatomicalOrientation = RAI",
+        "AnatomicalOrientation = RPI",
         f"ElementSpacing = {fmt(geometry['spacing'])}",
         "DimSize = " + " ".join(str(n) for n in DIMS),
         "ElementType = MET_SHORT",

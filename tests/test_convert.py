@@ -100,42 +100,55 @@ def test_grids_are_sparse_fog_volumes_with_metadata(converted):
     assert grid.background == 0
 
 
+def _truth_world(geometry: dict, ijk: np.ndarray) -> np.ndarray:
+    """World mm of file voxel indices (N, 3), from the generator's geometry alone."""
+    d, sp, o = (np.asarray(geometry[k], float) for k in ("direction", "spacing", "origin"))
+    return np.asarray(ijk, float) * sp @ d.T + o
+
+
 def test_transform_puts_voxels_where_the_file_says(converted, sample_truth):
+    """Every voxel of a structure maps, through the grid's transform, onto a dense grid voxel."""
     labels, geometry = sample_truth
-    direction = np.asarray(geometry["direction"])
-    spacing = np.asarray(geometry["spacing"])
-    origin = np.asarray(geometry["origin"])
     s = converted.manifest.structure(1024)
     (grid,) = read_grids(converted.out / s.file)
-    i, j, k = np.argwhere(labels == 1024)[0]
-    want = origin + direction @ (spacing * (i, j, k))
-    assert grid.transform.indexToWorld((int(i), int(j), int(k))) == pytest.approx(want, abs=1e-4)
-    # the hard voxel is among the densest of the grid at that index
     acc = grid.getConstAccessor()
-    assert acc.getValue((int(i), int(j), int(k))) > 0.3
+    ijk = np.argwhere(labels == 1024)
+    assert len(ijk) == 50
+    for world in _truth_world(geometry, ijk):
+        index = np.array(grid.transform.worldToIndex(tuple(world)))
+        assert index == pytest.approx(np.rint(index), abs=1e-4)
+        assert acc.getValue(tuple(int(v) for v in np.rint(index))) > 0.3
 
 
 def test_bbox_world_bounds_the_voxel_centres_tightly(converted, sample_truth):
-    labels, _ = sample_truth
-    m = np.asarray(converted.manifest.index_to_world)
+    labels, geometry = sample_truth
     for s in converted.manifest.structures:
-        ijk = np.argwhere(labels == s.label)
-        world = ijk @ m[:3, :3].T + m[:3, 3]
+        world = _truth_world(geometry, np.argwhere(labels == s.label))
         assert np.allclose(s.bbox_world, [world.min(0), world.max(0)], atol=1e-6), s.name
 
 
-def test_manifest_records_geometry_and_provenance(converted):
+def test_manifest_records_geometry_and_provenance(converted, sample_truth):
+    """The sample mirrors: the grids are right-handed, the file's own matrix is recorded."""
+    _, geometry = sample_truth
     data = json.loads((converted.out / "atlas.json").read_text())
-    assert data["schema_version"] == SCHEMA_VERSION
+    assert data["schema_version"] == SCHEMA_VERSION == 2
     assert data["units"] == "mm"
     assert data["dims"] == [96, 80, 64]
     assert data["spacing"] == pytest.approx([0.8, 0.8, 1.2])
-    assert data["origin"] == pytest.approx([-40, -35, 10])
     assert len(data["source"]["sha256"]) == 64
     assert data["source"]["path"].endswith("sample_labels.mha")
+    file_m = np.asarray(data["file_index_to_world"])
+    assert file_m[:3, 3] == pytest.approx(geometry["origin"])
+    assert np.linalg.det(file_m[:3, :3]) == pytest.approx(-0.8 * 0.8 * 1.2)
+    assert data["reversed_axis"] == 0
     m = np.asarray(data["index_to_world"])
-    assert m[:3, 3] == pytest.approx([-40, -35, 10])
-    assert np.linalg.norm(m[:3, 0]) == pytest.approx(0.8)
+    assert np.linalg.det(m[:3, :3]) == pytest.approx(0.8 * 0.8 * 1.2)
+    # grid voxel 0 along i is the file's last voxel along i; the other axes are the file's
+    last = _truth_world(geometry, np.array([[95, 0, 0]]))[0]
+    assert m[:3, 3] == pytest.approx(last)
+    assert data["origin"] == pytest.approx(last)
+    assert m[:3, 1:3] == pytest.approx(file_m[:3, 1:3])
+    assert m[:3, 0] == pytest.approx(-file_m[:3, 0])
     assert len(data["structures"]) == 12
     first = data["structures"][0]
     assert set(first) == {"label", "name", "color", "file", "voxel_count", "bbox_world"}
@@ -230,7 +243,8 @@ def test_all_background_field_is_refused(tmp_path):
 
 def test_reader_and_converter_agree_on_geometry(converted):
     field = read_label_field(DATA / "sample_labels.mha")
-    assert np.allclose(converted.manifest.index_to_world, field.index_to_world())
+    assert np.allclose(converted.manifest.file_index_to_world, field.index_to_world())
+    assert np.allclose(converted.manifest.index_to_world, field.right_handed().index_to_world())
 
 
 def test_cancelled_conversion_leaves_nothing(tmp_path):

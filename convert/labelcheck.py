@@ -1,0 +1,88 @@
+"""Tell a label field from an intensity image (MRI, CT) before the heavy work starts.
+
+A label field is piecewise constant: inside a structure, a voxel's neighbour along a row has
+the same value, so most labelled voxels repeat their neighbour's value (atlases and cell
+segmentations measure 60-95 %; the seed atlas 91 %). An intensity image varies from voxel to
+voxel: an int16 T1 template measures about 1 %, a uint8 one about 5 %, and it holds hundreds or
+thousands of distinct values, each scattered over most of the volume. Converting one would write
+thousands of volume-sized "structures" (262 s and 713 MB for a 6,187-value T1).
+
+The rule: a field is refused as an intensity image when it holds more than
+:data:`MAX_VALUES_UNCHECKED` distinct non-zero values *and* fewer than :data:`MIN_REPEAT_FRACTION`
+of the neighbour pairs along i that touch a labelled voxel hold the same value twice. The
+statistics come from evenly spaced k-slices (at most about :data:`SAMPLE_VOXELS` voxels), so the
+check takes well under a second on a 512^3 volume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+#: Fields with at most this many distinct non-zero values are always accepted (cheap anyway).
+MAX_VALUES_UNCHECKED = 64
+#: Below this share of repeated neighbours (with many values) a field is an intensity image.
+MIN_REPEAT_FRACTION = 0.3
+#: Voxels sampled (whole k-slices) for the statistics.
+SAMPLE_VOXELS = 16_000_000
+
+#: The command-line flag that skips the check.
+INSIST_FLAG = "--treat-as-labels"
+
+
+@dataclass(frozen=True)
+class LabelStatistics:
+    """What the check measured on the sampled slices."""
+
+    distinct_values: int
+    repeat_fraction: float
+    sampled_voxels: int
+
+    @property
+    def looks_like_intensity(self) -> bool:
+        """True where the rule above calls the field an intensity image."""
+        return (
+            self.distinct_values > MAX_VALUES_UNCHECKED
+            and self.repeat_fraction < MIN_REPEAT_FRACTION
+        )
+
+
+def label_statistics(labels: np.ndarray, sample_voxels: int = SAMPLE_VOXELS) -> LabelStatistics:
+    """Distinct non-zero values and the share of repeated neighbours along i, on k-slices."""
+    nx, ny, nz = labels.shape
+    step = max(1, int(np.ceil(nx * ny * nz / max(1, sample_voxels))))
+    sample = labels[:, :, ::step]
+    same = sample[1:] == sample[:-1]
+    labelled = sample != 0
+    touching = labelled[1:] | labelled[:-1]
+    pairs = int(np.count_nonzero(touching))
+    repeated = int(np.count_nonzero(same & touching))
+    values = sample[labelled]
+    if values.dtype.itemsize <= 2:
+        offset = -int(np.iinfo(values.dtype).min)
+        distinct = int(np.count_nonzero(np.bincount(values.astype(np.int64) + offset)))
+    else:
+        distinct = int(np.unique(values).size)
+    return LabelStatistics(distinct, repeated / pairs if pairs else 1.0, int(sample.size))
+
+
+def check_label_field(labels: np.ndarray, path: Path | str) -> LabelStatistics:
+    """Refuse an intensity image with one line naming the file, the reason and the way out.
+
+    Raises:
+        InputError: where :attr:`LabelStatistics.looks_like_intensity` holds.
+    """
+    stats = label_statistics(labels)
+    if stats.looks_like_intensity:
+        raise InputError(
+            f"{path}: this looks like an intensity image (MRI/CT), not a label field: "
+            f"{stats.distinct_values} distinct values, and only {100 * stats.repeat_fraction:.0f} "
+            f"% of labelled voxels repeat their neighbour's value (label fields: over "
+            f"{100 * MIN_REPEAT_FRACTION:.0f} %). Choose the values to convert with --labels, "
+            f"or insist with {INSIST_FLAG}"
+        )
+    return stats
