@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
 from .convert.errors import LabelVolumesError
 from .convert.labelcheck import INSIST_FLAG
+from .convert.readers import SUFFIXES, formats_help
 from .convert.smoothing import DEFAULT_SMOOTH
 
 PROG = "label-volumes"
@@ -23,8 +25,12 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
         help="label field -> one OpenVDB density grid per structure + atlas.json",
-        description="Convert a label field (.mha .mhd .nrrd .seg.nrrd .nii .nii.gz .vti) into "
-        "one sparse, anti-aliased OpenVDB density grid per structure plus a JSON manifest.",
+        description=textwrap.fill(
+            f"Convert a label field ({' '.join(SUFFIXES)}) into one sparse, anti-aliased "
+            "OpenVDB density grid per structure plus a JSON manifest."
+        ),
+        epilog="formats:\n" + formats_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("input", type=Path, help="the label field")
     p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table (auto-detected)")

@@ -116,12 +116,10 @@ def cached_conversion(
 
 
 def stem(path: Path) -> str:
-    """A label field's name without its (possibly double) extension."""
-    name = path.name
-    for ext in (".seg.nrrd", ".nii.gz"):
-        if name.endswith(ext):
-            return name[: -len(ext)]
-    return path.stem
+    """A label field's name without its (possibly double) extension, from the readers' table."""
+    from ..convert.readers import stem as field_stem
+
+    return field_stem(path)
 
 
 def load(

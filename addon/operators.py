@@ -21,6 +21,7 @@ from ..convert.export import export_atlas
 from ..convert.manifest import (
     is_atlas_folder,
 )
+from ..convert.readers import file_browser_glob
 from ..convert.smoothing import DEFAULT_SMOOTH
 from . import atlas as atlas_mod
 from . import camera, clip
@@ -30,7 +31,7 @@ from .render_settings import RenderError, configure_render, render_still
 UNDOABLE = {"REGISTER", "UNDO"}  # operators that change data
 REGISTER_ONLY = {"REGISTER"}  # renders and exports: nothing in the .blend to undo
 ERRORS = (LabelVolumesError, RenderError, ValueError, OSError)
-LABEL_FIELD_GLOB = "*.mha;*.mhd;*.nrrd;*.nii;*.nii.gz;*.vti"
+LABEL_FIELD_GLOB = file_browser_glob()  # from the readers' table of formats
 COLOR_TABLE_GLOB = "*.txt;*.ctbl;*.csv;*.lut"
 VIEW_ITEMS = [
     (k, k.capitalize(), f"Look at the atlas from the {k} side") for k in camera.STANDARD_VIEWS

@@ -1,0 +1,136 @@
+"""What every reader shares: the raw result, header-number parsing, exact-size data reads and
+the checks that turn voxel values and geometry into a valid :class:`LabelField`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+import numpy as np
+
+from ..errors import InputError
+from ..labelfield import Segment
+
+INT32_MAX = 2**31 - 1
+#: The refusal for integer types wider than the 32 bits the converter handles.
+WIDE_INTEGERS = "voxels are not supported (use an integer type of at most 32 bits)"
+
+
+@dataclass
+class Raw:
+    """What a format reader hands back: voxel data [i, j, k] and geometry, not yet validated."""
+
+    data: np.ndarray
+    spacing: Any
+    origin: Any
+    direction: Any
+    space: str = "unknown"
+    segments: dict[int, Segment] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- header parsing
+
+
+def floats(text: str, count: int, what: str, path: Path) -> list[float]:
+    """Parse exactly ``count`` numbers from a whitespace- or comma-separated header value."""
+    parts = text.replace(",", " ").split()
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        raise InputError(f"{path}: the header's {what} is not numeric: {text.strip()!r}") from None
+    if len(values) != count:
+        raise InputError(f"{path}: the header's {what} needs {count} numbers, got {len(values)}")
+    return values
+
+
+def read_voxels(stream: BinaryIO, dtype: np.dtype, count: int, path: Path) -> np.ndarray:
+    """Read exactly ``count`` voxels of ``dtype`` from a (possibly compressed) binary stream.
+
+    Raises:
+        InputError: when the stream ends before ``count`` voxels.
+    """
+    out = np.empty(count, dtype=dtype)
+    nbytes = out.nbytes
+    view = memoryview(out.view(np.uint8))
+    got = 0
+    while got < nbytes:
+        n = stream.readinto(view[got:])  # type: ignore[attr-defined]
+        if not n:
+            break
+        got += n
+    if got != nbytes:
+        raise InputError(f"{path}: the voxel data is truncated ({got} of {nbytes} bytes)")
+    return out
+
+
+def fortran_volume(flat: np.ndarray, dims: tuple[int, int, int]) -> np.ndarray:
+    """A flat buffer whose first index runs fastest, as a zero-copy [i, j, k] array."""
+    nx, ny, nz = dims
+    return flat.reshape((nz, ny, nx)).transpose(2, 1, 0)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def as_labels(data: np.ndarray, path: Path) -> np.ndarray:
+    """Validate voxel values and return them as an integer array of at most 32 bits."""
+    if data.ndim != 3 or data.size == 0:
+        raise InputError(f"{path}: the voxel data is empty or not 3D")
+    if not data.dtype.isnative:
+        data = data.byteswap().view(data.dtype.newbyteorder("="))
+    kind = data.dtype.kind
+    if kind == "b":
+        data = data.view(np.uint8)
+        kind = "u"
+    if kind in "iu":
+        if data.dtype.itemsize > 4:
+            raise InputError(f"{path}: {data.dtype} {WIDE_INTEGERS}")
+        if data.dtype == np.uint32 and int(data.max()) > INT32_MAX:
+            raise InputError(f"{path}: uint32 label values above {INT32_MAX} are not supported")
+    elif kind == "f":
+        data = float_to_int(data, path)
+    else:
+        raise InputError(f"{path}: {data.dtype} voxels are not label values")
+    if not data.any():
+        raise InputError(f"{path}: every voxel is background (0): no labels to convert")
+    return data
+
+
+def float_to_int(data: np.ndarray, path: Path) -> np.ndarray:
+    """Cast a float array whose values are all integers to the smallest fitting integer type."""
+    if not np.array_equal(data, np.rint(data)):
+        raise InputError(
+            f"{path}: the voxels hold non-integer values ({data.dtype}): not a label field"
+        )
+    lo, hi = float(data.min()), float(data.max())
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo < -(2**31) or hi > INT32_MAX:
+        raise InputError(f"{path}: label values outside the 32-bit integer range")
+    choices = (np.uint8, np.uint16, np.int32) if lo >= 0 else (np.int8, np.int16, np.int32)
+    for dtype in choices:
+        info = np.iinfo(dtype)
+        if info.min <= lo and hi <= info.max:
+            return data.astype(dtype, order="K")
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def geometry(
+    spacing: Any, origin: Any, direction: Any, path: Path
+) -> tuple[tuple[float, float, float], tuple[float, float, float], np.ndarray]:
+    """Normalise geometry: positive spacing (signs folded into direction), finite values."""
+    s = np.asarray(spacing, dtype=float).reshape(3)
+    o = np.asarray(origin, dtype=float).reshape(3)
+    d = np.array(direction, dtype=float).reshape(3, 3)
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(o)) and np.all(np.isfinite(d))):
+        raise InputError(f"{path}: the header's geometry holds non-finite numbers")
+    if np.any(s == 0):
+        raise InputError(f"{path}: a voxel spacing is 0")
+    d = d * np.sign(s)[None, :]
+    s = np.abs(s)
+    if abs(np.linalg.det(d)) < 1e-6:
+        raise InputError(f"{path}: the direction matrix is singular")
+    return (
+        (float(s[0]), float(s[1]), float(s[2])),
+        (float(o[0]), float(o[1]), float(o[2])),
+        d,
+    )
