@@ -3,18 +3,21 @@
 Run with the project's interpreter (``make extension`` does): ``.venv/bin/python
 .ci/build_extension.py [--output-dir dist] [--cache DIR]``.
 
-1. Every wheel listed in ``blender_manifest.toml`` (vtk, one per platform) is downloaded once
-   with ``pip download --no-deps --only-binary=:all: --platform ... --python-version 3.11`` into
-   the cache (default ``~/.cache/label-volumes/wheels``) and hard-linked (or copied) into
-   ``./wheels/`` (gitignored), where the manifest points.
-2. The bundled vtk must be the vtk installed here (the one the tests ran against): a mismatch
-   stops the build and says which manifest lines to change.
-3. ``blender_ext.py build --split-platforms`` (the extension tool shipped in the bpy wheel)
-   writes one zip per platform, each holding only its own wheel.
-4. Every zip is checked: only run-time files (``ALLOWED_TOP``) and exactly its platform's wheel.
+1. Every wheel listed in ``blender_manifest.toml`` (vtk, one per platform and Python: cp311 for
+   Blender 5.0, cp313 for 5.1 and 5.2) is downloaded once with ``pip download --no-deps
+   --only-binary=:all: --platform ... --python-version 3.X`` into the cache (default
+   ``~/.cache/label-volumes/wheels``) and hard-linked (or copied) into ``./wheels/``
+   (gitignored), where the manifest points.
+2. The bundled vtk must be the vtk installed here (the one the tests ran against), and every
+   platform needs a wheel for every Python in ``addon/compat.py``: a mismatch stops the build
+   and says which manifest lines to change.
+3. ``blender_ext.py build --split-platforms`` (the extension tool shipped in this interpreter's
+   bpy wheel; 5.0's and 5.2's take the same flags) writes one zip per platform, each holding
+   only its own platform's wheels. Blender installs the one matching its Python.
+4. Every zip is checked: only run-time files (``ALLOWED_TOP``) and exactly its platform's wheels.
 
-Adding a platform: add it to ``platforms`` and its wheel to ``wheels`` in the manifest (the
-file name as on PyPI, e.g. ``vtk-<ver>-cp311-cp311-win_amd64.whl``); this script fetches it.
+Adding a platform: add it to ``platforms`` and its wheels to ``wheels`` in the manifest (the
+file names as on PyPI, e.g. ``vtk-<ver>-cp313-cp313-win_amd64.whl``); this script fetches them.
 """
 
 from __future__ import annotations
@@ -29,6 +32,13 @@ import time
 import tomllib
 import zipfile
 from pathlib import Path
+
+from label_volumes.addon.compat import (
+    bpy_package_dir,
+    cpython_tag,
+    extension_tool,
+    supported_pythons,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CACHE = Path.home() / ".cache" / "label-volumes" / "wheels"
@@ -45,16 +55,10 @@ _MACHINES = {"x86_64": "x64", "amd64": "x64", "aarch64": "arm64", "arm64": "arm6
 
 def blender_ext_script() -> Path:
     """The extension tool inside the installed bpy wheel."""
-    import importlib.util
-
-    spec = importlib.util.find_spec("bpy")
-    if spec is None or not spec.submodule_search_locations:
-        raise SystemExit("bpy is not installed in this interpreter (pip install bpy==5.0.1)")
-    base = Path(next(iter(spec.submodule_search_locations)))
-    found = sorted(base.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
-    if not found:
-        raise SystemExit(f"blender_ext.py not found under {base}")
-    return found[-1]
+    try:
+        return extension_tool(bpy_package_dir())
+    except LookupError as exc:
+        raise SystemExit(f"{exc} (make sets up .venv with bpy; see README)") from exc
 
 
 def wheel_tags(filename: str) -> tuple[str, str, str, list[str]]:
@@ -178,8 +182,16 @@ def main(argv: list[str] | None = None) -> int:
         if not wheel_platforms(Path(wheel).name) & set(platforms):
             raise SystemExit(f"{wheel} serves none of the manifest platforms {platforms}")
     for platform in platforms:
-        if not any(platform in wheel_platforms(Path(w).name) for w in wheels):
-            raise SystemExit(f"no wheel in blender_manifest.toml for platform {platform}")
+        for python in supported_pythons():
+            tag = cpython_tag(python)
+            if not any(
+                platform in wheel_platforms(Path(w).name) and wheel_tags(Path(w).name)[2] == tag
+                for w in wheels
+            ):
+                raise SystemExit(
+                    f"no {tag} wheel in blender_manifest.toml for platform {platform} "
+                    f"(Python {python[0]}.{python[1]}, see addon/compat.py)"
+                )
 
     cache: Path = args.cache.expanduser().resolve()
     for wheel in wheels:

@@ -1,19 +1,24 @@
 """The Blender extension: manifest validity, the built zips, and an install into a clean Blender.
 
+Every test here runs against the bpy of the interpreter running the suite (Blender 5.0 in
+``.venv``, 5.2 LTS in ``.venv313``): validation and building use that version's own extension
+tool, and the install goes into that version. ``make test`` covers one, ``.ci/run`` both.
+
 The install test runs Blender (the bpy module) in a subprocess that can see nothing but the
-standard library, ``bpy`` and ``numpy``: ``python -I -S`` (no site-packages, no PYTHON* variables,
-no script or working folder on ``sys.path``) plus one temporary folder holding symlinks to just
-those two packages. So ``vtk`` and ``label_volumes`` can only come from the zip, which the
-subprocess checks before and after installing it. Deselect the two slow tests with
-``-m "not extension"``.
+standard library and bpy with its declared requirements (numpy, and since 5.2 ``cattrs``, which
+the extension manager imports): ``python -I -S`` (no site-packages, no PYTHON* variables, no
+script or working folder on ``sys.path``) plus one temporary folder holding symlinks to just
+those distributions, as real Blender bundles them in its Python. So ``vtk`` and
+``label_volumes`` can only come from the zip, which the subprocess checks before and after
+installing it. Deselect the two slow tests with ``-m "not extension"``.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
-import importlib.util
 import json
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -23,6 +28,7 @@ from pathlib import Path
 import pytest
 
 import label_volumes
+from label_volumes.addon import compat
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "blender_manifest.toml"
@@ -31,30 +37,25 @@ WHEEL_CACHE = Path(
     os.environ.get("LABEL_VOLUMES_WHEEL_CACHE", Path.home() / ".cache/label-volumes/wheels")
 )
 EXPECTED_STRUCTURES = 12  # labels in data/sample_colors.txt besides background
+THIS_PYTHON = sys.version_info[:2]
 
 
 extension = pytest.mark.extension  # deselect with -m "not extension"
 
 
 def _bpy_dir() -> Path:
-    spec = importlib.util.find_spec("bpy")
-    if spec is None or not spec.submodule_search_locations:
+    try:
+        return compat.bpy_package_dir()
+    except LookupError:
         pytest.skip("bpy is not installed")
-    return Path(next(iter(spec.submodule_search_locations)))
-
-
-def _scripts_dir() -> Path:
-    found = sorted(_bpy_dir().glob("*/scripts"))
-    assert found, "no scripts folder in the bpy wheel"
-    return found[-1]
 
 
 def _blender_ext() -> Path:
-    return _scripts_dir() / "addons_core" / "bl_pkg" / "cli" / "blender_ext.py"
+    return compat.extension_tool(_bpy_dir())
 
 
 def _valid_tags() -> Path:
-    return _scripts_dir() / "modules" / "_bpy_internal" / "extensions" / "tags.py"
+    return compat.extension_valid_tags(_bpy_dir())
 
 
 def _manifest() -> dict:
@@ -82,16 +83,58 @@ def test_manifest_matches_the_package():
         assert len(reason) <= 64 and not reason.endswith(".")
 
 
-def test_manifest_bundles_only_the_installed_vtk_for_every_platform():
+def test_manifest_bundles_only_the_installed_vtk_for_every_platform_and_python():
     m = _manifest()
     vtk_version = importlib.metadata.version("vtk")
     names = [Path(w).name for w in m["wheels"]]
     assert all(w.startswith("./wheels/") for w in m["wheels"])
     assert {n.split("-")[0] for n in names} == {"vtk"}, "only vtk: Blender has numpy, openvdb"
     assert {n.split("-")[1] for n in names} == {vtk_version}, "bundle the vtk that was tested"
-    assert all("-cp311-" in n for n in names), "Blender 5.0 runs CPython 3.11"
-    assert len(names) == len(m["platforms"])
-    assert "linux-x64" in m["platforms"]
+    # One wheel per platform and Python: cp311 (Blender 5.0) and cp313 (5.1, 5.2).
+    tags = [compat.cpython_tag(p) for p in compat.supported_pythons()]
+    assert tags == ["cp311", "cp313"]
+    suffix = {"linux-x64": "_x86_64.whl", "windows-x64": "-win_amd64.whl"}
+    suffix["macos-arm64"] = "_arm64.whl"
+    assert sorted(m["platforms"]) == sorted(suffix)
+    for platform, end in suffix.items():
+        for tag in tags:
+            matching = [n for n in names if f"-{tag}-{tag}-" in n and n.endswith(end)]
+            assert len(matching) == 1, (platform, tag, names)
+    assert len(names) == len(m["platforms"]) * len(tags)
+
+
+def test_compat_table_matches_this_blender_and_the_pins():
+    """addon/compat.py's Blender -> Python table holds for the bpy running here, and its tested
+    bpy per Python is what pyproject.toml pins (and what is installed)."""
+    bpy = pytest.importorskip("bpy")
+    assert compat.python_for_blender(bpy.app.version) == THIS_PYTHON
+    assert importlib.metadata.version("bpy") == compat.TESTED_BPY[THIS_PYTHON]
+    numpy_major = int(importlib.metadata.version("numpy").split(".")[0])
+    assert numpy_major == (1 if THIS_PYTHON < (3, 12) else 2)
+    extra = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["project"]
+    pins = {}
+    for req in extra["optional-dependencies"]["blender"]:
+        found = re.fullmatch(r"bpy==([\d.]+); python_version ([<>=]+) '(3\.\d+)'", req)
+        assert found, req
+        pins[found.group(2), found.group(3)] = found.group(1)
+    assert pins == {("<", "3.12"): "5.0.1", (">=", "3.13"): "5.2.3"}
+    assert set(compat.TESTED_BPY.values()) == set(pins.values())
+    with pytest.raises(ValueError, match=r"Blender 4\.2 is not supported"):
+        compat.python_for_blender((4, 2, 0))
+
+
+def test_runtime_requirements_are_bpys_own_and_exclude_vtk():
+    names = {n.lower() for n in compat.runtime_requirements("bpy")}
+    declared = {
+        re.match(r"[A-Za-z0-9._-]+", r).group(0).lower()
+        for r in importlib.metadata.requires("bpy") or []
+    }
+    assert {"bpy", "numpy"} <= names
+    assert declared <= names, declared - names
+    assert "vtk" not in names and "label-volumes" not in names
+    bpy_version = tuple(int(x) for x in importlib.metadata.version("bpy").split(".")[:2])
+    if bpy_version >= (5, 2):
+        assert "cattrs" in names  # imported by 5.2's extension manager at start-up
 
 
 def test_manifest_validates_with_blenders_tags():
@@ -135,12 +178,13 @@ RUNTIME_DIRS = {"convert", "addon", "wheels"}
 
 
 @extension
-def test_zips_hold_only_runtime_files_and_their_own_wheel(built):
+def test_zips_hold_only_runtime_files_and_their_own_wheels(built):
     wheel_suffix = {
         "linux-x64": "manylinux_2_17_x86_64.whl",
         "windows-x64": "win_amd64.whl",
         "macos-arm64": "macosx_11_0_arm64.whl",
     }
+    tags = [compat.cpython_tag(p) for p in compat.supported_pythons()]
     sources = {
         p.relative_to(ROOT).as_posix()
         for d in ("convert", "addon")
@@ -162,21 +206,24 @@ def test_zips_hold_only_runtime_files_and_their_own_wheel(built):
         assert not stray, f"{path.name} holds files not needed at run time: {sorted(stray)}"
         assert sources <= names, f"{path.name} misses {sorted(sources - names)}"
         wheels = sorted(n for n in names if n.startswith("wheels/"))
-        assert len(wheels) == 1 and wheels[0].endswith(wheel_suffix[platform]), wheels
+        assert len(wheels) == len(tags), wheels
+        for wheel, tag in zip(wheels, tags, strict=True):
+            assert f"-{tag}-{tag}-" in wheel and wheel.endswith(wheel_suffix[platform]), wheels
         assert manifest["build"]["generated"]["platforms"] == [platform]
+        assert sorted(manifest["build"]["generated"]["wheels"]) == [f"./{w}" for w in wheels]
         result = _run_ext("validate", "--valid-tags", str(_valid_tags()), str(path))
         assert result.returncode == 0, result.stdout + result.stderr
 
 
 # --- installing into a clean Blender ------------------------------------------------------------
 
-# Runs under `python -I -S` with argv: site_dir zip user_resources repo out_dir.
+# Runs under `python -I -S` with argv: site_dir zip foreign_zip user_resources repo out_dir.
 INSTALL_SCRIPT = r"""
 import json, os, sys, time
 
-site_dir, zip_path, user_resources, repo, out_dir = sys.argv[1:6]
+site_dir, zip_path, foreign_zip, user_resources, repo, out_dir = sys.argv[1:7]
 sys.path.insert(0, site_dir)
-report = {"sys_path": list(sys.path)}
+report = {"sys_path": list(sys.path), "python": list(sys.version_info[:2])}
 
 
 def missing(name):
@@ -193,8 +240,25 @@ report["before"] = {n: missing(n) for n in ("vtk", "vtkmodules", "label_volumes"
 t = time.perf_counter()
 import bpy
 import addon_utils
+import numpy
 
 report["bpy_seconds"] = time.perf_counter() - t
+report["blender"] = list(bpy.app.version)
+report["numpy"] = numpy.__version__
+
+# An extension whose only wheel is for a Python this Blender does not run is refused (Blender
+# raises and leaves it disabled, its wheel not installed): what keeps the manifest's open
+# version range honest.
+try:
+    bpy.ops.extensions.package_install_files(
+        filepath=foreign_zip, repo="user_default", enable_on_install=True)
+    report["foreign_error"] = None
+except RuntimeError as exc:
+    report["foreign_error"] = str(exc)
+probe = "bl_ext.user_default.label_volumes_probe"
+report["foreign_enabled"] = probe in bpy.context.preferences.addons
+report["foreign_wheel_missing"] = missing("probe")
+
 t = time.perf_counter()
 report["install"] = sorted(bpy.ops.extensions.package_install_files(
     filepath=zip_path, repo="user_default", enable_on_install=True))
@@ -210,7 +274,12 @@ import importlib.metadata
 
 report["vtk_file"] = vtk.__file__
 report["vtk_version"] = vtk.vtkVersion.GetVTKVersion()
-report["vtk_dist"] = str(importlib.metadata.distribution("vtk")._path)
+vtk_dist = importlib.metadata.distribution("vtk")
+report["vtk_dist"] = str(vtk_dist._path)
+report["vtk_wheel_tags"] = vtk_dist.read_text("WHEEL").split()
+report["vtk_dists"] = sorted(
+    n for n in os.listdir(os.path.dirname(report["vtk_dist"])) if n.startswith("vtk-")
+)
 
 # The add-on's own converter, as installed, reads the sample with the zip's vtk and writes VDBs.
 convert = __import__(name + ".convert.pipeline", fromlist=["convert"])
@@ -223,7 +292,7 @@ result = convert.convert(
 report["convert_structures"] = len(result.manifest.structures)
 report["convert_seconds"] = time.perf_counter() - t
 
-# The import operator (File > Import); it may still be missing while the add-on grows.
+# The import operator (File > Import), as a user runs it from the panel.
 report["operator"] = "import_label_field" in dir(bpy.ops.label_volumes)
 if report["operator"]:
     t = time.perf_counter()
@@ -238,7 +307,8 @@ if report["operator"]:
         o.data.grids.load()
     report["volumes_loaded"] = sum(1 for o in volumes if o.data.grids.is_loaded)
 
-# Every loaded module whose file is inside the repository (bpy and numpy are, via .venv).
+# Every loaded module whose file is inside the repository (bpy and its requirements are, via
+# the virtual environment the suite runs in).
 report["modules_in_repo"] = sorted(
     os.path.relpath(os.path.realpath(f), repo)
     for mod in list(sys.modules.values())
@@ -248,26 +318,61 @@ print("REPORT " + json.dumps(report), flush=True)
 """
 
 
-def _isolated_site(folder: Path) -> Path:
-    """A folder with symlinks to only bpy and numpy (bpy needs numpy) from this environment."""
+def _top_level_entries(dist: importlib.metadata.Distribution) -> set[str]:
+    """The names a distribution installs directly into site-packages (packages, modules,
+    its .dist-info and .libs folders), from its RECORD."""
+    return {
+        f.parts[0]
+        for f in dist.files or []
+        if f.parts and f.parts[0] not in ("..", "__pycache__") and len(f.parts[0]) > 0
+    }
+
+
+def _isolated_site(folder: Path) -> tuple[Path, set[str]]:
+    """A folder with symlinks to only bpy and the distributions it requires (numpy; since 5.2
+    also cattrs, which its extension manager imports at start-up), as real Blender bundles
+    them in its Python. Returns the folder and the linked names."""
     folder.mkdir()
-    bpy_dir = _bpy_dir()
-    site = bpy_dir.parent
-    numpy_dir = Path(importlib.util.find_spec("numpy").origin).parent
-    names = ["bpy", "numpy", "numpy.libs"]
-    names += [p.name for p in site.glob("bpy-*.dist-info")]
-    names += [p.name for p in numpy_dir.parent.glob("numpy-*.dist-info")]
-    for name in names:
-        src = site / name
-        if src.exists():
-            (folder / name).symlink_to(src)
-    assert not (folder / "vtk.py").exists() and not (folder / "vtkmodules").exists()
-    return folder
+    site = _bpy_dir().parent
+    names: set[str] = set()
+    for dist_name in compat.runtime_requirements("bpy"):
+        dist = importlib.metadata.distribution(dist_name)
+        assert Path(dist.locate_file("")).resolve() == site.resolve(), dist_name
+        names |= _top_level_entries(dist)
+    for name in sorted(names):
+        if (site / name).exists():
+            (folder / name).symlink_to(site / name)
+    assert not any(n.startswith(("vtk", "label_volumes", "label-volumes")) for n in names), names
+    return folder, names
+
+
+def _foreign_python_zip(folder: Path) -> Path:
+    """A tiny extension whose one wheel is for CPython 3.99, built with this Blender's tool."""
+    src = folder / "src"
+    (src / "wheels").mkdir(parents=True)
+    (src / "__init__.py").write_text("def register():\n    pass\n\n\ndef unregister():\n    pass\n")
+    wheel = "probe-1.0-cp399-cp399-any.whl"
+    with zipfile.ZipFile(src / "wheels" / wheel, "w") as zf:
+        zf.writestr("probe/__init__.py", "")
+    (src / "blender_manifest.toml").write_text(
+        'schema_version = "1.0.0"\nid = "label_volumes_probe"\nversion = "1.0.0"\n'
+        'name = "Probe"\ntagline = "Probe"\nmaintainer = "Label Volumes"\ntype = "add-on"\n'
+        f'blender_version_min = "5.0.0"\nlicense = ["SPDX:GPL-3.0-or-later"]\n'
+        f'wheels = ["./wheels/{wheel}"]\n',
+        "utf-8",
+    )
+    out = folder / "out"
+    out.mkdir()
+    result = _run_ext("build", "--source-dir", str(src), "--output-dir", str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    (built,) = out.glob("*.zip")
+    return built
 
 
 @extension
 def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
-    site = _isolated_site(tmp_path / "site")
+    site, linked = _isolated_site(tmp_path / "site")
+    foreign = _foreign_python_zip(tmp_path / "foreign")
     user_resources = tmp_path / "blender_user"
     user_resources.mkdir()
     out_dir = tmp_path / "out"
@@ -278,7 +383,7 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     env["BLENDER_USER_RESOURCES"] = str(user_resources)
     env["LABEL_VOLUMES_CACHE"] = str(out_dir / "cache")  # where the import operator converts
     cmd = [sys.executable, "-I", "-S", str(script), str(site), str(built["linux-x64"])]
-    cmd += [str(user_resources), str(ROOT), str(out_dir)]
+    cmd += [str(foreign), str(user_resources), str(ROOT), str(out_dir)]
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env)
     lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
     log = result.stdout[-3000:] + result.stderr[-3000:]
@@ -287,21 +392,41 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     assert result.returncode == 0, f"exit code {result.returncode}\n{log}"
     assert len(lines) == 1, log
     report = json.loads(lines[0].removeprefix("REPORT "))
+    # Blender's own add-ons (the extension manager among them) registered: none lacked a module
+    # (bpy 5.2's extension manager fails without cattrs, yet installs still report FINISHED).
+    assert "Exception in module register()" not in result.stdout + result.stderr, log
+
+    # The Blender of this suite, on its own Python and numpy.
+    assert tuple(report["python"]) == THIS_PYTHON
+    assert compat.python_for_blender(tuple(report["blender"])) == THIS_PYTHON
+    assert report["numpy"] == importlib.metadata.version("numpy")
 
     venv_or_repo = [p for p in report["sys_path"] if p.startswith(str(ROOT))]
     assert not venv_or_repo, venv_or_repo
     assert all(report["before"].values()), report["before"]
+
+    # The probe built for Python 3.99 was refused with Blender's own reason.
+    this = f"{THIS_PYTHON[0]}.{THIS_PYTHON[1]}"
+    reason = f"This Python version ({this}) isn't compatible with (3.99)"
+    assert reason in (report["foreign_error"] or ""), report["foreign_error"]
+    assert not report["foreign_enabled"] and report["foreign_wheel_missing"], report
+
     assert report["install"] == ["FINISHED"], log
     assert report["enabled"] and report["addon_loaded"], log
     assert Path(report["module_file"]).is_relative_to(user_resources), report["module_file"]
-    # vtk is the wheel bundled in the zip, unpacked into the extensions' shared site-packages.
+    # vtk is the zip's wheel for this Python (and only that one), unpacked into the extensions'
+    # shared site-packages.
     assert Path(report["vtk_file"]).is_relative_to(user_resources), report["vtk_file"]
     assert Path(report["vtk_dist"]).is_relative_to(user_resources), report["vtk_dist"]
+    assert f"/python{this}/site-packages/" in report["vtk_file"], report["vtk_file"]
+    tag = compat.cpython_tag(THIS_PYTHON)
+    assert f"{tag}-{tag}-manylinux_2_17_x86_64" in report["vtk_wheel_tags"], report
+    assert report["vtk_dists"] == [f"vtk-{importlib.metadata.version('vtk')}.dist-info"]
     assert report["vtk_version"] == importlib.metadata.version("vtk")
     assert report["convert_structures"] == EXPECTED_STRUCTURES
-    # Only bpy and numpy may load from this environment (through the symlinks).
-    site = os.path.relpath(_bpy_dir().parent.resolve(), ROOT)
-    allowed = tuple(f"{site}/{name}/" for name in ("bpy", "numpy", "numpy.libs"))
+    # Only bpy and its requirements may load from this environment (through the symlinks).
+    site_rel = os.path.relpath(_bpy_dir().parent.resolve(), ROOT)
+    allowed = tuple(f"{site_rel}/{name}" for name in linked)
     outside = [f for f in report["modules_in_repo"] if not f.startswith(allowed)]
     assert not outside, outside
 
