@@ -65,16 +65,21 @@ def test_cli_help_uses_the_table(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_vtk_is_imported_only_when_a_file_needs_it(tmp_path: Path) -> None:
-    """Importing the readers (CLI, add-on) or reading NRRD/NIfTI does not load VTK."""
+    """Importing the readers (CLI, add-on) or reading NIfTI, MGH and NRRD does not load VTK."""
     nib = pytest.importorskip("nibabel")
+    nrrd = pytest.importorskip("nrrd")
     import numpy as np
 
-    nii = tmp_path / "labels.nii.gz"
-    nib.save(nib.Nifti1Image(np.arange(24, dtype=np.int16).reshape(2, 3, 4), np.eye(4)), nii)
+    data = np.arange(24, dtype=np.int16).reshape(2, 3, 4)
+    files = [tmp_path / "labels.nii.gz", tmp_path / "labels.mgz", tmp_path / "labels.nrrd"]
+    nib.save(nib.Nifti1Image(data, np.eye(4)), files[0])
+    nib.save(nib.MGHImage(data, np.eye(4)), files[1])
+    nrrd.write(str(files[2]), data)
     code = (
         "import sys\n"
         "from label_volumes.convert.readers import read_label_field\n"
-        f"read_label_field({str(nii)!r})\n"
+        f"for path in {[str(f) for f in files]!r}:\n"
+        "    read_label_field(path)\n"
         "assert not [m for m in sys.modules if m.startswith('vtk')], 'VTK was imported'\n"
         "from label_volumes.convert.readers import vtk_io\n"
         "assert 'vtkmodules' in sys.modules\n"

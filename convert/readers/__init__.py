@@ -26,6 +26,7 @@ from ..errors import InputError
 from ..labelfield import LabelField
 from ._common import Raw, as_labels, geometry
 from .metaimage import read_metaimage
+from .mgh import read_mgh
 from .nifti import read_nifti
 from .nrrd import read_nrrd
 from .vti import read_vti
@@ -73,6 +74,12 @@ FORMATS: tuple[Format, ...] = (
         (".nii", ".nii.gz"),
         read_nifti,
         "NIfTI-1 and NIfTI-2 single files: sform, else qform",
+    ),
+    Format(
+        "FreeSurfer MGH",
+        (".mgz", ".mgh"),
+        read_mgh,
+        "FreeSurfer volumes (aseg.mgz, aparc+aseg.mgz): gzip or plain",
     ),
     Format("VTK image data", (".vti",), read_vti, "VTK XML image data"),
 )
