@@ -136,6 +136,9 @@ _R2_B = 0.5698402909980532
 _L_MIN, _L_MAX = 0.56, 0.84  # Oklab lightness range: clear of near-black and near-white
 _C_MIN, _C_MAX = 0.09, 0.20  # Oklab chroma range: clearly coloured, no greys
 _MIN_POOL = 2048
+# Farthest-point sampling costs pool x picks: beyond this many colours (cell segmentations with
+# 10,000 labels) the rest come from the low-discrepancy candidate sequence in order.
+_FARTHEST_POINT_MAX = 512
 
 
 def _candidate_pool(size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -166,15 +169,18 @@ def distinct_colors(
 
     Candidates are golden-angle hues with varied lightness and chroma; they are picked by
     farthest-point sampling in the perceptual Oklab space, so every new colour is as far as
-    possible from the colours already picked and from every colour in ``avoid``. For
-    ``n <= 512`` the result for ``n`` is a prefix of the result for ``n + 1`` (same ``avoid``).
+    possible from the colours already picked and from every colour in ``avoid``. Past 512
+    colours the remaining ones follow the candidate sequence (linear time: 10,000 colours for a
+    cell segmentation take milliseconds). The result for ``n`` is a prefix of the result for
+    ``n + 1`` (same ``avoid``).
     """
     n = int(n)
     if n < 0:
         raise ValueError(f"distinct_colors: n must be >= 0, got {n}")
     if n == 0:
         return []
-    pool_lab, pool_srgb = _candidate_pool(max(_MIN_POOL, 4 * n))
+    sampled = min(n, _FARTHEST_POINT_MAX)
+    pool_lab, pool_srgb = _candidate_pool(max(_MIN_POOL, 4 * sampled))
     avoid_arr = np.asarray([tuple(map(float, a))[:3] for a in avoid], dtype=np.float64)
     if avoid_arr.size:
         avoid_lab = srgb_to_oklab(np.clip(avoid_arr.reshape(-1, 3), 0.0, 1.0))
@@ -187,10 +193,24 @@ def distinct_colors(
     else:
         min_dist = np.full(len(pool_lab), np.inf)
     picked: list[int] = []
-    for _ in range(n):
+    for _ in range(sampled):
         idx = 0 if not picked and not avoid_arr.size else int(np.argmax(min_dist))
         picked.append(idx)
         d = np.linalg.norm(pool_lab - pool_lab[idx], axis=-1)
         min_dist = np.minimum(min_dist, d)
         min_dist[idx] = -1.0  # never pick the same candidate twice
-    return [tuple(float(v) for v in pool_srgb[i]) for i in picked]
+    chosen = [pool_srgb[i] for i in picked]
+    if n > sampled:
+        chosen += list(_sequence_colors(n - sampled, len(pool_lab), set(picked)))
+    return [tuple(float(v) for v in c) for c in chosen]
+
+
+def _sequence_colors(count: int, sampled_pool: int, picked: set[int]) -> np.ndarray:
+    """``count`` more candidates in sequence order, skipping the ones already picked."""
+    size = 2 * (sampled_pool + count)
+    while True:
+        _, srgb = _candidate_pool(size)
+        rest = [i for i in range(len(srgb)) if i not in picked]
+        if len(rest) >= count:
+            return srgb[rest[:count]]
+        size *= 2

@@ -8,13 +8,19 @@ from __future__ import annotations
 import numpy as np
 
 
-def intensity_image(n: int = 96, seed: int = 0, dtype=np.int16) -> np.ndarray:
-    """A T1-like head: a bright smooth blob with tissue texture and noise, air 0 outside."""
+def intensity_image(
+    n: int = 96, seed: int = 0, dtype=np.int16, amplitude: float = 1000.0
+) -> np.ndarray:
+    """A T1-like head: a bright smooth blob with tissue texture and noise, air 0 outside.
+
+    The noise is 2 % of ``amplitude``, so the number of grey levels grows with it (about 1,200
+    at the default, 6,000 at 5,000 on an MNI-sized grid).
+    """
     rng = np.random.default_rng(seed)
     g = np.mgrid[:n, :n, :n] / n - 0.5
     r2 = (g**2).sum(0)
-    head = 1000 * np.exp(-r2 / 0.08) + 200 * np.sin(40 * g[0]) * np.cos(30 * g[1])
-    head = head + rng.normal(0, 20, head.shape)
+    head = amplitude * (np.exp(-r2 / 0.08) + 0.2 * np.sin(40 * g[0]) * np.cos(30 * g[1]))
+    head = head + rng.normal(0, 0.02 * amplitude, head.shape)
     head[r2 > 0.2] = 0
     if np.dtype(dtype) == np.uint8:
         head = head / 5

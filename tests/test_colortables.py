@@ -471,3 +471,14 @@ def test_resolve_accepts_segment_objects():
     structures, _ = resolve_structures(np.array([0, 1, 2], dtype=np.uint16), None, segments)
     assert structures[1] == ("Liver", (1.0, 0.0, 0.0))
     assert structures[2][0] == "Spleen"
+
+
+def test_distinct_colors_for_a_cell_segmentation():
+    """10,000 colours (a label per cell): all different, valid, and prefix-stable past 512."""
+    colors = distinct_colors(10_000)
+    assert len(set(colors)) == 10_000
+    assert all(0.0 <= c <= 1.0 for color in colors for c in color)
+    assert distinct_colors(512) == colors[:512]
+    assert distinct_colors(700) == colors[:700]
+    # the sequence part keeps away from black and white like the sampled part
+    assert min(max(c) for c in colors[512:]) > 0.2 and max(min(c) for c in colors[512:]) < 0.9

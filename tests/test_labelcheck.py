@@ -53,7 +53,7 @@ def test_refusal_states_the_measured_figures(tmp_path):
     stats = label_statistics(a)
     assert stats.distinct_values == np.unique(a[a != 0]).size == 1178
     assert stats.repeat_fraction < 0.02  # measured 0.7 %
-    with pytest.raises(InputError, match=r"1178 distinct values, and only 1 % of labelled"):
+    with pytest.raises(InputError, match=r"1178 distinct values, and only 0.7 % of labelled"):
         check_label_field(a, "t1.nii")
 
 
