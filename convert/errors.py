@@ -1,8 +1,20 @@
-"""Domain errors: each carries one clear, user-facing line."""
+"""Domain errors: each carries one clear, user-facing line and the exit code the CLI returns.
+
+The one table of error types and exit codes: bad arguments exit 2, everything else the user can
+fix (unreadable input, a colour table with a bad line, an output that cannot be written) exits 1.
+"""
 
 
 class LabelVolumesError(Exception):
     """Base class of every error the user can fix (bad input, bad arguments, existing output)."""
+
+    exit_code = 1
+
+
+class ArgumentError(LabelVolumesError):
+    """A command-line argument, scene-file key or operator option is invalid (exit code 2)."""
+
+    exit_code = 2
 
 
 class InputError(LabelVolumesError):
