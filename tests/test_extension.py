@@ -155,6 +155,29 @@ def test_tag_validation_is_really_applied(tmp_path):
     assert "No Such Tag" in result.stdout + result.stderr
 
 
+# --- set-up: each Blender's Python -------------------------------------------------------------
+
+FIND_PYTHON = ROOT / ".ci" / "find_python"
+
+
+def test_find_python_finds_this_suites_python_and_nothing_for_an_unknown_one():
+    """The Makefile and .ci/run locate interpreters with .ci/find_python (PATH, then pyenv's
+    versions, where a pyenv Python need not be the global one)."""
+    this = f"{THIS_PYTHON[0]}.{THIS_PYTHON[1]}"
+    found = subprocess.run([str(FIND_PYTHON), this], capture_output=True, text=True, timeout=60)
+    assert found.returncode == 0, found.stderr
+    path = found.stdout.strip()
+    version = subprocess.run(
+        [path, "-c", "import sys; print(*sys.version_info[:2], sep='.')"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert version.stdout.strip() == this, (path, version.stdout, version.stderr)
+    missing = subprocess.run([str(FIND_PYTHON), "3.99"], capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 1 and missing.stdout == ""
+
+
 # --- the built zips -----------------------------------------------------------------------------
 
 
