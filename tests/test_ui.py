@@ -641,7 +641,7 @@ def test_modal_import_steps_on_timer_and_esc_cancels(addon, tmp_path, sample_lab
     import bpy
 
     from label_volumes.addon.operators import ConversionJob
-    from label_volumes.addon.operators import LABEL_VOLUMES_OT_import_label_field as Op
+    from label_volumes.addon.operators_import import LABEL_VOLUMES_OT_import_label_field as Op
 
     status, progress, reports = [], [], []
     wm = SimpleNamespace(

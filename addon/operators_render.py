@@ -1,0 +1,81 @@
+"""Render and export operators: a still with the panel's settings, the atlas as VDB files."""
+
+from typing import Any
+
+import bpy
+from bpy.props import BoolProperty, StringProperty
+
+from ..convert.export import export_atlas
+from . import atlas as atlas_mod
+from . import camera
+from . import properties as props
+from .operators_common import REGISTER_ONLY, Guarded, NeedsAtlas, abspath, bounds, root_or_error
+from .render_settings import configure_render, render_still
+
+# --- render and export ----------------------------------------------------------------------
+
+
+class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
+    """Render a still with the panel's preset, size and background to the output path"""
+
+    bl_idname = "label_volumes.render_still"
+    bl_label = "Render Still"
+    bl_options = REGISTER_ONLY
+
+    filepath: StringProperty(
+        name="Output", description="The image (default: the panel's output path)",
+        subtype="FILE_PATH", options={"SKIP_SAVE"},
+    )  # fmt: skip
+
+    def run(self, context: Any) -> set[str]:
+        from .scene_build import ensure_default_light
+
+        scene = context.scene
+        settings = scene.label_volumes
+        path = abspath(self.filepath or settings.render_path, "render output path")
+        root = props.active_root(context)
+        lit = root is not None and root.label_volumes.shading == "lit"
+        configure_render(
+            scene, preset=settings.render_preset, size=tuple(settings.render_size),
+            background=tuple(settings.background), lit=lit,
+        )  # fmt: skip
+        if lit:
+            ensure_default_light(scene)
+        if scene.camera is None and root is not None:
+            lo, hi = bounds(root)
+            camera.frame_bounds_camera(scene, lo, hi, atlas_mod.world_matrix(root))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        written = render_still(scene, path)
+        self.report({"INFO"}, f"rendered {written}")
+        return {"FINISHED"}
+
+
+class LABEL_VOLUMES_OT_export_vdb(Guarded, NeedsAtlas, bpy.types.Operator):
+    """Write the atlas's per-structure VDBs, the combined atlas.vdb and atlas.json to a folder"""
+
+    bl_idname = "label_volumes.export_vdb"
+    bl_label = "Export VDB"
+    bl_options = REGISTER_ONLY
+
+    directory: StringProperty(name="Folder", subtype="DIR_PATH")
+    filter_folder: BoolProperty(default=True, options={"HIDDEN"})
+    overwrite: BoolProperty(
+        name="Overwrite", description="Replace a folder that is not empty", default=False
+    )
+
+    def invoke(self, context: Any, event: Any) -> set[str]:
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def run(self, context: Any) -> set[str]:
+        root = root_or_error(context)
+        out = export_atlas(
+            atlas_mod.atlas_folder(root),
+            abspath(self.directory, "export folder"),
+            overwrite=self.overwrite,
+        )
+        self.report({"INFO"}, f"exported the atlas to {out}")
+        return {"FINISHED"}
+
+
+classes = (LABEL_VOLUMES_OT_render_still, LABEL_VOLUMES_OT_export_vdb)
