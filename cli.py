@@ -21,6 +21,13 @@ from .convert.smoothing import DEFAULT_SMOOTH
 PROG = "label-volumes"
 
 
+def _path(text: str) -> Path:
+    """A path argument; an empty one (``-o ""``) is refused rather than read as ``.``."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path")
+    return Path(text)
+
+
 def _convert_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
@@ -32,9 +39,9 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         epilog="formats:\n" + formats_help(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", type=Path, help="the label field")
-    p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table (auto-detected)")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="folder")
+    p.add_argument("input", type=_path, help="the label field")
+    p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
+    p.add_argument("-o", "--output", type=_path, required=True, metavar="OUT", help="folder")
     p.add_argument(
         "--smooth",
         type=float,
@@ -63,7 +70,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         smooth=args.smooth,
         combined=args.combined,
         half=args.half,
-        labels=parse_label_list(args.labels) if args.labels else None,
+        labels=parse_label_list(args.labels) if args.labels is not None else None,
         force=args.force,
         treat_as_labels=args.treat_as_labels,
     )

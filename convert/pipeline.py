@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .. import __version__
 from .colortables import read_color_table, resolve_structures, safe_name
-from .errors import InputError
+from .errors import ArgumentError, InputError
 from .export import write_combined
 from .grids import LabelVoxels, density_block, density_grid, group_voxels
 from .labelcheck import check_label_field
@@ -33,7 +33,7 @@ from .manifest import (
 from .output import atomic_folder, check_output
 from .progress import Progress, no_progress
 from .readers import read_label_field
-from .smoothing import DEFAULT_SMOOTH
+from .smoothing import DEFAULT_SMOOTH, check_smooth
 from .vdb import openvdb
 
 WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)
@@ -73,20 +73,30 @@ class ConvertResult:
         )
 
 
+#: The widest label range --labels takes (labels are at most 32-bit; a set of them is built).
+MAX_LABEL_RANGE = 1_000_000
+
+
 def parse_label_list(text: str) -> set[int]:
-    """Parse ``1,4,10-20`` into a set of labels; InputError on anything else."""
+    """Parse ``1,4,10-20`` into a set of labels; ArgumentError (exit 2) on anything else."""
+    if not text.strip():
+        raise ArgumentError("--labels: empty list (give labels like 1,4,10-20)")
     labels: set[int] = set()
     for part in text.split(","):
         match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
         if match is None:
-            raise InputError(f"--labels: '{part.strip()}' is not a label or a range like 10-20")
+            raise ArgumentError(f"--labels: '{part.strip()}' is not a label or a range like 10-20")
         lo = int(match[1])
         hi = int(match[2]) if match[2] else lo
         if lo > hi:
-            raise InputError(f"--labels: the range '{part.strip()}' runs backwards")
+            raise ArgumentError(f"--labels: the range '{part.strip()}' runs backwards")
+        if hi - lo >= MAX_LABEL_RANGE:
+            raise ArgumentError(
+                f"--labels: the range '{part.strip()}' spans more than {MAX_LABEL_RANGE:,} labels"
+            )
         labels.update(range(lo, hi + 1))
     if 0 in labels:
-        raise InputError("--labels: 0 is the background, not a structure")
+        raise ArgumentError("--labels: 0 is the background, not a structure")
     return labels
 
 
@@ -130,8 +140,7 @@ def iter_convert(
     options = options or ConvertOptions()
     start = time.perf_counter()
     source, out = Path(source), Path(out)
-    if options.smooth < 0:
-        raise InputError("--smooth must be 0 (hard edges) or a positive sigma in voxels")
+    check_smooth(options.smooth)
     check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
     field_ = read_label_field(source)

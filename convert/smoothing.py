@@ -8,11 +8,26 @@ a structure's optical depth does not change with smoothing.
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
+from .errors import ArgumentError
+
 DEFAULT_SMOOTH = 0.6  # voxels: smooth sub-voxel boundaries, keeps thin structures
+#: The strongest smoothing taken: sigma 10 already blurs a structure over ~60 voxels, and the
+#: padding (30 voxels a side) grows every structure's box; more would only exhaust memory.
+MAX_SMOOTH = 10.0
 MIN_TAP = 0.01  # taps weighing less than 1 % of the centre tap are dropped
+
+
+def check_smooth(sigma: float) -> float:
+    """``sigma`` if it is a usable smoothing (0..MAX_SMOOTH voxels); ArgumentError (exit 2) else."""
+    if not math.isfinite(sigma) or not 0.0 <= sigma <= MAX_SMOOTH:
+        raise ArgumentError(
+            f"--smooth {sigma:g}: give 0 (hard edges) or a sigma in voxels up to {MAX_SMOOTH:g}"
+        )
+    return float(sigma)
 
 
 @functools.cache

@@ -1,4 +1,8 @@
-"""Shared fixtures: paths to the sample and the seed atlas, and a Blender reset."""
+"""Shared fixtures: the sample and the seed atlas, and a Blender reset.
+
+The paths themselves live in helpers.py (with the other test helpers); they are re-exported
+here for tests that still import them from conftest.
+"""
 
 from __future__ import annotations
 
@@ -6,23 +10,21 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / "data"
-SHARED = ROOT.parent / "shared"
-SEED_ATLAS = SHARED / "seed" / "nac_brain_atlas"
-SEED_REFERENCE = SHARED / "seed" / "reference"
+from helpers import DATA, ROOT, SAMPLE_COLORS, SAMPLE_LABELS, SEED_ATLAS, SEED_REFERENCE, SHARED
+
+__all__ = ["DATA", "ROOT", "SEED_ATLAS", "SEED_REFERENCE", "SHARED"]
 
 
 @pytest.fixture
 def sample_labels() -> Path:
     """The synthetic sample label field committed in data/."""
-    return DATA / "sample_labels.mha"
+    return SAMPLE_LABELS
 
 
 @pytest.fixture
 def sample_colors() -> Path:
     """The colour table of the sample label field."""
-    return DATA / "sample_colors.txt"
+    return SAMPLE_COLORS
 
 
 @pytest.fixture

@@ -2,26 +2,16 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
 import pytest
 
 from label_volumes.cli import main
+from label_volumes.convert.errors import InputError
 
-from conftest import DATA
-
-SAMPLE = str(DATA / "sample_labels.mha")
-COLORS = str(DATA / "sample_colors.txt")
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(args))
-    except SystemExit as exc:  # argparse
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
+from helpers import COLORS, SAMPLE, run
 
 
 def test_python_m_converts_and_prints_a_summary(tmp_path):
@@ -39,30 +29,117 @@ def test_python_m_converts_and_prints_a_summary(tmp_path):
     assert (out / "atlas.json").is_file()
 
 
+def _last_error_line(err: str) -> str:
+    """The one error line: asserts there is exactly one line and no traceback."""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("label-volumes: error: ")
+    return lines[0].removeprefix("label-volumes: error: ")
+
+
 @pytest.mark.parametrize(
     ("make_args", "message"),
     [
-        (lambda t: [str(t / "missing.mha")], "not found|does not exist|no such"),
-        (lambda t: [str(t / "x.png")], "unknown label field type"),
-        (lambda t: [SAMPLE, "--colors", str(t / "none.txt")], "colour table not found"),
-        (lambda t: [SAMPLE, "--labels", "5-x"], "--labels"),
-        (lambda t: [SAMPLE, "--labels", "999"], "none of the labels"),
-        (lambda t: [SAMPLE, "--smooth", "-1"], "--smooth"),
+        (lambda t: [str(t / "missing.mha")], r"missing\.mha: no such file$"),
+        (lambda t: [str(t / "x.png")], r"x\.png: unknown label field type \(expected one of"),
+        (lambda t: [SAMPLE, "--colors", str(t / "none.txt")], r"colour table not found: .*none"),
+        (lambda t: [SAMPLE, "--labels", "999"], r"^none of the labels asked for with --labels"),
     ],
 )
-def test_bad_input_gives_one_line_and_no_output(tmp_path, capsys, make_args, message):
+def test_bad_input_gives_one_line_exit_1_and_no_output(tmp_path, capsys, make_args, message):
     args = make_args(tmp_path)
     if args[0].endswith(".png"):
         (tmp_path / "x.png").write_bytes(b"\x89PNG")
     code, _, err = run(capsys, "convert", *args, "-o", str(tmp_path / "out"))
     assert code == 1
-    lines = err.strip().splitlines()
-    assert lines[-1].startswith("label-volumes: error: ")
-    assert "Traceback" not in err
-    import re
-
-    assert re.search(message, lines[-1], re.IGNORECASE), lines[-1]
+    assert re.search(message, _last_error_line(err)), err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--smooth", "nan"], "--smooth nan: give 0 (hard edges) or a sigma in voxels up to 10"),
+        (["--smooth", "inf"], "--smooth inf: give 0 (hard edges) or a sigma in voxels up to 10"),
+        (["--smooth", "-1"], "--smooth -1: give 0 (hard edges) or a sigma in voxels up to 10"),
+        (["--smooth", "1e9"], "--smooth 1e+09: give 0 (hard edges) or a sigma in voxels up to 10"),
+        (["--labels", "1,abc"], "--labels: 'abc' is not a label or a range like 10-20"),
+        (["--labels", "5-x"], "--labels: '5-x' is not a label or a range like 10-20"),
+        (["--labels", "9-3"], "--labels: the range '9-3' runs backwards"),
+        (["--labels", "0,4"], "--labels: 0 is the background, not a structure"),
+        (["--labels="], "--labels: empty list (give labels like 1,4,10-20)"),
+        (
+            ["--labels", "1-99999999999"],
+            "--labels: the range '1-99999999999' spans more than 1,000,000 labels",
+        ),
+    ],
+)
+def test_bad_arguments_give_one_line_exit_2_and_no_output(tmp_path, capsys, args, message):
+    code, _, err = run(capsys, "convert", SAMPLE, *args, "-o", str(tmp_path / "out"))
+    assert code == 2
+    assert _last_error_line(err) == message
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [(["-o", ""], "-o/--output"), (["-o", "out", "--colors", ""], "--colors"), ([], "input")],
+)
+def test_empty_path_is_refused_not_read_as_the_current_folder(tmp_path, capsys, args, name):
+    source = [] if name == "input" else [SAMPLE]
+    if name == "input":
+        args = ["", "-o", str(tmp_path / "out")]
+    code, _, err = run(capsys, "convert", *source, *args)
+    assert code == 2
+    assert err.strip().splitlines()[-1] == (
+        f"label-volumes convert: error: argument {name}: an empty path"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_folder_given_as_input_is_named_a_folder(tmp_path, capsys):
+    folder = tmp_path / "scans"
+    folder.mkdir()
+    (folder / "b.nii.gz").write_bytes(b"")
+    (folder / "a.mha").write_bytes(b"")
+    (folder / "notes.txt").write_text("x")
+    code, _, err = run(capsys, "convert", str(folder), "-o", str(tmp_path / "out"))
+    assert code == 1
+    line = _last_error_line(err)
+    assert (
+        line == f"{folder} is a folder, not a label field: give one of its files (a.mha, b.nii.gz)"
+    )
+    (folder / "a.mha").unlink()
+    (folder / "b.nii.gz").unlink()
+    code, _, err = run(capsys, "convert", str(folder), "-o", str(tmp_path / "out"))
+    assert _last_error_line(err).startswith(f"{folder} is a folder, not a label field file (.mha")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_converted_folder_given_as_input_says_to_render_it(tmp_path, capsys):
+    atlas = tmp_path / "atlas"
+    assert run(capsys, "convert", SAMPLE, "-o", str(atlas), "--labels", "40")[0] == 0
+    code, _, err = run(capsys, "convert", str(atlas), "-o", str(tmp_path / "again"))
+    assert code == 1
+    assert _last_error_line(err) == (
+        f"{atlas} is a folder already converted (it holds atlas.json): render it with "
+        f"'label-volumes render {atlas}', or use Load Atlas in Blender"
+    )
+
+
+def test_a_brainglobe_folder_given_as_input_says_what_to_do(tmp_path, capsys):
+    folder = tmp_path / "allen_mouse_25um_v1.2"
+    folder.mkdir()
+    for name in ("annotation.tiff", "reference.tiff", "structures.json", "metadata.json"):
+        (folder / name).write_bytes(b"")
+    code, _, err = run(capsys, "convert", str(folder), "-o", str(tmp_path / "out"))
+    assert code == 1
+    line = _last_error_line(err)
+    assert line.startswith(f"{folder} looks like a BrainGlobe atlas folder, whose annotation.tiff")
+    assert line.endswith(
+        "save the annotation volume as NIfTI or NRRD with its voxel size "
+        "(for example with brainglobe-atlasapi and nibabel) and convert that file"
+    )
 
 
 def test_bad_table_line_names_file_and_line(tmp_path, capsys):
@@ -108,15 +185,22 @@ def test_warnings_name_labels_missing_from_the_table(tmp_path, capsys):
         "2,3",
     )
     assert code == 0
-    assert "label 3" in err or "3" in err
-    assert "999" in err
+    warnings = [line for line in err.splitlines() if line.startswith("warning: ")]
+    assert warnings == [
+        "warning: label 3 is in the volume but not in colour table partial.txt; "
+        "named 'label_3' with a generated colour",
+        "warning: 1 colour table entry is not in the volume (labels 999); skipped",
+    ]
 
 
 def test_debug_shows_the_traceback(tmp_path, capsys):
-    with pytest.raises(Exception, match=r"not found|does not exist|no such"):
+    with pytest.raises(InputError, match=r"missing\.mha: no such file$"):
         main(["convert", str(tmp_path / "missing.mha"), "-o", str(tmp_path / "o"), "--debug"])
 
 
 def test_bad_arguments_exit_2(capsys):
     code, _, err = run(capsys, "convert", SAMPLE)
-    assert code == 2 and "-o" in err
+    assert code == 2
+    assert err.strip().splitlines()[-1] == (
+        "label-volumes convert: error: the following arguments are required: -o/--output"
+    )

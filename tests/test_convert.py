@@ -4,19 +4,22 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
+import re
 
 import numpy as np
 import pytest
 
 from label_volumes.convert import grids, smoothing
-from label_volumes.convert.errors import InputError, OutputError
+from label_volumes.convert.errors import ArgumentError, InputError, OutputError
 from label_volumes.convert.manifest import GRID_NAME, SCHEMA_VERSION, read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert, parse_label_list
 from label_volumes.convert.readers import read_label_field
+from label_volumes.convert.smoothing import MAX_SMOOTH
 from label_volumes.convert.vdb import openvdb
 
 from conftest import DATA
-from vdb_helpers import dense, read_grids
+from helpers import dense, read_grids
 
 
 def _make_sample_module():
@@ -194,9 +197,26 @@ def test_label_subset_and_hard_edges(tmp_path, sample_truth):
 
 def test_parse_label_list():
     assert parse_label_list("1,4,10-12") == {1, 4, 10, 11, 12}
-    for bad in ("a", "3-1", "0", "1,,2", "-4"):
-        with pytest.raises(InputError):
+    assert parse_label_list(" 7 - 8 ") == {7, 8}
+    for bad, message in [
+        ("a", "'a' is not a label"),
+        ("3-1", "'3-1' runs backwards"),
+        ("0", "0 is the background"),
+        ("1,,2", "'' is not a label"),
+        ("-4", "'-4' is not a label"),
+        ("", "empty list"),
+        ("1-2000000", "spans more than 1,000,000 labels"),
+    ]:
+        with pytest.raises(ArgumentError, match=re.escape(message)) as info:
             parse_label_list(bad)
+        assert info.value.exit_code == 2
+
+
+@pytest.mark.parametrize("sigma", [math.nan, math.inf, -0.1, MAX_SMOOTH + 0.1])
+def test_unusable_smoothing_is_an_argument_error_before_anything_is_read(tmp_path, sigma):
+    with pytest.raises(ArgumentError, match=r"^--smooth .*: give 0 \(hard edges\) or a sigma"):
+        convert(tmp_path / "not read.mha", tmp_path / "out", ConvertOptions(smooth=sigma))
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_output_folder_not_empty_is_refused_and_left_alone(tmp_path):

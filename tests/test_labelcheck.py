@@ -4,19 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import fields
 import numpy as np
 import pytest
 
-from label_volumes.cli import main
 from label_volumes.convert import pipeline
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.labelcheck import (
+    INSIST_FLAG,
     MIN_REPEAT_FRACTION,
     check_label_field,
     label_statistics,
 )
 from label_volumes.convert.pipeline import ConvertOptions, convert
+
+import fields
+from helpers import run
 
 nib = pytest.importorskip("nibabel")
 
@@ -61,13 +63,12 @@ def test_cli_refuses_with_one_line_and_insisting_converts(tmp_path, capsys):
     small = fields.intensity_image(n=24, dtype=np.uint8)
     assert label_statistics(small).looks_like_intensity
     path = _save(tmp_path / "ct.nii", small)
-    code = main(["convert", str(path), "-o", str(tmp_path / "out")])
-    _, err = capsys.readouterr()
+    code, _, err = run(capsys, "convert", str(path), "-o", str(tmp_path / "out"))
     assert code == 1
-    assert err.count("\n") == 1 and "intensity image" in err
+    assert err.count("\n") == 1
+    assert err.startswith(f"label-volumes: error: {path}: this looks like an intensity image")
     assert not (tmp_path / "out").exists()
-    code = main(["convert", str(path), "-o", str(tmp_path / "out"), "--treat-as-labels"])
-    out, err = capsys.readouterr()
+    code, out, err = run(capsys, "convert", str(path), "-o", str(tmp_path / "out"), INSIST_FLAG)
     assert code == 0, err
     n = np.unique(small[small != 0]).size
     assert f"wrote {n} structures" in out

@@ -21,8 +21,7 @@ from label_volumes.convert.pipeline import ConvertOptions, convert
 from label_volumes.convert.readers import SUFFIXES
 
 from conftest import DATA
-from image_helpers import read_png
-from vdb_helpers import dense, read_grids
+from helpers import dense, read_grids, read_png
 
 sitk = pytest.importorskip("SimpleITK")
 nib = pytest.importorskip("nibabel")

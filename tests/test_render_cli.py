@@ -15,10 +15,9 @@ from label_volumes.addon.render_cli import (
     jobs_from_args,
     parse_structure_spec,
 )
-from label_volumes.cli import main
 
 from conftest import DATA
-from image_helpers import read_png, srgb8
+from helpers import read_png, run, srgb8
 
 SAMPLE = str(DATA / "sample_labels.mha")
 COLORS = str(DATA / "sample_colors.txt")
@@ -28,15 +27,6 @@ def parse(*argv: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
     add_render_parser(parser.add_subparsers())
     return parser.parse_args(["render", *argv])
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    try:
-        code = main(list(args))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 #: A camera 200 mm in front of the cube's centre, looking straight through it.

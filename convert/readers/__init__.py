@@ -120,6 +120,33 @@ def formats_help() -> str:
     return "\n".join(f"  {f.name} ({' '.join(f.suffixes)}): {f.description}" for f in FORMATS)
 
 
+#: Files that mark a BrainGlobe atlas folder (brainglobe-atlasapi's layout).
+BRAINGLOBE_FILES = ("annotation.tiff", "structures.json")
+
+
+def folder_message(path: Path) -> str:
+    """The one line saying that ``path`` is a folder where a label field file was expected,
+    and what to do with it: a converted atlas, a BrainGlobe atlas, a folder of label fields."""
+    from ..manifest import is_atlas_folder
+
+    if is_atlas_folder(path):
+        return (
+            f"{path} is a folder already converted (it holds atlas.json): render it with "
+            f"'label-volumes render {path}', or use Load Atlas in Blender"
+        )
+    if all((path / name).is_file() for name in BRAINGLOBE_FILES):
+        return (
+            f"{path} looks like a BrainGlobe atlas folder, whose annotation.tiff is not a format "
+            "read here: save the annotation volume as NIfTI or NRRD with its voxel size "
+            "(for example with brainglobe-atlasapi and nibabel) and convert that file"
+        )
+    fields = sorted(p.name for p in path.iterdir() if p.is_file() and format_of(p) is not None)
+    if fields:
+        shown = ", ".join(fields[:3]) + (", ..." if len(fields) > 3 else "")
+        return f"{path} is a folder, not a label field: give one of its files ({shown})"
+    return f"{path} is a folder, not a label field file ({', '.join(SUFFIXES)})"
+
+
 def read_label_field(path: str | Path) -> LabelField:
     """Read a 3D integer label field and its index-to-world geometry from ``path``.
 
@@ -128,11 +155,13 @@ def read_label_field(path: str | Path) -> LabelField:
     holds them.
 
     Raises:
-        InputError: one line naming the file, when it is missing, of an unknown type,
+        InputError: one line naming the file, when it is missing or a folder, of an unknown type,
             unreadable or truncated, not 3D, multi-component, non-integer, of a 64-bit type
             (or uint32 above 2**31 - 1), or when every voxel is background (0).
     """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(folder_message(path))
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     fmt = format_of(path)
