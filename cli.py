@@ -85,6 +85,55 @@ def _run_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cache_parser(sub: argparse._SubParsersAction) -> None:
+    from .convert.cache import CACHE_ENV, CAP_ENV, DEFAULT_MAX_GB
+
+    p = sub.add_parser(
+        "cache",
+        help="list or clear the atlases converted for direct renders",
+        description=textwrap.fill(
+            "Label fields rendered or imported directly are converted once into a cache "
+            f"(${CACHE_ENV}, else ~/.cache/label-volumes/atlases). After each conversion the "
+            f"least recently used atlases are removed until it fits ${CAP_ENV} "
+            f"(default {DEFAULT_MAX_GB:g} GB; 0: no cap)."
+        ),
+    )
+    actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
+    actions.add_parser("list", help="folder, source, size and last use of each atlas")
+    clear = actions.add_parser("clear", help="remove every atlas, or those unused for DAYS")
+    clear.add_argument("--older-than", type=float, metavar="DAYS", help="only those unused for")
+    p.set_defaults(run=_run_cache)
+
+
+def _run_cache(args: argparse.Namespace) -> int:
+    import time
+
+    from .convert import cache
+
+    root = cache.cache_root()
+    if args.action == "clear":
+        removed = cache.clear(args.older_than)
+        mb = sum(e.bytes for e in removed) / 1e6
+        print(f"removed {_atlases(len(removed))} ({mb:.1f} MB) from {root}")
+        return 0
+    found = cache.entries()
+    cap = cache.max_bytes()
+    cap_text = f"cap {cap / 1e9:g} GB" if cap is not None else "no cap"
+    total = sum(e.bytes for e in found) / 1e6
+    width = max((len(e.folder.name) for e in found), default=0)
+    if found:
+        print(f"{'FOLDER':<{width}}  {'SIZE':>11}  {'LAST USE':<16}  SOURCE")
+    for e in found:
+        when = time.strftime("%Y-%m-%d %H:%M", time.localtime(e.last_used))
+        print(f"{e.folder.name:<{width}}  {e.bytes / 1e6:8.1f} MB  {when}  {e.source or '?'}")
+    print(f"{_atlases(len(found))}, {total:.1f} MB in {root} ({cap_text}, ${cache.CAP_ENV})")
+    return 0
+
+
+def _atlases(n: int) -> str:
+    return f"{n} atlas" if n == 1 else f"{n} atlases"
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
@@ -92,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _convert_parser(sub)
+    _cache_parser(sub)
     try:
         from .addon.render_cli import add_render_parser
     except ImportError:  # the render sub-command is being built

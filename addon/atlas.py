@@ -7,21 +7,15 @@ Volume object per structure parented to it, all sharing the atlas's transfer-fun
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+# The render cache is bpy-free (convert/cache.py); its functions are re-exported here.
+from ..convert.cache import cache_folder, cache_root, cached_conversion  # noqa: F401
 from ..convert.errors import InputError
-from ..convert.manifest import (
-    SCHEMA_VERSION,
-    STRUCTURES_DIR,
-    Manifest,
-    is_atlas_folder,
-    read_manifest,
-)
-from ..convert.smoothing import DEFAULT_SMOOTH
+from ..convert.manifest import STRUCTURES_DIR, Manifest, is_atlas_folder, read_manifest
 from . import materials
 from .clip import CLIP_GROUP_PROP
 
@@ -68,51 +62,6 @@ def world_matrix(obj: Any) -> Any:
         m = obj.parent.matrix_basis @ obj.matrix_parent_inverse @ m
         obj = obj.parent
     return m
-
-
-def cache_root() -> Path:
-    """Where label fields loaded directly are converted: $LABEL_VOLUMES_CACHE or the user cache."""
-    env = os.environ.get("LABEL_VOLUMES_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "label-volumes" / "atlases"
-
-
-def cache_folder(source: Path, colors: Path | None = None, smooth: float | None = None) -> Path:
-    """The cache folder of a label field: keyed by the content of the file and the colour
-    table, the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6) and
-    the manifest's schema version (so that a cache an older converter wrote is never reused).
-    """
-    from ..convert.pipeline import file_sha256
-
-    source = Path(source)
-    if not source.is_file():
-        raise InputError(f"label field not found: {source}")
-    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
-    key = hashlib.sha256()
-    key.update(file_sha256(source).encode())
-    if colors is not None:
-        if not Path(colors).is_file():
-            raise InputError(f"colour table not found: {colors}")
-        key.update(file_sha256(Path(colors)).encode())
-    key.update(f"smooth={smooth:.6g};schema={SCHEMA_VERSION}".encode())
-    return cache_root() / f"{stem(source)}-{key.hexdigest()[:16]}"
-
-
-def cached_conversion(
-    source: Path, colors: Path | None = None, smooth: float | None = None, progress=None
-) -> Path:
-    """Convert ``source`` into its cache folder unless it is there already; return the folder."""
-    from ..convert.pipeline import ConvertOptions, convert
-
-    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
-    folder = cache_folder(source, colors, smooth)
-    if not is_atlas_folder(folder):
-        options = ConvertOptions(colors=colors, smooth=smooth, force=True)
-        kwargs = {"progress": progress} if progress is not None else {}
-        convert(source, folder, options, **kwargs)
-    return folder
 
 
 def stem(path: Path) -> str:

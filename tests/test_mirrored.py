@@ -231,11 +231,11 @@ def test_folder_of_an_older_converter_is_refused_with_one_line(tmp_path):
 
 
 def test_cache_key_changes_with_the_schema_version(monkeypatch, sample_labels):
-    from label_volumes.addon import atlas
+    from label_volumes.convert import cache
 
-    first = atlas.cache_folder(sample_labels)
-    monkeypatch.setattr(atlas, "SCHEMA_VERSION", 99)
-    assert atlas.cache_folder(sample_labels) != first
+    first = cache.cache_folder(sample_labels)
+    monkeypatch.setattr(cache, "SCHEMA_VERSION", 99)
+    assert cache.cache_folder(sample_labels) != first
 
 
 # --------------------------------------------------------------------------- renders

@@ -1,0 +1,200 @@
+"""The render cache: label fields loaded directly are converted once into a folder of their own.
+
+A cache folder is keyed by the content of the label field and the colour table, the smoothing
+and the manifest's schema version (:func:`cache_folder`). Its modification time is its last
+use: :func:`cached_conversion` touches it on every use. After each conversion into the cache
+the least recently used folders are removed until the cache fits its cap
+(``$LABEL_VOLUMES_CACHE_MAX_GB``, default :data:`DEFAULT_MAX_GB`; ``0`` turns the cap off);
+the folder just made is never removed. ``label-volumes cache list|clear`` shows and empties it.
+
+Only folders holding an ``atlas.json`` (and leftovers of interrupted conversions) are ever
+removed, so a cache root pointed at a folder of other files loses nothing else. No bpy here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ArgumentError, InputError
+from .manifest import MANIFEST_NAME, SCHEMA_VERSION, is_atlas_folder
+from .smoothing import DEFAULT_SMOOTH
+
+CACHE_ENV = "LABEL_VOLUMES_CACHE"
+CAP_ENV = "LABEL_VOLUMES_CACHE_MAX_GB"
+#: The cap when $LABEL_VOLUMES_CACHE_MAX_GB is unset: about 100 seed-sized atlases (43 MB each).
+DEFAULT_MAX_GB = 5.0
+#: Leftovers of interrupted conversions (atomic_folder's temporary siblings) older than this are
+#: removed with the cache; younger ones may belong to a conversion that is still running.
+LEFTOVER_AGE_S = 24 * 3600.0
+DAY_S = 24 * 3600.0
+
+
+@dataclass(frozen=True)
+class CacheEntry:
+    """One converted atlas in the cache."""
+
+    folder: Path
+    #: The label field it was converted from, as its manifest records it ("" where unreadable).
+    source: str
+    bytes: int
+    #: Seconds since the epoch of the last use (the folder's modification time).
+    last_used: float
+
+
+def cache_root() -> Path:
+    """Where label fields loaded directly are converted: $LABEL_VOLUMES_CACHE or the user cache."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "label-volumes" / "atlases"
+
+
+def cache_folder(source: Path, colors: Path | None = None, smooth: float | None = None) -> Path:
+    """The cache folder of a label field: keyed by the content of the file and the colour
+    table, the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6) and
+    the manifest's schema version (so that a cache an older converter wrote is never reused).
+    """
+    from .pipeline import file_sha256
+    from .readers import stem
+
+    source = Path(source)
+    if not source.is_file():
+        raise InputError(f"label field not found: {source}")
+    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
+    key = hashlib.sha256()
+    key.update(file_sha256(source).encode())
+    if colors is not None:
+        if not Path(colors).is_file():
+            raise InputError(f"colour table not found: {colors}")
+        key.update(file_sha256(Path(colors)).encode())
+    key.update(f"smooth={smooth:.6g};schema={SCHEMA_VERSION}".encode())
+    return cache_root() / f"{stem(source)}-{key.hexdigest()[:16]}"
+
+
+def cached_conversion(
+    source: Path,
+    colors: Path | None = None,
+    smooth: float | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> Path:
+    """Convert ``source`` into its cache folder unless it is there already; return the folder.
+
+    Marks the folder as just used, and after a conversion applies the cache's cap.
+    """
+    from .pipeline import ConvertOptions, convert
+
+    smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
+    folder = cache_folder(source, colors, smooth)
+    converted = not is_atlas_folder(folder)
+    if converted:
+        options = ConvertOptions(colors=colors, smooth=smooth, force=True)
+        kwargs = {"progress": progress} if progress is not None else {}
+        convert(source, folder, options, **kwargs)
+    record_use(folder, converted=converted)
+    return folder
+
+
+def record_use(folder: Path, converted: bool = False) -> None:
+    """Mark a cache folder as just used; after a conversion (``converted``), apply the cap.
+
+    For callers that convert into :func:`cache_folder` themselves (step by step).
+    """
+    os.utime(folder)
+    if converted:
+        prune(keep=[folder])
+
+
+def max_bytes() -> int | None:
+    """The cache's cap in bytes from $LABEL_VOLUMES_CACHE_MAX_GB (None: no cap)."""
+    text = os.environ.get(CAP_ENV, "").strip()
+    try:
+        gb = float(text) if text else DEFAULT_MAX_GB
+    except ValueError:
+        gb = math.nan
+    if not math.isfinite(gb) or gb < 0:
+        raise ArgumentError(f"${CAP_ENV}: {text!r} is not a size in GB (0 turns the cap off)")
+    return None if gb == 0 else int(gb * 1e9)
+
+
+def entries(root: Path | None = None) -> list[CacheEntry]:
+    """The atlases in the cache, most recently used first."""
+    root = cache_root() if root is None else Path(root)
+    if not root.is_dir():
+        return []
+    found = [_entry(p) for p in root.iterdir() if not p.is_symlink() and is_atlas_folder(p)]
+    return sorted(found, key=lambda e: -e.last_used)
+
+
+def prune(
+    limit: int | None = None, keep: Iterable[Path] = (), root: Path | None = None
+) -> list[CacheEntry]:
+    """Remove least recently used atlases until the cache holds at most ``limit`` bytes
+    (default :func:`max_bytes`); never those in ``keep``. Returns the removed entries."""
+    limit = max_bytes() if limit is None else limit
+    removed = _remove_leftovers(root)
+    if limit is None:
+        return removed
+    kept = {Path(k).resolve() for k in keep}
+    found = entries(root)
+    total = sum(e.bytes for e in found)
+    for entry in reversed(found):  # least recently used first
+        if total <= limit:
+            break
+        if entry.folder.resolve() in kept:
+            continue
+        _remove(entry.folder)
+        total -= entry.bytes
+        removed.append(entry)
+    return removed
+
+
+def clear(older_than_days: float | None = None, root: Path | None = None) -> list[CacheEntry]:
+    """Remove every atlas of the cache, or those not used for ``older_than_days``; returns them."""
+    if older_than_days is not None and not (
+        math.isfinite(older_than_days) and older_than_days >= 0
+    ):
+        raise ArgumentError(f"--older-than {older_than_days:g}: give a number of days >= 0")
+    removed = _remove_leftovers(root)
+    cutoff = None if older_than_days is None else time.time() - older_than_days * DAY_S
+    for entry in entries(root):
+        if cutoff is None or entry.last_used < cutoff:
+            _remove(entry.folder)
+            removed.append(entry)
+    return removed
+
+
+def _entry(folder: Path) -> CacheEntry:
+    try:
+        source = json.loads((folder / MANIFEST_NAME).read_text(encoding="utf-8"))["source"]["path"]
+    except (OSError, ValueError, KeyError, TypeError):
+        source = ""
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and not p.is_symlink())
+    return CacheEntry(folder, str(source), size, folder.stat().st_mtime)
+
+
+def _remove_leftovers(root: Path | None) -> list[CacheEntry]:
+    """Remove temporary folders of conversions interrupted more than a day ago."""
+    root = cache_root() if root is None else Path(root)
+    if not root.is_dir():
+        return []
+    removed = []
+    old = time.time() - LEFTOVER_AGE_S
+    for p in root.glob(".*"):
+        leftover = ".partial-" in p.name or ".old-" in p.name
+        if leftover and p.is_dir() and not p.is_symlink() and p.stat().st_mtime < old:
+            removed.append(_entry(p))
+            _remove(p)
+    return removed
+
+
+def _remove(folder: Path) -> None:
+    shutil.rmtree(folder, ignore_errors=True)

@@ -1,0 +1,132 @@
+"""The render cache: its cap (least recently used first, never the folder just made), its age
+rule, and ``label-volumes cache list|clear``. No bpy: the cache lives in convert/cache.py."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from label_volumes.convert import cache
+from label_volumes.convert.errors import ArgumentError
+
+from helpers import SAMPLE_COLORS, SAMPLE_LABELS, run
+
+DAY = 24 * 3600.0
+
+
+@pytest.fixture
+def root(tmp_path, monkeypatch) -> Path:
+    """An empty cache root in tmp_path, with the default cap."""
+    folder = tmp_path / "cache"
+    monkeypatch.setenv(cache.CACHE_ENV, str(folder))
+    monkeypatch.delenv(cache.CAP_ENV, raising=False)
+    return folder
+
+
+def fake_atlas(root: Path, name: str, size: int, days_ago: float) -> Path:
+    """A cache folder of ``size`` bytes of grids plus its manifest, last used ``days_ago``."""
+    folder = root / name
+    (folder / "structures").mkdir(parents=True)
+    (folder / "structures" / "1_x.vdb").write_bytes(b"\0" * size)
+    manifest = {"schema_version": 2, "source": {"path": f"/data/{name}.mha", "sha256": ""}}
+    (folder / "atlas.json").write_text(json.dumps(manifest))
+    stamp = time.time() - days_ago * DAY
+    os.utime(folder, (stamp, stamp))
+    return folder
+
+
+def test_the_cap_removes_least_recently_used_first_and_keeps_what_is_asked(root):
+    a = fake_atlas(root, "a", 1000, days_ago=3)
+    fake_atlas(root, "b", 1000, days_ago=2)
+    c = fake_atlas(root, "c", 1000, days_ago=1)
+    manifest_size = (a / "atlas.json").stat().st_size
+    assert [e.folder.name for e in cache.entries()] == ["c", "b", "a"]
+    assert cache.entries()[0].bytes == 1000 + manifest_size
+    assert cache.entries()[0].source == "/data/c.mha"
+    removed = cache.prune(limit=2 * (1000 + manifest_size), keep=[a])
+    assert [e.folder.name for e in removed] == ["b"]  # a is kept although it is older
+    assert sorted(p.name for p in root.iterdir()) == ["a", "c"]
+    assert cache.prune(limit=0, keep=[c]) and sorted(p.name for p in root.iterdir()) == ["c"]
+
+
+def test_a_cached_conversion_applies_the_cap_but_never_to_the_folder_it_made(root, monkeypatch):
+    monkeypatch.setenv(cache.CAP_ENV, "0.000001")  # 1 kB: not even one atlas fits
+    old = fake_atlas(root, "old", 10, days_ago=30)
+    first = cache.cached_conversion(SAMPLE_LABELS)
+    assert not old.exists()
+    assert [e.folder for e in cache.entries()] == [first]
+    second = cache.cached_conversion(SAMPLE_LABELS, SAMPLE_COLORS)
+    assert [e.folder for e in cache.entries()] == [second]
+
+
+def test_using_a_cached_atlas_counts_as_a_use(root):
+    folder = cache.cached_conversion(SAMPLE_LABELS)
+    stamp = time.time() - 10 * DAY
+    os.utime(folder, (stamp, stamp))
+    assert cache.cached_conversion(SAMPLE_LABELS) == folder  # a hit: no conversion
+    assert cache.entries()[0].last_used > time.time() - 60
+
+
+def test_the_cap_comes_from_the_environment(root, monkeypatch):
+    assert cache.max_bytes() == int(cache.DEFAULT_MAX_GB * 1e9)
+    monkeypatch.setenv(cache.CAP_ENV, "0.5")
+    assert cache.max_bytes() == 500_000_000
+    monkeypatch.setenv(cache.CAP_ENV, "0")
+    assert cache.max_bytes() is None
+    for bad in ("lots", "-1", "nan"):
+        monkeypatch.setenv(cache.CAP_ENV, bad)
+        with pytest.raises(ArgumentError, match=rf"\$LABEL_VOLUMES_CACHE_MAX_GB: '{bad}' is not"):
+            cache.max_bytes()
+
+
+def test_clear_removes_atlases_and_old_leftovers_only(root):
+    fake_atlas(root, "recent", 10, days_ago=1)
+    fake_atlas(root, "stale", 10, days_ago=40)
+    (root / "notes.txt").write_text("not ours")
+    (root / "other").mkdir()  # a folder without atlas.json: not ours either
+    running = root / ".x-1.partial-abc"  # a conversion still running: young, kept
+    running.mkdir()
+    crashed = root / ".y-2.partial-def"
+    crashed.mkdir()
+    stamp = time.time() - 2 * DAY
+    os.utime(crashed, (stamp, stamp))
+    assert [e.folder.name for e in cache.clear(older_than_days=30)] == [crashed.name, "stale"]
+    assert sorted(p.name for p in root.iterdir()) == [running.name, "notes.txt", "other", "recent"]
+    assert [e.folder.name for e in cache.clear()] == ["recent"]
+    assert sorted(p.name for p in root.iterdir()) == [running.name, "notes.txt", "other"]
+
+
+def test_cache_list_and_clear_from_the_command_line(root, capsys):
+    code, out, _ = run(capsys, "cache", "list")
+    assert code == 0
+    assert out == f"0 atlases, 0.0 MB in {root} (cap 5 GB, $LABEL_VOLUMES_CACHE_MAX_GB)\n"
+    folder = cache.cached_conversion(SAMPLE_LABELS)
+    fake_atlas(root, "stale", 2_000_000, days_ago=10)
+    code, out, _ = run(capsys, "cache", "list")
+    assert code == 0
+    header, newest, stale, total = out.splitlines()
+    assert header.split() == ["FOLDER", "SIZE", "LAST", "USE", "SOURCE"]
+    assert newest.startswith(folder.name) and newest.endswith(str(SAMPLE_LABELS.resolve()))
+    assert " 0.6 MB  " in newest
+    assert stale.startswith("stale") and " 2.0 MB  " in stale and stale.endswith("/data/stale.mha")
+    assert total == f"2 atlases, 2.6 MB in {root} (cap 5 GB, $LABEL_VOLUMES_CACHE_MAX_GB)"
+    code, out, _ = run(capsys, "cache", "clear", "--older-than", "7")
+    assert (code, out) == (0, f"removed 1 atlas (2.0 MB) from {root}\n")
+    code, out, _ = run(capsys, "cache", "clear")
+    assert (code, out) == (0, f"removed 1 atlas (0.6 MB) from {root}\n")
+    assert list(root.iterdir()) == []
+
+
+@pytest.mark.parametrize("days", ["nan", "-1", "inf"])
+def test_bad_age_is_an_argument_error(root, capsys, days):
+    fake_atlas(root, "kept", 10, days_ago=100)
+    code, _, err = run(capsys, "cache", "clear", "--older-than", days)
+    assert code == 2
+    assert (
+        err == f"label-volumes: error: --older-than {float(days):g}: give a number of days >= 0\n"
+    )
+    assert [p.name for p in root.iterdir()] == ["kept"]
