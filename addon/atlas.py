@@ -22,6 +22,7 @@ from .clip import CLIP_GROUP_PROP
 MM_TO_M = 0.001  # atlas files are in millimetres; Blender scenes in metres
 ATLAS_PROP = "lv_atlas"  # on the root empty and the collection: the atlas folder
 LABEL_PROP = "lv_label"  # on every structure object: its label value
+SOURCE_PROP = "lv_source"  # on the root and the collection: the label field it was imported from
 NAME_PROP = "lv_name"  # the structure's name as the colour table writes it
 
 
@@ -81,6 +82,7 @@ def load(
     smooth = kwargs.pop("smooth", None)
     folder = cached_conversion(source, Path(colors) if colors else None, smooth)
     kwargs.setdefault("name", stem(source))
+    kwargs.setdefault("source", source)
     return load_atlas(folder, **kwargs)
 
 
@@ -92,11 +94,14 @@ def load_atlas(
     alpha: float = materials.DEFAULT_ALPHA,
     unit_distance_mm: float = materials.DEFAULT_UNIT_DISTANCE_MM,
     shading: str = "emission",
+    source: str | os.PathLike[str] | None = None,
 ) -> Atlas:
     """Build the atlas of a converted folder in ``scene`` (default: the first scene).
 
-    Loading the same folder again replaces the earlier atlas. Raises InputError where the folder
-    is not a converted atlas or a grid file cannot be loaded; nothing is left half-built.
+    Loading the same folder again replaces the earlier atlas; so does importing the same label
+    field ``source`` into the same scene again, with other options (another smoothing or colour
+    table: another cache folder). Raises InputError where the folder is not a converted atlas or
+    a grid file cannot be loaded; nothing is left half-built.
     """
     import bpy
 
@@ -105,15 +110,23 @@ def load_atlas(
     scene = scene or bpy.data.scenes[0]
     name = name or folder.name
     remove_atlas(folder)
+    source_key = str(Path(source).resolve()) if source is not None else None
+    if source_key is not None:
+        for old in atlases_from_source(source_key, scene):
+            remove_atlas(old[ATLAS_PROP])
 
     collection = bpy.data.collections.new(name)
     collection[ATLAS_PROP] = str(folder)
+    if source_key is not None:
+        collection[SOURCE_PROP] = source_key
     scene.collection.children.link(collection)
     root = bpy.data.objects.new(f"{name} root", None)
     root.empty_display_type = "PLAIN_AXES"
     root.empty_display_size = 10.0
     root.scale = (MM_TO_M,) * 3
     root[ATLAS_PROP] = str(folder)
+    if source_key is not None:
+        root[SOURCE_PROP] = source_key
     collection.objects.link(root)
     try:
         material = materials.atlas_material(f"{name} transfer function", root)
@@ -151,9 +164,65 @@ def _structure_object(s: Any, folder: Path, collection: Any, root: Any, material
     return obj
 
 
-def structure_objects(root: Any) -> dict[int, Any]:
-    """The atlas's structure objects by label (children of the root with a label)."""
-    return {int(c[LABEL_PROP]): c for c in root.children if LABEL_PROP in c and c.type == "VOLUME"}
+def objects_in_scenes() -> set[int]:
+    """The objects linked into any scene (as pointers): one pass over the scenes."""
+    import bpy
+
+    return {o.as_pointer() for scene in bpy.data.scenes for o in scene.objects}
+
+
+def structure_objects(root: Any, *, deleted: bool = False) -> dict[int, Any]:
+    """The atlas's structure objects by label (children of the root with a label).
+
+    Objects the user deleted by hand (unlinked from every scene but still in ``bpy.data``) are
+    left out unless ``deleted``.
+    """
+    objects = {
+        int(c[LABEL_PROP]): c for c in root.children if LABEL_PROP in c and c.type == "VOLUME"
+    }
+    if deleted:
+        return objects
+    linked = objects_in_scenes()
+    return {label: o for label, o in objects.items() if o.as_pointer() in linked}
+
+
+def _grid_file(volume: Any) -> Path:
+    import bpy
+
+    return Path(bpy.path.abspath(volume.filepath, library=volume.library))
+
+
+def resolve_grid_paths(root: Any) -> int:
+    """Make every structure volume of ``root`` find its grid file; returns how many were fixed.
+
+    A volume whose file does not resolve (a .blend copied to another folder: its paths are
+    relative to the .blend) is re-pointed at the same structure in the atlas folder recorded
+    on the root, when that folder still exists. Raises InputError naming the atlas where grid
+    files stay missing: the render would otherwise come out blank.
+    """
+    missing = [
+        o for o in structure_objects(root).values()
+        if o.data.library is None and not _grid_file(o.data).is_file()
+    ]  # fmt: skip
+    if not missing:
+        return 0
+    recorded = Path(str(root.get(ATLAS_PROP, "")))
+    fixed = 0
+    if str(recorded) and is_atlas_folder(recorded):
+        files = {s.label: s.file for s in read_manifest(recorded).structures}
+        for obj in missing:
+            rel = files.get(int(obj[LABEL_PROP]))
+            if rel is not None and (recorded / rel).is_file():
+                obj.data.filepath = str(recorded / rel)
+                fixed += 1
+    still = [o for o in missing if not _grid_file(o.data).is_file()]
+    if still:
+        raise InputError(
+            f"{len(still)} of the grid files of atlas {root.name!r} are missing (for example "
+            f"{_grid_file(still[0].data)}) and its atlas folder {recorded} is gone: copy the "
+            "atlas folder along with the .blend, or import the label field again"
+        )
+    return fixed
 
 
 def atlas_material_of(root: Any) -> Any | None:
@@ -206,6 +275,12 @@ def find_atlas_collection(folder: str | os.PathLike[str]) -> Any | None:
         if collection.get(ATLAS_PROP) == key:
             return collection
     return None
+
+
+def atlases_from_source(source: str | os.PathLike[str], scene: Any) -> list[Any]:
+    """The atlas collections in ``scene`` imported from the label field ``source``."""
+    key = str(Path(source).resolve())
+    return [c for c in scene.collection.children_recursive if c.get(SOURCE_PROP) == key]
 
 
 def remove_atlas(folder: str | os.PathLike[str]) -> None:

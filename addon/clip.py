@@ -16,6 +16,12 @@ the custom properties ``lv_clip_kind`` ("plane" or "box") and ``lv_clip_invert``
   the box is local [-1, 1]^3; keeps the inside (boundary included), invert keeps the outside.
 
 Clip objects are visible in the viewport as wires and never render.
+
+Only clips linked into a scene cut: deleting a clip the usual way (X in the viewport,
+``bpy.ops.object.delete()``) unlinks it from the scene but leaves it in ``bpy.data``, still
+parented to the root. :func:`sync_clip_group` rebuilds a group whose clips changed that way;
+the add-on's handlers (:mod:`.sync`) call it after depsgraph updates, undo, loading a file and
+before a render.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from . import nodes as nd
 CLIP_KIND_PROP = "lv_clip_kind"
 CLIP_INVERT_PROP = "lv_clip_invert"
 CLIP_GROUP_PROP = "lv_clip_group"
+CLIP_ROOT_PROP = "lv_clip_root"  # on the clip group: the atlas root it belongs to
+CLIP_STATE_PROP = "lv_clip_state"  # on the clip group: the clips it was built from
 CLIP_GROUP_NAME = "LV Clip Mask"
 MASK_SOCKET = "Mask"
 KINDS = ("plane", "box")
@@ -40,9 +48,58 @@ def is_clip(obj: Any) -> bool:
     return obj is not None and obj.get(CLIP_KIND_PROP) in KINDS
 
 
+def in_scene(obj: Any) -> bool:
+    """Whether ``obj`` is linked into a scene (False once the user deleted it)."""
+    return obj is not None and len(obj.users_scene) > 0
+
+
 def clip_objects(root: Any) -> list[Any]:
-    """The clip objects of the atlas: children of ``root`` marked as clips, sorted by name."""
-    return sorted((c for c in root.children if is_clip(c)), key=lambda o: o.name)
+    """The atlas's clips: children of ``root`` marked as clips and linked into a scene, by name."""
+    return sorted((c for c in root.children if is_clip(c) and in_scene(c)), key=lambda o: o.name)
+
+
+def _state(clips: Sequence[Any]) -> str:
+    """What a clip group is built from: each clip's name, kind and invert flag."""
+    return ";".join(
+        f"{c.name}:{c.get(CLIP_KIND_PROP)}:{int(bool(c.get(CLIP_INVERT_PROP, False)))}"
+        for c in clips
+    )
+
+
+def group_clips(group: Any) -> list[Any | None]:
+    """The objects a clip group tests against (None where one was removed from bpy.data)."""
+    return [n.object for n in group.nodes if n.bl_idname == "ShaderNodeTexCoord"]
+
+
+def group_is_stale(root: Any, group: Any) -> bool:
+    """Quick check: a clip the group uses was deleted, unparented, unmarked or edited by hand.
+
+    New clips are not looked for (that needs every object); :func:`sync_clip_group` is the
+    full check.
+    """
+    used = group_clips(group)
+    if any(o is None or o.parent != root or not is_clip(o) or not in_scene(o) for o in used):
+        return True
+    return _state(sorted(used, key=lambda o: o.name)) != group.get(CLIP_STATE_PROP, "")
+
+
+def sync_clip_group(root: Any) -> bool:
+    """Rebuild the atlas's clip group if its clips changed since it was built; True if rebuilt.
+
+    Catches clips deleted (or unlinked) by hand, clips duplicated by hand and invert flags
+    edited as custom properties.
+    """
+    group = root.get(CLIP_GROUP_PROP)
+    if group is None:
+        return False
+    if group.get(CLIP_ROOT_PROP) != root:
+        group[CLIP_ROOT_PROP] = root  # files from before the group recorded its root
+    if _state(clip_objects(root)) == group.get(CLIP_STATE_PROP, "") and not any(
+        o is None for o in group_clips(group)
+    ):
+        return False
+    rebuild_clip_group(root)
+    return True
 
 
 def clip_group(root: Any) -> Any:
@@ -53,6 +110,7 @@ def clip_group(root: Any) -> Any:
     if group is None or group.name not in bpy.data.node_groups:
         group = bpy.data.node_groups.new(CLIP_GROUP_NAME, "ShaderNodeTree")
         root[CLIP_GROUP_PROP] = group
+        group[CLIP_ROOT_PROP] = root
         rebuild_clip_group(root)
     return group
 
@@ -129,7 +187,9 @@ def rebuild_clip_group(root: Any) -> Any:
     out = nd.add_node(group, "NodeGroupOutput", "Group Output", (1400.0, 0.0))
     acc = nd.add_node(group, "ShaderNodeValue", "Keep All", (-400, 200), outputs={0: 1.0})
     acc_socket: str | int = 0
-    for i, clip in enumerate(clip_objects(root)):
+    clips = clip_objects(root)
+    group[CLIP_STATE_PROP] = _state(clips)
+    for i, clip in enumerate(clips):
         y = -220.0 * i
         builder = _add_plane_test if clip[CLIP_KIND_PROP] == "plane" else _add_box_test
         cut, cut_socket = builder(group, clip, -400.0, y)

@@ -32,7 +32,7 @@ class LABEL_VOLUMES_OT_select_structures(Guarded, NeedsAtlas, bpy.types.Operator
 
     def run(self, context: Any) -> set[str]:
         settings = root_or_error(context).label_volumes
-        for item in settings.structures:
+        for item in props.present_items(settings):
             if props.name_matches(item.name, settings.name_filter):
                 item.selected = {"ALL": True, "NONE": False}.get(self.action, not item.selected)
         return {"FINISHED"}
@@ -51,7 +51,7 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(Guarded, NeedsAtlas, bpy.types.Ope
         settings = root_or_error(context).label_volumes
         value = self.opacity if self.properties.is_property_set("opacity") else None
         value = settings.selection_opacity if value is None else value
-        chosen = [item for item in settings.structures if item.selected]
+        chosen = [item for item in props.present_items(settings) if item.selected]
         if not chosen:
             raise InputError("no structure is selected: tick structures in the list first")
         for item in chosen:

@@ -155,7 +155,9 @@ class LABEL_VOLUMES_OT_import_label_field(Guarded, bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def _load(self, context: Any, job: ConversionJob) -> set[str]:
-        atlas = atlas_mod.load_atlas(job.folder, scene=context.scene, name=job.name)
+        atlas = atlas_mod.load_atlas(
+            job.folder, scene=context.scene, name=job.name, source=job.source
+        )
         after_load(context, atlas)
         self.report({"INFO"}, f"loaded {len(atlas.structures)} structures from {job.source.name}")
         return {"FINISHED"}

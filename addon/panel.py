@@ -41,12 +41,17 @@ class LABEL_VOLUMES_UL_structures(bpy.types.UIList):
                  emboss=False)  # fmt: skip
 
     def filter_items(self, context, data, propname):
-        """Show the structures matching both the list's own filter and the atlas's filter."""
+        """Show the structures matching both the list's own filter and the atlas's filter,
+        leaving out those whose object the user deleted."""
         items = getattr(data, propname)
         own = filter_flags(items, self.filter_name, self.bitflag_filter_item,
                            self.use_filter_invert)  # fmt: skip
         shared = filter_flags(items, getattr(data, "name_filter", ""), self.bitflag_filter_item)
-        flags = [a & b for a, b in zip(own, shared, strict=True)]
+        present = {item.as_pointer() for item in props.present_items(data)}  # not deleted
+        flags = [
+            a & b if item.as_pointer() in present else 0
+            for a, b, item in zip(own, shared, items, strict=True)
+        ]
         order = []
         if self.use_filter_sort_alpha:
             order = bpy.types.UI_UL_list.sort_items_by_name(items, "name")

@@ -38,7 +38,7 @@ from bpy.props import (
 
 from ..convert.manifest import Manifest
 from . import atlas as atlas_mod
-from . import materials
+from . import materials, sync
 from .render_settings import PRESETS
 from .transfer import MAX_ALPHA
 
@@ -87,6 +87,15 @@ def name_matches(name: str, pattern: str) -> bool:
     return pattern in name
 
 
+def present_items(settings: Any) -> list[Any]:
+    """The structure list's items whose object is still in a scene (not deleted by hand)."""
+    linked = atlas_mod.objects_in_scenes()
+    return [
+        item for item in settings.structures
+        if item.object is not None and item.object.as_pointer() in linked
+    ]  # fmt: skip
+
+
 def active_root(context: Any) -> Any | None:
     """The atlas the panel works on: the scene's chosen atlas, else the active object's."""
     scene = getattr(context, "scene", None)
@@ -106,40 +115,64 @@ def active_root(context: Any) -> Any | None:
 # --- update callbacks -----------------------------------------------------------------------
 
 
-def _apply_item(item: Any, unit_distance_mm: float) -> None:
+def _look(item: Any, **look: Any) -> None:
+    """Write one look value to the item's object (nothing when the object is gone)."""
     obj = item.object
+    if obj is not None and not _suspended:
+        materials.set_structure_look(obj, **look)
+
+
+def _get_color(self: Any) -> tuple[float, ...]:
+    obj = self.object
     if obj is None:
-        return
-    materials.set_structure_look(
-        obj,
-        color_srgb=tuple(item.color),
-        alpha=item.opacity,
-        unit_distance_mm=unit_distance_mm,
-        visible=item.visible,
-        clipped=item.clipped,
-    )
+        return materials.DEFAULT_COLOR_SRGB
+    return tuple(obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB))
 
 
-def _update_structure(self: Any, context: Any) -> None:
-    if _suspended:
-        return
-    _apply_item(self, self.id_data.label_volumes.unit_distance)
+def _set_color(self: Any, value: Any) -> None:
+    _look(self, color_srgb=tuple(value))
+
+
+def _get_opacity(self: Any) -> float:
+    obj = self.object
+    alpha = materials.DEFAULT_ALPHA if obj is None else obj.get(materials.ALPHA_PROP)
+    return min(float(materials.DEFAULT_ALPHA if alpha is None else alpha), MAX_ALPHA)
+
+
+def _set_opacity(self: Any, value: float) -> None:
+    _look(self, alpha=float(value))
+
+
+def _get_visible(self: Any) -> bool:
+    obj = self.object
+    return obj is not None and not obj.hide_render
+
+
+def _set_visible(self: Any, value: bool) -> None:
+    _look(self, visible=bool(value))
+
+
+def _get_clipped(self: Any) -> bool:
+    obj = self.object
+    return obj is None or float(obj.get(materials.CLIPPED_PROP, 1.0)) > 0.5
+
+
+def _set_clipped(self: Any, value: bool) -> None:
+    _look(self, clipped=bool(value))
 
 
 def _update_opacity(self: Any, context: Any) -> None:
     if _suspended:
         return
-    with updates_suspended():
-        for item in self.structures:
-            item.opacity = self.opacity
-    _update_unit_distance(self, context)
+    for item in self.structures:
+        _look(item, alpha=self.opacity, unit_distance_mm=self.unit_distance)
 
 
 def _update_unit_distance(self: Any, context: Any) -> None:
     if _suspended:
         return
     for item in self.structures:
-        _apply_item(item, self.unit_distance)
+        _look(item, unit_distance_mm=self.unit_distance)
 
 
 def _update_shading(self: Any, context: Any) -> None:
@@ -166,7 +199,13 @@ def _poll_atlas(self: Any, obj: Any) -> bool:
 
 
 class LabelVolumesStructure(bpy.types.PropertyGroup):
-    """One structure of an atlas: its look, visibility and clipping."""
+    """One structure of an atlas: its look, visibility and clipping.
+
+    Colour, opacity, visibility and clipping are not stored here: they read and write the
+    structure object itself (its ``hide_render`` and the custom properties the shader reads),
+    so hiding it in the Outliner or editing its properties shows in the list and the other way
+    round: one source of truth per structure.
+    """
 
     label: IntProperty(name="Label", description="The structure's label value", min=0)
     name: StringProperty(name="Name", description="The structure's name")
@@ -181,7 +220,8 @@ class LabelVolumesStructure(bpy.types.PropertyGroup):
         min=0.0,
         max=1.0,
         default=materials.DEFAULT_COLOR_SRGB,
-        update=_update_structure,
+        get=_get_color,
+        set=_set_color,
     )
     opacity: FloatProperty(
         name="Opacity",
@@ -189,19 +229,23 @@ class LabelVolumesStructure(bpy.types.PropertyGroup):
         min=0.0,
         max=MAX_ALPHA,
         default=materials.DEFAULT_ALPHA,
-        update=_update_structure,
+        get=_get_opacity,
+        set=_set_opacity,
     )
     visible: BoolProperty(
         name="Visible",
-        description="Show the structure in the viewport and renders",
+        description="Show the structure in the viewport and renders (the object's Disable in "
+        "Renders and Hide in Viewport)",
         default=True,
-        update=_update_structure,
+        get=_get_visible,
+        set=_set_visible,
     )
     clipped: BoolProperty(
         name="Clipped",
         description="Cut the structure by the atlas's clip objects (off: never clipped)",
         default=True,
-        update=_update_structure,
+        get=_get_clipped,
+        set=_set_clipped,
     )
     selected: BoolProperty(
         name="Selected", description="Selected for 'apply opacity to selected'", default=False
@@ -308,11 +352,7 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
             item = settings.structures.add()
             item.label = label
             item.name = str(obj.get(atlas_mod.NAME_PROP, obj.name))
-            item.object = obj
-            item.color = tuple(obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB))
-            item.opacity = min(float(obj.get(materials.ALPHA_PROP, 0.25)), MAX_ALPHA)
-            item.visible = not obj.hide_render
-            item.clipped = float(obj.get(materials.CLIPPED_PROP, 1.0)) > 0.5
+            item.object = obj  # colour, opacity, visible and clipped are read from it
         first = next(iter(objects.values()), None)
         if first is not None:
             settings.opacity = min(float(first.get(materials.ALPHA_PROP, 0.25)), MAX_ALPHA)
@@ -366,15 +406,17 @@ classes = (LabelVolumesStructure, LabelVolumesAtlasSettings, LabelVolumesSceneSe
 
 
 def on_register() -> None:
-    """Attach the settings to Object and Scene; install the save handler."""
+    """Attach the settings to Object and Scene; install the save handler and :mod:`.sync`'s."""
     bpy.types.Object.label_volumes = PointerProperty(type=LabelVolumesAtlasSettings)
     bpy.types.Scene.label_volumes = PointerProperty(type=LabelVolumesSceneSettings)
     if _save_pre not in bpy.app.handlers.save_pre:
         bpy.app.handlers.save_pre.append(_save_pre)
+    sync.install()
 
 
 def on_unregister() -> None:
     """Undo :func:`on_register`."""
+    sync.uninstall()
     for handler in list(bpy.app.handlers.save_pre):
         if handler is _save_pre or (
             getattr(handler, "__module__", None) == __name__

@@ -127,3 +127,47 @@ def test_plane_orientation_and_validation(blender, tmp_path):
         clip.add_clip_box(s.root, (0, 0, 0), (1, 0, 1))
     with pytest.raises(ValueError):
         clip.remove_clip(s.root)
+
+
+@pytest.fixture
+def registered(blender):
+    """The add-on registered (its handlers follow deletions and undo)."""
+    import label_volumes
+
+    label_volumes.register()
+    yield blender
+    label_volumes.unregister()
+
+
+def _delete_with_operator(bpy, obj) -> None:
+    """Delete ``obj`` the way a user does: select it, X in the viewport."""
+    view_layer = bpy.context.view_layer
+    view_layer.update()
+    for other in view_layer.objects:
+        other.select_set(False)
+    obj.select_set(True)
+    view_layer.objects.active = obj
+    assert bpy.ops.object.delete() == {"FINISHED"}
+
+
+def test_a_deleted_clip_stops_clipping(registered, tmp_path):
+    from label_volumes.addon import clip
+
+    bpy = registered
+    s = Scene(bpy, tmp_path)
+    s.background((0.0, 0.0, 0.0))
+    s.structure("Left", 20, (-20.0, 0.0, 0.0), color_srgb=(1.0, 0.0, 0.0), alpha=1.0)
+    s.structure("Right", 20, (20.0, 0.0, 0.0), color_srgb=(0.0, 1.0, 0.0), alpha=1.0)
+    red, green = counts(s)
+    plane = clip.add_clip_plane(s.root, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    box = clip.add_clip_box(s.root, (-40.0, -40.0, -40.0), (0.0, 40.0, 40.0))
+    assert counts(s) == (0, 0)  # the plane keeps +x, the box -x: nothing left
+
+    _delete_with_operator(bpy, plane)  # unlinked from the scene, still in bpy.data
+    assert "Clip Plane" in bpy.data.objects
+    assert clip.clip_objects(s.root) == [box]
+    assert counts(s) == (red, 0)  # only the box cuts now
+
+    bpy.data.objects.remove(box)  # a script deletes the other: the render notices too
+    assert clip.clip_objects(s.root) == []
+    assert counts(s) == (red, green)

@@ -683,3 +683,97 @@ def test_modal_import_steps_on_timer_and_esc_cancels(addon, tmp_path, sample_lab
     assert result == {"FINISHED"}
     assert progress == sorted(progress) and progress[-1] <= 1000
     assert len(bpy.context.scene.label_volumes.atlas.label_volumes.structures) == 12
+
+
+# --- everyday use: what a new user does outside the panel -----------------------------------
+
+
+def _delete_with_operator(bpy, obj) -> None:
+    """Delete ``obj`` the way a user does: select it, X in the viewport."""
+    view_layer = bpy.context.view_layer
+    view_layer.update()
+    for other in view_layer.objects:
+        other.select_set(False)
+    obj.select_set(True)
+    view_layer.objects.active = obj
+    assert bpy.ops.object.delete() == {"FINISHED"}
+
+
+def _shown_names(settings) -> set[str]:
+    from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
+
+    ul = SimpleNamespace(filter_name="", bitflag_filter_item=1 << 30, use_filter_invert=False,
+                         use_filter_sort_alpha=False)  # fmt: skip
+    flags, _ = LABEL_VOLUMES_UL_structures.filter_items(ul, None, settings, "structures")
+    return {it.name for it, f in zip(settings.structures, flags, strict=True) if f}
+
+
+def test_a_structure_deleted_by_hand_leaves_the_list(loaded):
+    import bpy
+
+    from label_volumes.addon import atlas, operators_render, panel, properties
+
+    settings = loaded.label_volumes
+    victim = _items(loaded)[300].object
+    _delete_with_operator(bpy, victim)
+    assert "corpus_callosum" in bpy.data.objects  # still in bpy.data, parented to the root
+    assert "corpus_callosum" not in _shown_names(settings)
+    assert len(_shown_names(settings)) == 11
+    assert 300 not in atlas.structure_objects(loaded)
+    bpy.ops.label_volumes.select_structures(action="ALL")
+    assert not _items(loaded)[300].selected
+    assert sum(it.selected for it in settings.structures) == 11
+    properties.populate(loaded)  # e.g. reloading the settings: the deleted one is gone
+    assert 300 not in _items(loaded) and len(settings.structures) == 11
+    for cls in panel.classes[1:]:  # every panel still draws
+        cls.draw(SimpleNamespace(layout=FakeLayout([])), bpy.context)
+    assert operators_render.LABEL_VOLUMES_OT_export_vdb.poll(bpy.context)
+
+
+def test_hiding_in_the_outliner_shows_in_the_list(loaded):
+    from label_volumes.addon import materials
+
+    item = _items(loaded)[2]
+    obj = item.object
+    obj.hide_render = True  # the Outliner's camera icon
+    assert item.visible is False
+    item.visible = True  # the list's eye writes the object
+    assert obj.hide_render is False and obj.hide_viewport is False
+    materials.set_structure_look(obj, color_srgb=(0.1, 0.2, 0.3), alpha=0.7, clipped=False)
+    assert tuple(item.color) == pytest.approx((0.1, 0.2, 0.3), abs=1e-6)
+    assert item.opacity == pytest.approx(0.7) and item.clipped is False
+
+
+def test_reimporting_with_other_options_replaces_the_atlas(loaded, sample_labels, sample_colors):
+    import bpy
+
+    objects = len(bpy.data.objects)
+    first = Path(loaded["lv_atlas"])
+    assert bpy.ops.label_volumes.import_label_field(
+        filepath=str(sample_labels), color_table=str(sample_colors), smooth=0.0
+    ) == {"FINISHED"}
+    atlases = [c for c in bpy.data.collections if "lv_atlas" in c]
+    assert [c.name for c in atlases] == ["sample_labels"]
+    root = bpy.context.scene.label_volumes.atlas
+    assert Path(root["lv_atlas"]) != first  # the smooth=0 conversion
+    assert len(bpy.data.objects) == objects and len(bpy.data.volumes) == 12
+    assert len(root.label_volumes.structures) == 12
+
+
+def test_undoing_a_clip_deletion_brings_its_cut_back(loaded):
+    import bpy
+
+    from label_volumes.addon import clip
+
+    name = loaded.name
+    bpy.ops.ed.undo_push(message="start")  # initialises undo in background mode
+    bpy.ops.label_volumes.add_clip_plane("EXEC_DEFAULT", True)
+    plane = clip.clip_objects(loaded)[0].name
+    bpy.ops.object.delete("EXEC_DEFAULT", True)  # the new clip is the selected, active object
+    root = bpy.data.objects[name]
+    assert clip.clip_objects(root) == []
+    assert clip.group_clips(clip.clip_group(root)) == []  # it cuts no more
+    bpy.ops.ed.undo()
+    root = bpy.data.objects[name]
+    assert [o.name for o in clip.clip_objects(root)] == [plane]
+    assert [o.name for o in clip.group_clips(clip.clip_group(root))] == [plane]
