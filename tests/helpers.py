@@ -1,14 +1,26 @@
-"""Test helpers in one place: sample paths, the CLI runner, PNG pixels and VDB grids read back.
+"""Test helpers in one place: sample paths, the CLI runner, PNG pixels and VDB grids read
+back, and snapshots.
 
 Everything here reads results independently of the code under test where it can: PNGs through
 VTK's codec, VDB files through OpenVDB alone, as another tool would.
+
+Snapshots (tests/snapshots/*.json) are compared, never written, by a normal run: a missing or
+different snapshot fails. To write them after an intended change, run the tests that use them
+with ``LV_UPDATE_SNAPSHOTS=1``::
+
+    LV_UPDATE_SNAPSHOTS=1 .venv/bin/python -m pytest tests/test_materials.py tests/test_clip.py
+
+and review the diff of tests/snapshots/ before committing it.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from label_volumes.addon.png import read_png, to_levels
 from label_volumes.cli import main
@@ -25,6 +37,9 @@ __all__ = [
     "SEED_ATLAS",
     "SEED_REFERENCE",
     "SHARED",
+    "SNAPSHOTS",
+    "UPDATE_SNAPSHOTS_ENV",
+    "check_snapshot",
     "dense",
     "read_grids",
     "read_png",
@@ -41,6 +56,8 @@ SEED_REFERENCE = SHARED / "seed" / "reference"
 #: The synthetic sample label field committed in data/ and its colour table.
 SAMPLE_LABELS = DATA / "sample_labels.mha"
 SAMPLE_COLORS = DATA / "sample_colors.txt"
+SNAPSHOTS = Path(__file__).resolve().parent / "snapshots"
+UPDATE_SNAPSHOTS_ENV = "LV_UPDATE_SNAPSHOTS"
 #: The same as strings, for command lines.
 SAMPLE = str(SAMPLE_LABELS)
 COLORS = str(SAMPLE_COLORS)
@@ -57,6 +74,22 @@ def run(capsys, *args: str) -> tuple[int, str, str]:
         code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def check_snapshot(name: str, snap: dict, folder: Path = SNAPSHOTS) -> None:
+    """Assert that ``snap`` equals the stored snapshot ``folder/name.json``.
+
+    A missing snapshot fails; with $LV_UPDATE_SNAPSHOTS=1 the snapshot is (re)written instead.
+    """
+    path = folder / f"{name}.json"
+    if os.environ.get(UPDATE_SNAPSHOTS_ENV) == "1":
+        folder.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(snap, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    if not path.is_file():
+        pytest.fail(
+            f"no snapshot {path}: write it with {UPDATE_SNAPSHOTS_ENV}=1 and review it", False
+        )
+    assert snap == json.loads(path.read_text(encoding="utf-8"))
 
 
 def srgb8(linear: float) -> float:

@@ -317,24 +317,29 @@ def test_resolve_label_missing_from_table(table):
     for color in generated:
         assert all(0.0 <= c <= 1.0 for c in color)
         assert min(math.dist(color, t) for t in table_colors) > 0.05
-    assert any("42" in w and "label_42" in w for w in warnings)
-    assert any("43" in w for w in warnings)
+    assert warnings == [
+        f"label {n} is in the volume but not in colour table table.csv; "
+        f"named 'label_{n}' with a generated colour"
+        for n in (42, 43)
+    ] + ["7 colour table entries are not in the volume (labels 3, 4, 5, 6, 8, 9, 10); skipped"]
 
 
 def test_resolve_unused_table_rows_one_warning(table):
     structures, warnings = resolve_structures([1, 2], table)
     assert list(structures) == [1, 2]
-    unused = [w for w in warnings if "not in the volume" in w]
-    assert len(unused) == 1
-    assert "8" in unused[0]  # the count: labels 3..10
-    assert "3, 4, 5" in unused[0]
-    assert "(background)" not in unused[0]
+    assert warnings == [  # one line for all of them, background (0) not among them
+        "8 colour table entries are not in the volume (labels 3, 4, 5, 6, 7, 8, 9, 10); skipped"
+    ]
 
 
 def test_resolve_many_missing_labels_summarised(table):
     structures, warnings = resolve_structures(range(100, 160), table)
     assert len(structures) == 60
-    assert len(warnings) < 20
+    assert len(warnings) == 12  # ten named, one summary of the other 50, one of unused rows
+    assert warnings[10] == (
+        "50 more labels are in the volume but not in colour table table.csv (110, 111, 112, "
+        "113, 114, 115, 116, 117, 118, 119, … (40 more)); named label_<n> with generated colours"
+    )
     assert len({c for _, c in structures.values()}) == 60
 
 
@@ -353,7 +358,7 @@ def test_resolve_segments():
     assert structures[2][0] == "Spleen"
     assert math.dist(structures[2][1], (0.9, 0.1, 0.1)) > 0.05
     assert structures[5][0] == "label_5"
-    assert any("5" in w for w in warnings)
+    assert warnings == ["1 label in the volume has no name in the image (5); named label_<n>"]
 
 
 def test_resolve_table_wins_over_segments(table):

@@ -3,14 +3,13 @@
 Scenes are tiny: VDB cubes of density 1 written with openvdb (1 mm voxels, grid "density")
 under an atlas root scaled 0.001, an orthographic camera looking along +Y through the origin,
 48 px, 4 samples, biased ray marching, view transform Standard. Each render takes well under
-a second on the CPU. Set LV_UPDATE_SNAPSHOTS=1 to rewrite tests/snapshots/*.json.
+a second on the CPU. A missing snapshot fails; LV_UPDATE_SNAPSHOTS=1 writes tests/snapshots/
+(see helpers.check_snapshot).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,10 @@ import pytest
 from label_volumes.addon.transfer import MAX_ALPHA, extinction_per_mm, opacity_per_unit
 from label_volumes.convert.colors import linear_to_srgb
 
-SNAPSHOTS = Path(__file__).parent / "snapshots"
+from helpers import UPDATE_SNAPSHOTS_ENV, check_snapshot
+
+__all__ = ["Scene", "centre", "check_snapshot", "write_cube"]  # test_clip.py imports them
+
 SIZE = 48
 MM_PER_PX = 100.0 / SIZE  # ortho_scale 0.1 m = 100 mm across
 TOL = 4.0 / 255.0
@@ -127,12 +129,17 @@ def scene(blender, tmp_path):
     return Scene(blender, tmp_path)
 
 
-def check_snapshot(name: str, snap: dict) -> None:
-    path = SNAPSHOTS / f"{name}.json"
-    if os.environ.get("LV_UPDATE_SNAPSHOTS") == "1" or not path.exists():
-        SNAPSHOTS.mkdir(exist_ok=True)
-        path.write_text(json.dumps(snap, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-    assert snap == json.loads(path.read_text(encoding="utf-8"))
+def test_a_missing_snapshot_fails_unless_asked_to_write_it(tmp_path, monkeypatch):
+    monkeypatch.delenv(UPDATE_SNAPSHOTS_ENV, raising=False)
+    with pytest.raises(pytest.fail.Exception, match=r"no snapshot .*new\.json: write it with"):
+        check_snapshot("new", {"a": 1}, tmp_path)
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setenv(UPDATE_SNAPSHOTS_ENV, "1")
+    check_snapshot("new", {"a": 1}, tmp_path)
+    monkeypatch.delenv(UPDATE_SNAPSHOTS_ENV)
+    check_snapshot("new", {"a": 1}, tmp_path)
+    with pytest.raises(AssertionError):
+        check_snapshot("new", {"a": 2}, tmp_path)
 
 
 # --- transfer.py ---------------------------------------------------------------------------
@@ -154,7 +161,8 @@ def test_extinction_alpha_one_is_large_and_finite():
 
 @pytest.mark.parametrize(("alpha", "d"), [(-0.1, 1), (1.01, 1), (math.nan, 1), (0.5, 0), (0.5, -1)])
 def test_extinction_rejects_bad_input(alpha, d):
-    with pytest.raises(ValueError):
+    what = "opacity must be in" if d == 1 else "unit distance must be a positive number of mm"
+    with pytest.raises(ValueError, match=rf"^{what}"):
         extinction_per_mm(alpha, d)
 
 
@@ -177,9 +185,9 @@ def test_atlas_material_snapshot(scene):
     assert snap["nodes"]["Edge Strength"]["outputs"] == {"Value": 0.5}
     materials.rebuild(mat)  # keeps mode, edge strength and clip group
     assert tree_snapshot(mat.node_tree) == snap
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^shading mode must be one of .*, got 'phong'$"):
         materials.set_shading(mat, "phong")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^edge emphasis must be in \[0, 1\], got 1.5$"):
         materials.set_edge_emphasis(mat, 1.5)
 
 
@@ -195,9 +203,9 @@ def test_set_structure_look_properties(scene):
     assert list(obj["lv_color_srgb"]) == pytest.approx([0.2, 0.6, 0.9])
     materials.set_structure_look(obj, visible=False, clipped=False)
     assert obj.hide_render and obj.hide_viewport and obj["lv_clipped"] == 0.0
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^opacity must be in \[0, 1\], got 2.0$"):
         materials.set_structure_look(obj, alpha=2.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^color_srgb must be 3 values in 0..1, got \(1.0, 0.0\)"):
         materials.set_structure_look(obj, color_srgb=(1.0, 0.0))
     assert obj["lv_alpha"] == 0.5  # nothing written by the failed calls
 
@@ -205,37 +213,29 @@ def test_set_structure_look_properties(scene):
 # --- renders -------------------------------------------------------------------------------
 
 
-def test_emission_slab_is_exact(scene):
-    """40 mm at alpha 0.05 / mm, pure red on white: R = 1, G = B = T = 0.95 ** 40."""
-    scene.structure("cube", 40, color_srgb=(1.0, 0.0, 0.0), alpha=0.05, unit_distance_mm=1.0)
+def test_slab_and_opaque_colour_are_exact_and_edits_need_no_rebuild(scene):
+    """The transfer function's physics, once (test_render_cli.py checks it end to end).
+
+    40 mm at alpha 0.05 / mm, pure red on white: R = 1, G = B = T = 0.95 ** 40; at 0.02 / mm
+    0.98 ** 40; alpha 1 on black shows the table colour exactly; a hidden structure nothing.
+    Every edit is a property the shared material reads: its node tree never changes.
+    """
+    from label_volumes.addon import materials
+    from label_volumes.addon.nodes import tree_snapshot
+
+    obj = scene.structure("cube", 40, color_srgb=(1.0, 0.0, 0.0), alpha=0.05, unit_distance_mm=1)
+    before = tree_snapshot(scene.material.node_tree)
     r, g, b = centre(scene.render())
     expected = linear_to_srgb(0.95**40)  # 0.394
     assert r == pytest.approx(1.0, abs=TOL)
     assert g == pytest.approx(expected, abs=TOL)
     assert b == pytest.approx(expected, abs=TOL)
-
-
-def test_opaque_structure_renders_its_table_colour(scene):
+    materials.set_structure_look(obj, alpha=0.02)
+    assert centre(scene.render())[1] == pytest.approx(linear_to_srgb(0.98**40), abs=TOL)  # 0.70
     scene.background((0.0, 0.0, 0.0))
     color = (0.2, 0.6, 0.9)
-    scene.structure("cube", 40, color_srgb=color, alpha=1.0)
+    materials.set_structure_look(obj, color_srgb=color, alpha=1.0)
     assert centre(scene.render()) == pytest.approx(color, abs=TOL)
-
-
-def test_editing_alpha_and_colour_changes_render_without_rebuild(scene):
-    from label_volumes.addon import materials
-    from label_volumes.addon.nodes import tree_snapshot
-
-    obj = scene.structure("cube", 40, color_srgb=(1.0, 0.0, 0.0), alpha=0.05)
-    before = tree_snapshot(scene.material.node_tree)
-    g1 = centre(scene.render())[1]
-    materials.set_structure_look(obj, alpha=0.02)
-    g2 = centre(scene.render())[1]
-    assert g1 == pytest.approx(linear_to_srgb(0.95**40), abs=TOL)
-    assert g2 == pytest.approx(linear_to_srgb(0.98**40), abs=TOL)  # 0.70: more transparent
-    scene.background((0.0, 0.0, 0.0))
-    materials.set_structure_look(obj, color_srgb=(0.0, 0.0, 1.0), alpha=1.0)
-    assert centre(scene.render()) == pytest.approx((0.0, 0.0, 1.0), abs=TOL)
     materials.set_structure_look(obj, visible=False)
     assert centre(scene.render()) == pytest.approx((0.0, 0.0, 0.0), abs=TOL)
     assert tree_snapshot(scene.material.node_tree) == before  # nothing was rebuilt
@@ -281,7 +281,7 @@ def test_edge_emphasis_fades_interiors(scene):
     g_full = centre(scene.render())[1]
     materials.set_edge_emphasis(scene.material, 0.5)
     g_half = centre(scene.render())[1]
-    assert g_off == pytest.approx(linear_to_srgb(0.95**40), abs=TOL)
+    assert g_off < 0.5  # the whole slab absorbs (its exact value: the slab test above)
     assert g_full > 0.9  # only two ~1 mm boundary ramps left on the centre ray
     assert g_off < g_half < g_full
 
