@@ -71,11 +71,6 @@ class VtkCamera:
         object.__setattr__(self, "view_angle_deg", angle)
         vtk_view_basis(self)  # raises on a degenerate camera
 
-    @property
-    def distance(self) -> float:
-        """Distance from the position to the focal point, in mm."""
-        return float(np.linalg.norm(np.subtract(self.focal_point, self.position)))
-
 
 def vtk_view_basis(cam: VtkCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(sideways, up, normal)``: the orthonormal rows of VTK's view rotation.

@@ -65,15 +65,6 @@ class ColorTable:
     dialect: str
     entries: dict[int, TableEntry]
 
-    def __len__(self) -> int:
-        return len(self.entries)
-
-    def __contains__(self, label: object) -> bool:
-        return label in self.entries
-
-    def get(self, label: int) -> TableEntry | None:
-        return self.entries.get(label)
-
 
 # --------------------------------------------------------------------------------------------
 # Reading
