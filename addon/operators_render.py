@@ -5,10 +5,10 @@ from typing import Any
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from ..convert.export import export_atlas
 from . import atlas as atlas_mod
 from . import camera
 from . import properties as props
+from .export import export_root
 from .operators_common import REGISTER_ONLY, Guarded, NeedsAtlas, abspath, bounds, root_or_error
 from .render_settings import configure_render, render_still
 
@@ -51,7 +51,8 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
 
 
 class LABEL_VOLUMES_OT_export_vdb(Guarded, NeedsAtlas, bpy.types.Operator):
-    """Write the atlas's per-structure VDBs, the combined atlas.vdb and atlas.json to a folder"""
+    """Write the atlas's per-structure VDBs, the combined atlas.vdb and atlas.json to a folder:
+    as converted (original colours, every structure) unless Edited Look is on"""
 
     bl_idname = "label_volumes.export_vdb"
     bl_label = "Export VDB"
@@ -62,6 +63,13 @@ class LABEL_VOLUMES_OT_export_vdb(Guarded, NeedsAtlas, bpy.types.Operator):
     overwrite: BoolProperty(
         name="Overwrite", description="Replace a folder that is not empty", default=False
     )
+    edited_look: BoolProperty(
+        name="Edited Look",
+        description="Off: the atlas as converted: the colour table's colours and every "
+        "structure, hidden ones too. On: the colours as edited here, hidden structures left "
+        "out, and each structure's opacity, unit distance and colour in its grid's metadata",
+        default=False,
+    )
 
     def invoke(self, context: Any, event: Any) -> set[str]:
         context.window_manager.fileselect_add(self)
@@ -69,12 +77,14 @@ class LABEL_VOLUMES_OT_export_vdb(Guarded, NeedsAtlas, bpy.types.Operator):
 
     def run(self, context: Any) -> set[str]:
         root = root_or_error(context)
-        out = export_atlas(
-            atlas_mod.atlas_folder(root),
+        out = export_root(
+            root,
             abspath(self.directory, "export folder"),
             overwrite=self.overwrite,
+            edited_look=self.edited_look,
         )
-        self.report({"INFO"}, f"exported the atlas to {out}")
+        look = "with the edited look" if self.edited_look else "as converted"
+        self.report({"INFO"}, f"exported the atlas {look} to {out}")
         return {"FINISHED"}
 
 

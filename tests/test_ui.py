@@ -504,9 +504,10 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     broken = tmp_path / "broken"
     shutil.copytree(src, broken)
     (broken / manifest.structures[3].file).unlink()
+    from label_volumes.convert.errors import InputError
     from label_volumes.convert.export import export_atlas
 
-    with pytest.raises(Exception, match="missing"):
+    with pytest.raises(InputError, match="the atlas's grid file is missing"):
         export_atlas(broken, tmp_path / "export2")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken", "cache", "export"]
 

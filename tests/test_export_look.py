@@ -1,0 +1,90 @@
+"""Export VDB from Blender: as converted by default, or with the look edited in Blender."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from helpers import read_grids
+
+
+@pytest.fixture
+def edited(blender, tmp_path, monkeypatch, sample_labels, sample_colors):
+    """The sample imported through the operator, then edited: a colour, a hidden structure,
+    an opacity. Returns (bpy, root)."""
+    import label_volumes
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    label_volumes.register()
+    bpy = blender
+    assert bpy.ops.label_volumes.import_label_field(
+        filepath=str(sample_labels), color_table=str(sample_colors)
+    ) == {"FINISHED"}
+    root = bpy.context.scene.label_volumes.atlas
+    items = {item.label: item for item in root.label_volumes.structures}
+    items[300].color = (0.0, 0.3, 1.0)
+    items[2].visible = False
+    items[13].opacity = 0.6
+    yield bpy, root
+    label_volumes.unregister()
+
+
+def _manifest(folder: Path) -> dict:
+    return json.loads((folder / "atlas.json").read_text())
+
+
+def test_export_as_converted_ignores_the_edits(edited, tmp_path):
+    from label_volumes.addon.atlas import atlas_folder
+
+    bpy, root = edited
+    out = tmp_path / "as_converted"
+    assert bpy.ops.label_volumes.export_vdb(directory=str(out)) == {"FINISHED"}
+    source = _manifest(atlas_folder(root))["structures"]
+    exported = _manifest(out)["structures"]
+    assert [(s["label"], s["color"]) for s in exported] == [
+        (s["label"], s["color"]) for s in source
+    ]  # every structure, the colour table's colours
+    assert len(read_grids(out / "atlas.vdb")) == 12
+    option = bpy.ops.label_volumes.export_vdb.get_rna_type().properties["edited_look"]
+    assert option.default is False
+    assert "Off: the atlas as converted" in option.description
+    assert "hidden structures left out" in option.description
+
+
+def test_export_with_the_edited_look(edited, tmp_path):
+    from label_volumes.addon.transfer import extinction_per_mm
+
+    bpy, _ = edited
+    out = tmp_path / "edited"
+    assert bpy.ops.label_volumes.export_vdb(directory=str(out), edited_look=True) == {"FINISHED"}
+    structures = {s["label"]: s for s in _manifest(out)["structures"]}
+    assert len(structures) == 11 and 2 not in structures  # the hidden cortex is left out
+    assert structures[300]["color"] == pytest.approx([0.0, 0.3, 1.0], abs=1e-6)
+    assert sorted(p.name for p in (out / "structures").iterdir()) == sorted(
+        s["file"].split("/")[-1] for s in structures.values()
+    )
+    grid = read_grids(out / structures[13]["file"])[0]
+    assert grid["opacity"] == pytest.approx(0.6, abs=1e-6)
+    assert grid["unit_distance_mm"] == pytest.approx(1.0)
+    assert grid["extinction_per_mm"] == pytest.approx(extinction_per_mm(0.6, 1.0), rel=1e-5)
+    assert tuple(read_grids(out / structures[300]["file"])[0]["color_srgb"]) == pytest.approx(
+        (0.0, 0.3, 1.0), abs=1e-6
+    )
+    combined = {g.name: g for g in read_grids(out / "atlas.vdb")}
+    assert len(combined) == 11 and structures[13]["name"] in combined
+    assert combined[structures[13]["name"]]["opacity"] == pytest.approx(0.6, abs=1e-6)
+
+
+def test_export_into_a_full_folder_names_the_overwrite_option(edited, tmp_path):
+    bpy, _ = edited
+    out = tmp_path / "full"
+    out.mkdir()
+    (out / "notes.txt").write_text("keep me\n")
+    with pytest.raises(RuntimeError) as error:
+        bpy.ops.label_volumes.export_vdb(directory=str(out))
+    message = str(error.value)
+    assert "export folder is not empty" in message and "Overwrite" in message
+    assert "--force" not in message
+    assert (out / "notes.txt").read_text() == "keep me\n"
