@@ -46,20 +46,23 @@ def _linear_to_srgb_array(c: np.ndarray) -> np.ndarray:
     return np.where(c <= _LINEAR_KNEE, c * _SLOPE, curve)
 
 
+def _apply(curve: Any, c: Any) -> Any:
+    """``curve`` (an array function) on a float, a tuple or list, or an array, keeping the kind:
+    a float gives a float, a tuple or list a tuple of floats, an array a float64 array."""
+    if _is_scalar(c):
+        return float(curve(np.float64(c)))
+    if isinstance(c, tuple | list):
+        return tuple(float(v) for v in curve(np.asarray(c, dtype=np.float64)))
+    return curve(c)
+
+
 def srgb_to_linear(c):
     """sRGB-encoded value(s) in 0..1 to linear light (IEC 61966-2-1 piecewise curve).
 
     Accepts a float (returns a float), a tuple or list (returns a tuple of floats) or a numpy
     array of any shape (returns a float64 array of the same shape).
     """
-    if _is_scalar(c):
-        c = float(c)
-        if c <= _SRGB_KNEE:
-            return c / _SLOPE
-        return ((c + _OFFSET) / (1.0 + _OFFSET)) ** _GAMMA
-    if isinstance(c, tuple | list):
-        return tuple(float(v) for v in _srgb_to_linear_array(np.asarray(c, dtype=np.float64)))
-    return _srgb_to_linear_array(c)
+    return _apply(_srgb_to_linear_array, c)
 
 
 def linear_to_srgb(c):
@@ -68,14 +71,7 @@ def linear_to_srgb(c):
     Accepts a float (returns a float), a tuple or list (returns a tuple of floats) or a numpy
     array of any shape (returns a float64 array of the same shape).
     """
-    if _is_scalar(c):
-        c = float(c)
-        if c <= _LINEAR_KNEE:
-            return c * _SLOPE
-        return (1.0 + _OFFSET) * c ** (1.0 / _GAMMA) - _OFFSET
-    if isinstance(c, tuple | list):
-        return tuple(float(v) for v in _linear_to_srgb_array(np.asarray(c, dtype=np.float64)))
-    return _linear_to_srgb_array(c)
+    return _apply(_linear_to_srgb_array, c)
 
 
 def rgb255_to_unit(r: float, g: float, b: float) -> tuple[float, float, float]:

@@ -135,22 +135,24 @@ def test_seed_csv_with_bom(tmp_path):
     assert read_color_table(path).entries[1].name == "a"
 
 
-def test_slicer(tmp_path):
-    table = read_color_table(write(tmp_path, "anatomy.txt", SLICER_TEXT))
-    assert table.dialect == "slicer"
-    assert table.entries[1] == TableEntry(1, "tissue", srgb(128, 174, 128), 4)
-
-
-def test_slicer_ctbl_suffix_and_tabs(tmp_path):
-    table = read_color_table(write(tmp_path, "t.ctbl", "5\tfoo\t1\t2\t3\t0\n"))
-    assert table.dialect == "slicer"
-    assert table.entries[5].color == srgb(1, 2, 3)
-
-
-def test_freesurfer(tmp_path):
-    table = read_color_table(write(tmp_path, "FreeSurferColorLUT.txt", FREESURFER_TEXT))
-    assert table.dialect == "freesurfer"
-    assert table.entries[1] == TableEntry(1, "Left-Cerebral-Exterior", srgb(70, 130, 180), 6)
+@pytest.mark.parametrize(
+    ("name", "text", "dialect", "entry"),
+    [
+        ("anatomy.txt", SLICER_TEXT, "slicer", TableEntry(1, "tissue", srgb(128, 174, 128), 4)),
+        ("t.ctbl", "5\tfoo\t1\t2\t3\t0\n", "slicer", TableEntry(5, "foo", srgb(1, 2, 3), 1)),
+        (
+            "FreeSurferColorLUT.txt",
+            FREESURFER_TEXT,
+            "freesurfer",
+            TableEntry(1, "Left-Cerebral-Exterior", srgb(70, 130, 180), 6),
+        ),
+    ],
+    ids=["slicer", "slicer-ctbl-suffix-and-tabs", "freesurfer"],
+)
+def test_dialect_and_first_entry(tmp_path, name, text, dialect, entry):
+    table = read_color_table(write(tmp_path, name, text))
+    assert table.dialect == dialect
+    assert table.entries[entry.label] == entry
 
 
 def test_whitespace_dialect_by_alpha(tmp_path):

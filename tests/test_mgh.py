@@ -184,14 +184,6 @@ def test_truncated_mgh_is_refused(tmp_path: Path, name: str, keep: int) -> None:
         read_label_field(path)
 
 
-@pytest.mark.parametrize("name", ["junk.mgz", "junk.mgh"])
-def test_garbage_mgh_is_refused(tmp_path: Path, name: str) -> None:
-    path = tmp_path / name
-    path.write_bytes(np.random.default_rng(1).bytes(1000))
-    with pytest.raises(InputError, match=rf"{name}: not a FreeSurfer MGH file"):
-        read_label_field(path)
-
-
 def test_corrupt_mgz_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "corrupt.mgz"
     _save(path, _labels(np.int16))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gzip
 import os
+import re
 import time
 from pathlib import Path
 
@@ -434,11 +435,22 @@ def test_unknown_extension(tmp_path: Path) -> None:
         read_label_field(path)
 
 
-@pytest.mark.parametrize("name", ["junk.mha", "junk.mhd", "junk.nrrd", "junk.nii", "junk.vti"])
-def test_garbage_is_refused(tmp_path: Path, name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "what"),
+    [
+        ("junk.mha", "not a MetaImage file"),
+        ("junk.mhd", "not a MetaImage file"),
+        ("junk.nrrd", "not a NRRD file"),
+        ("junk.nii", "not a NIfTI file"),
+        ("junk.vti", "not a VTK XML image data file"),
+        ("junk.mgz", "not a FreeSurfer MGH file"),
+        ("junk.mgh", "not a FreeSurfer MGH file"),
+    ],
+)
+def test_garbage_is_refused(tmp_path: Path, name: str, what: str) -> None:
     path = tmp_path / name
     path.write_bytes(np.random.default_rng(1).bytes(1000))
-    with pytest.raises(InputError, match=rf"{name}: not a"):
+    with pytest.raises(InputError, match=rf"{re.escape(name)}: {what} \("):
         read_label_field(path)
 
 
