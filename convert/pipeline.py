@@ -141,6 +141,7 @@ def iter_convert(
     start = time.perf_counter()
     source, out = Path(source), Path(out)
     check_smooth(options.smooth)
+    _check_output_keeps_inputs(out, source, options.colors)
     check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
     field_ = read_label_field(source)
@@ -163,6 +164,18 @@ def iter_convert(
         size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
     voxels = sum(s.voxel_count for s in manifest.structures)
     return ConvertResult(out, manifest, voxels, size, time.perf_counter() - start, warnings)
+
+
+def _check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> None:
+    """Refuse an output folder that is or holds the label field or the colour table: replacing
+    it (``--force``) would delete them."""
+    target = out.resolve()
+    for what, path in (("label field", source), ("colour table", colors)):
+        if path is not None and Path(path).resolve().is_relative_to(target):
+            raise ArgumentError(
+                f"-o {out}: the output folder holds the {what} {path}, which replacing it would "
+                "delete; choose another output folder"
+            )
 
 
 def _select(

@@ -11,7 +11,7 @@ import pytest
 from label_volumes.cli import main
 from label_volumes.convert.errors import InputError
 
-from helpers import COLORS, SAMPLE, run
+from helpers import COLORS, SAMPLE, SAMPLE_COLORS, SAMPLE_LABELS, run
 
 
 def test_python_m_converts_and_prints_a_summary(tmp_path):
@@ -204,3 +204,26 @@ def test_bad_arguments_exit_2(capsys):
     assert err.strip().splitlines()[-1] == (
         "label-volumes convert: error: the following arguments are required: -o/--output"
     )
+
+
+@pytest.mark.parametrize("which", ["input", "colors"])
+def test_force_never_replaces_a_folder_holding_the_inputs(tmp_path, capsys, which):
+    """`-o . --force` beside the label field would have deleted it (and all else in the folder)."""
+    folder = tmp_path / "work"
+    folder.mkdir()
+    labels = folder / "labels.mha"
+    labels.write_bytes(SAMPLE_LABELS.read_bytes())
+    colors = folder / "colors.txt"
+    colors.write_text(SAMPLE_COLORS.read_text())
+    (folder / "notes.txt").write_text("mine")
+    source = labels if which == "input" else SAMPLE_LABELS
+    what = f"label field {labels}" if which == "input" else f"colour table {colors}"
+    args = ["convert", str(source), "--colors", str(colors), "-o", str(tmp_path), "--force"]
+    code, _, err = run(capsys, *args)
+    assert code == 2
+    assert _last_error_line(err) == (
+        f"-o {tmp_path}: the output folder holds the {what}, which replacing it would delete; "
+        "choose another output folder"
+    )
+    assert sorted(p.name for p in folder.iterdir()) == ["colors.txt", "labels.mha", "notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
