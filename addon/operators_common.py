@@ -5,6 +5,7 @@ domain error into ``self.report({'ERROR'}, message)`` + ``{'CANCELLED'}`` (:clas
 called from a script that surfaces as ``RuntimeError: Error: message``.
 """
 
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,20 @@ def abspath(path: str, what: str) -> Path:
             "save the file or choose an absolute path"
         )
     return Path(bpy.path.abspath(path)).expanduser()
+
+
+def render_output_path(path: str) -> tuple[Path, str]:
+    """The file a render goes to, and a note for the report ("" when it is the path given).
+
+    A path relative to the .blend (``//label_volumes.png``, the panel's default) in a file not
+    saved yet goes to the temp folder instead, and the note says so.
+    """
+    if not path:
+        raise InputError("no render output path given")
+    if path.startswith("//") and not bpy.data.filepath:
+        out = Path(tempfile.gettempdir(), *Path(path[2:]).parts)
+        return out, " (the .blend is not saved yet, so the temp folder stands in for '//')"
+    return Path(bpy.path.abspath(path)).expanduser(), ""
 
 
 def root_or_error(context: Any) -> Any:

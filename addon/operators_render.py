@@ -9,7 +9,15 @@ from . import atlas as atlas_mod
 from . import camera
 from . import properties as props
 from .export import export_root
-from .operators_common import REGISTER_ONLY, Guarded, NeedsAtlas, abspath, bounds, root_or_error
+from .operators_common import (
+    REGISTER_ONLY,
+    Guarded,
+    NeedsAtlas,
+    abspath,
+    bounds,
+    render_output_path,
+    root_or_error,
+)
 from .render_settings import configure_render, render_still
 
 # --- render and export ----------------------------------------------------------------------
@@ -32,7 +40,8 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
 
         scene = context.scene
         settings = scene.label_volumes
-        path = abspath(self.filepath or settings.render_path, "render output path")
+        path, note = render_output_path(self.filepath or settings.render_path)
+        atlas_mod.resolve_scene_grid_paths(scene)  # a copied .blend: re-point or refuse
         root = props.active_root(context)
         lit = root is not None and root.label_volumes.shading == "lit"
         configure_render(
@@ -46,7 +55,7 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
             camera.frame_bounds_camera(scene, lo, hi, atlas_mod.world_matrix(root))
         path.parent.mkdir(parents=True, exist_ok=True)
         written = render_still(scene, path)
-        self.report({"INFO"}, f"rendered {written}")
+        self.report({"INFO"}, f"rendered {written}{note}")
         return {"FINISHED"}
 
 

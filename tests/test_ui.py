@@ -515,11 +515,23 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
 # --- render, save, reopen -------------------------------------------------------------------
 
 
-def test_render_operator_needs_a_saved_blend_for_relative_output(loaded):
+@pytest.mark.render
+def test_render_in_an_unsaved_file_goes_to_the_temp_folder(loaded, tmp_path, monkeypatch, capfd):
+    import tempfile
+
     import bpy
 
-    with pytest.raises(RuntimeError, match="not saved yet"):
-        bpy.ops.label_volumes.render_still()
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))  # what gettempdir() returns
+    scene = bpy.context.scene
+    scene.label_volumes.render_size = (32, 32)
+    scene.label_volumes.render_preset = "draft"
+    assert scene.label_volumes.render_path == "//label_volumes.png" and not bpy.data.filepath
+    assert bpy.ops.label_volumes.render_still() == {"FINISHED"}
+    written = temp / "label_volumes.png"
+    assert _render_pixels(bpy, written).shape == (32, 32, 4)
+    assert f"rendered {written} (the .blend is not saved yet" in capfd.readouterr().out
 
 
 @pytest.mark.render
@@ -778,3 +790,41 @@ def test_undoing_a_clip_deletion_brings_its_cut_back(loaded):
     root = bpy.data.objects[name]
     assert [o.name for o in clip.clip_objects(root)] == [plane]
     assert [o.name for o in clip.group_clips(clip.clip_group(root))] == [plane]
+
+
+@pytest.mark.render
+def test_a_blend_copied_elsewhere_finds_its_atlas_or_says_why(loaded, tmp_path):
+    import bpy
+
+    from label_volumes.addon import atlas
+    from label_volumes.convert.errors import InputError
+
+    scene = bpy.context.scene
+    scene.label_volumes.render_size = (32, 32)
+    scene.label_volumes.render_preset = "draft"
+    scene.label_volumes.background = (0.0, 0.0, 0.0)
+    project = tmp_path / "project"
+    project.mkdir()
+    bpy.ops.wm.save_as_mainfile(filepath=str(project / "scene.blend"))
+    first = tmp_path / "first.png"
+    assert bpy.ops.label_volumes.render_still(filepath=str(first)) == {"FINISHED"}
+    before = _render_pixels(bpy, first)
+    assert before[..., :3].max() > 0.2  # the atlas is in the picture
+
+    copy = tmp_path / "elsewhere" / "deeper" / "scene.blend"
+    copy.parent.mkdir(parents=True)
+    shutil.copyfile(project / "scene.blend", copy)  # the atlas folder stays where it was
+    bpy.ops.wm.open_mainfile(filepath=str(copy))
+    second = tmp_path / "second.png"
+    assert bpy.ops.label_volumes.render_still(filepath=str(second)) == {"FINISHED"}
+    assert np.abs(_render_pixels(bpy, second) - before).max() <= 1.0 / 255.0 + 1e-6
+
+    root = bpy.context.scene.label_volumes.atlas
+    folder = Path(root["lv_atlas"])
+    folder.rename(folder.with_name("gone"))  # now the recorded atlas folder is gone too
+    bpy.ops.wm.open_mainfile(filepath=str(copy))
+    with pytest.raises(RuntimeError, match=r"grid files of atlas .* are missing .* is gone"):
+        bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "third.png"))
+    assert not (tmp_path / "third.png").exists()
+    with pytest.raises(InputError, match=r"copy the atlas folder along with the \.blend"):
+        atlas.resolve_grid_paths(bpy.context.scene.label_volumes.atlas)
