@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import SEED_REFERENCE
+from helpers import SEED_REFERENCE, read_rgb_levels
 
 pytestmark = [pytest.mark.seed, pytest.mark.render]
 
@@ -39,14 +39,6 @@ IOU_MIN = 0.95
 #: For scale: the seed's other clipped VTK 5 mappers differ from this reference by 35-42,
 #: a greyscale render of ours by 34, ours with red and blue swapped by 50.
 COLOUR_MAX = 30.0
-
-
-def read_png(path: Path) -> np.ndarray:
-    """RGB float64 in 8-bit levels, row 0 at the top."""
-    from label_volumes.addon.png import read_png as read
-    from label_volumes.addon.png import to_levels
-
-    return to_levels(read(path))
 
 
 def downsample(rgb: np.ndarray, size: int) -> np.ndarray:
@@ -87,8 +79,8 @@ def test_seed_scene_matches_reference(seed_atlas, blender, tmp_path, monkeypatch
     job = seed_job(seed_atlas / "brain_segmentation.mha", seed_atlas / "colorfile.txt", out)
     assert render_jobs([job]) == [out.resolve()]
 
-    ours = read_png(out)
-    ref = downsample(read_png(reference), SIZE)
+    ours = read_rgb_levels(out)
+    ref = downsample(read_rgb_levels(reference), SIZE)
     assert ours.shape == ref.shape == (SIZE, SIZE, 3)
     iou, colour = compare(ours, ref)
     assert iou >= IOU_MIN, f"silhouette IoU {iou:.3f} < {IOU_MIN}"
@@ -105,14 +97,14 @@ def test_display_compositing_comes_closer_to_vtk(seed_atlas, blender, tmp_path, 
     if not reference.is_file():
         pytest.skip(f"{reference} not found")
     monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
-    ref = downsample(read_png(reference), SIZE)
+    ref = downsample(read_rgb_levels(reference), SIZE)
     results = {}
     for mode in ("linear", "display"):
         out = tmp_path / f"{mode}.png"
         job = seed_job(seed_atlas / "brain_segmentation.mha", seed_atlas / "colorfile.txt", out)
         job.compositing = mode
         render_jobs([job])
-        ours = read_png(out)
+        ours = read_rgb_levels(out)
         both = (ours.min(-1) < WHITE_THRESHOLD) & (ref.min(-1) < WHITE_THRESHOLD)
         brightness_gap = abs(ours[both].mean() - ref[both].mean())
         results[mode] = (compare(ours, ref)[1], brightness_gap)
