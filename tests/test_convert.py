@@ -18,8 +18,7 @@ from label_volumes.convert.readers import read_label_field
 from label_volumes.convert.smoothing import MAX_SMOOTH
 from label_volumes.convert.vdb import openvdb
 
-from conftest import DATA
-from helpers import dense, read_grids
+from helpers import DATA, SAMPLE_COLORS, SAMPLE_LABELS, dense, read_grids
 
 
 def _make_sample_module():
@@ -40,9 +39,9 @@ def converted(tmp_path_factory):
     """The sample converted once with default options and --combined."""
     out = tmp_path_factory.mktemp("conv") / "atlas"
     result = convert(
-        DATA / "sample_labels.mha",
+        SAMPLE_LABELS,
         out,
-        ConvertOptions(colors=DATA / "sample_colors.txt", combined=True),
+        ConvertOptions(colors=SAMPLE_COLORS, combined=True),
     )
     return result
 
@@ -166,9 +165,7 @@ def test_combined_file_holds_every_structure_by_name(converted):
 
 
 def test_half_floats_are_stored_as_16_bit(tmp_path, converted):
-    result = convert(
-        DATA / "sample_labels.mha", tmp_path / "half", ConvertOptions(half=True, labels={2, 5})
-    )
+    result = convert(SAMPLE_LABELS, tmp_path / "half", ConvertOptions(half=True, labels={2, 5}))
     full_files = [converted.out / converted.manifest.structure(n).file for n in (2, 5)]
     half_files = [result.out / result.manifest.structure(n).file for n in (2, 5)]
     for full_file, half_file in zip(full_files, half_files, strict=True):
@@ -184,9 +181,7 @@ def test_half_floats_are_stored_as_16_bit(tmp_path, converted):
 
 def test_label_subset_and_hard_edges(tmp_path, sample_truth):
     labels, _ = sample_truth
-    result = convert(
-        DATA / "sample_labels.mha", tmp_path / "sub", ConvertOptions(smooth=0, labels={40, 41})
-    )
+    result = convert(SAMPLE_LABELS, tmp_path / "sub", ConvertOptions(smooth=0, labels={40, 41}))
     assert [s.label for s in result.manifest.structures] == [40, 41]
     assert [s.name for s in result.manifest.structures] == ["label_40", "label_41"]  # no table
     (grid,) = read_grids(result.out / result.manifest.structure(40).file)
@@ -224,16 +219,16 @@ def test_output_folder_not_empty_is_refused_and_left_alone(tmp_path):
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     with pytest.raises(OutputError, match="not empty"):
-        convert(DATA / "sample_labels.mha", out)
+        convert(SAMPLE_LABELS, out)
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
-    convert(DATA / "sample_labels.mha", out, ConvertOptions(force=True, labels={1024}))
+    convert(SAMPLE_LABELS, out, ConvertOptions(force=True, labels={1024}))
     assert sorted(p.name for p in out.iterdir()) == ["atlas.json", "structures"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary siblings left
 
 
 def test_failure_midway_leaves_output_as_it_was(tmp_path, monkeypatch):
     out = tmp_path / "out"
-    convert(DATA / "sample_labels.mha", out, ConvertOptions(labels={1024}))
+    convert(SAMPLE_LABELS, out, ConvertOptions(labels={1024}))
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     calls = []
     real_write = openvdb().write
@@ -246,7 +241,7 @@ def test_failure_midway_leaves_output_as_it_was(tmp_path, monkeypatch):
 
     monkeypatch.setattr(openvdb(), "write", flaky_write)
     with pytest.raises(OSError, match="No space"):
-        convert(DATA / "sample_labels.mha", out, ConvertOptions(force=True))
+        convert(SAMPLE_LABELS, out, ConvertOptions(force=True))
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
@@ -262,7 +257,7 @@ def test_all_background_field_is_refused(tmp_path):
 
 
 def test_reader_and_converter_agree_on_geometry(converted):
-    field = read_label_field(DATA / "sample_labels.mha")
+    field = read_label_field(SAMPLE_LABELS)
     assert np.allclose(converted.manifest.file_index_to_world, field.index_to_world())
     assert np.allclose(converted.manifest.index_to_world, field.right_handed().index_to_world())
 
@@ -270,7 +265,7 @@ def test_reader_and_converter_agree_on_geometry(converted):
 def test_cancelled_conversion_leaves_nothing(tmp_path):
     from label_volumes.convert.pipeline import iter_convert
 
-    steps = iter_convert(DATA / "sample_labels.mha", tmp_path / "out")
+    steps = iter_convert(SAMPLE_LABELS, tmp_path / "out")
     first = next(steps)
     assert first[0] == 0 and first[1] == 12
     assert next(steps)[0] == 1

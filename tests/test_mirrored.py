@@ -20,8 +20,7 @@ from label_volumes.convert.manifest import read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert
 from label_volumes.convert.readers import SUFFIXES
 
-from conftest import DATA
-from helpers import dense, read_grids, read_png
+from helpers import SAMPLE_LABELS, dense, read_grids, read_png
 
 sitk = pytest.importorskip("SimpleITK")
 nib = pytest.importorskip("nibabel")
@@ -219,7 +218,7 @@ def test_right_handed_field_is_left_as_the_file_stores_it(tmp_path):
 
 
 def test_folder_of_an_older_converter_is_refused_with_one_line(tmp_path):
-    convert(DATA / "sample_labels.mha", tmp_path / "out")
+    convert(SAMPLE_LABELS, tmp_path / "out")
     manifest = tmp_path / "out" / "atlas.json"
     data = json.loads(manifest.read_text())
     data["schema_version"] = 1
@@ -326,9 +325,9 @@ def _vtk_camera_silhouette(
 def test_render_covers_the_silhouette_projected_with_numpy(tmp_path, capsys, monkeypatch):
     """The mirrored, rotated sample: render vs the labelled voxels through VTK's camera model."""
     monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
-    header = (DATA / "sample_labels.mha").read_bytes()[:800].decode("latin-1")
+    header = SAMPLE_LABELS.read_bytes()[:800].decode("latin-1")
     assert "TransformMatrix" in header
-    image = sitk.ReadImage(str(DATA / "sample_labels.mha"))
+    image = sitk.ReadImage(str(SAMPLE_LABELS))
     direction = np.array(image.GetDirection()).reshape(3, 3)
     assert np.linalg.det(direction) < 0  # the sample is stored mirrored
     labels = sitk.GetArrayFromImage(image).transpose(2, 1, 0)
@@ -339,9 +338,7 @@ def test_render_covers_the_silhouette_projected_with_numpy(tmp_path, capsys, mon
         "--camera-position", *map(str, position), "--camera-focal-point", *map(str, focal),
         "--camera-view-up", *map(str, up), "--camera-view-angle", str(angle),
     )  # fmt: skip
-    rendered = _render(
-        capsys, DATA / "sample_labels.mha", tmp_path / "s.png", *camera, "--opacity", "0.9"
-    )
+    rendered = _render(capsys, SAMPLE_LABELS, tmp_path / "s.png", *camera, "--opacity", "0.9")
     drawn = np.abs(rendered - 255).max(-1) > 40
     expected = _vtk_camera_silhouette(
         world, image.GetSpacing(), direction, position, focal, up, angle, (96, 96)
