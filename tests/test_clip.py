@@ -139,7 +139,7 @@ def registered(blender):
     label_volumes.unregister()
 
 
-def _delete_with_operator(bpy, obj) -> None:
+def delete_like_a_user(bpy, obj) -> None:
     """Delete ``obj`` the way a user does: select it, X in the viewport."""
     view_layer = bpy.context.view_layer
     view_layer.update()
@@ -163,7 +163,7 @@ def test_a_deleted_clip_stops_clipping(registered, tmp_path):
     box = clip.add_clip_box(s.root, (-40.0, -40.0, -40.0), (0.0, 40.0, 40.0))
     assert counts(s) == (0, 0)  # the plane keeps +x, the box -x: nothing left
 
-    _delete_with_operator(bpy, plane)  # unlinked from the scene, still in bpy.data
+    delete_like_a_user(bpy, plane)  # unlinked from the scene, still in bpy.data
     assert "Clip Plane" in bpy.data.objects
     assert clip.clip_objects(s.root) == [box]
     assert counts(s) == (red, 0)  # only the box cuts now
