@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from .colortables import read_color_table, resolve_structures, safe_name
+from .colortables import read_color_table
 from .errors import ArgumentError, InputError
 from .export import write_combined
 from .grids import LabelVoxels, density_block, density_grid, group_voxels
@@ -34,6 +34,7 @@ from .output import atomic_folder, check_output
 from .progress import Progress, no_progress
 from .readers import read_label_field
 from .smoothing import DEFAULT_SMOOTH, check_smooth
+from .structures import resolve_structures, safe_name
 from .vdb import openvdb
 
 WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)

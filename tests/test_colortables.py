@@ -15,14 +15,9 @@ from label_volumes.convert.colors import (
     rgb255_to_unit,
     srgb_to_linear,
 )
-from label_volumes.convert.colortables import (
-    ColorTable,
-    TableEntry,
-    read_color_table,
-    resolve_structures,
-    safe_name,
-)
+from label_volumes.convert.colortables import ColorTable, TableEntry, read_color_table
 from label_volumes.convert.errors import ColorTableError, LabelVolumesError
+from label_volumes.convert.structures import resolve_structures, safe_name
 
 SEED_COLORS = Path(__file__).resolve().parents[2] / "shared/seed/nac_brain_atlas/colorfile.txt"
 
