@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
+from .addon.render_cli import add_render_parser
 from .convert.errors import LabelVolumesError
 from .convert.labelcheck import INSIST_FLAG
 from .convert.readers import SUFFIXES, formats_help
@@ -142,12 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _convert_parser(sub)
     _cache_parser(sub)
-    try:
-        from .addon.render_cli import add_render_parser
-    except ImportError:  # the render sub-command is being built
-        pass
-    else:
-        add_render_parser(sub)
+    add_render_parser(sub)
     return parser
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "SEED_CAMERA",
     "STANDARD_VIEWS",
     "VtkCamera",
+    "camera_problem",
     "frame_bounds_camera",
     "project_vtk",
     "set_vtk_camera",
@@ -83,19 +84,44 @@ def vtk_view_basis(cam: VtkCamera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return _basis(np.asarray(cam.position), np.asarray(cam.focal_point), np.asarray(cam.view_up))
 
 
+def camera_problem(position: Any, focal_point: Any, view_up: Any) -> str | None:
+    """Why a camera with these parameters cannot be placed, or None when it can.
+
+    The one definition of a degenerate VTK camera: position and focal point coincide (no view
+    direction), or the view up is zero or parallel to the view direction (no "up" on screen).
+    """
+    normal = np.asarray(position, dtype=np.float64) - np.asarray(focal_point, dtype=np.float64)
+    if not np.linalg.norm(normal) > 0.0:
+        return (
+            f"the camera position {_fmt(position)} is the focal point: "
+            "the camera has no direction to look in"
+        )
+    up = np.asarray(view_up, dtype=np.float64)
+    sideways = np.cross(up, normal / np.linalg.norm(normal))
+    if not np.linalg.norm(sideways) > 1e-12 * max(1.0, float(np.linalg.norm(up))):
+        if not np.linalg.norm(up) > 0.0:
+            return "the camera view up is zero: it must point up on the screen"
+        return (
+            f"the camera view up {_fmt(view_up)} is parallel to the view direction "
+            f"{_fmt(-normal / np.linalg.norm(normal))}: choose a view up across it"
+        )
+    return None
+
+
+def _fmt(v: Any) -> str:
+    return "(" + ", ".join(f"{float(x) + 0.0:g}" for x in v) + ")"  # + 0.0: no "-0"
+
+
 def _basis(
     position: np.ndarray, focal: np.ndarray, view_up: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    problem = camera_problem(position, focal, view_up)
+    if problem is not None:
+        raise ValueError(problem)
     normal = np.asarray(position, dtype=np.float64) - np.asarray(focal, dtype=np.float64)
-    length = np.linalg.norm(normal)
-    if not length > 0.0:
-        raise ValueError("camera position and focal point coincide")
-    normal = normal / length
+    normal = normal / np.linalg.norm(normal)
     sideways = np.cross(np.asarray(view_up, dtype=np.float64), normal)
-    s_len = np.linalg.norm(sideways)
-    if not s_len > 1e-12 * max(1.0, float(np.linalg.norm(view_up))):
-        raise ValueError("camera view up is zero or parallel to the view direction")
-    sideways = sideways / s_len
+    sideways = sideways / np.linalg.norm(sideways)
     up = np.cross(normal, sideways)
     return sideways, up, normal
 

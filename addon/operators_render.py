@@ -18,7 +18,7 @@ from .operators_common import (
     render_output_path,
     root_or_error,
 )
-from .render_settings import configure_render, render_still
+from .render_settings import preset_pending, render_still
 
 # --- render and export ----------------------------------------------------------------------
 
@@ -34,22 +34,25 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
         name="Output", description="The image (default: the panel's output path)",
         subtype="FILE_PATH", options={"SKIP_SAVE"},
     )  # fmt: skip
+    apply_preset: BoolProperty(
+        name="Apply Preset",
+        description="Set the preset's Cycles settings again (otherwise they are set only in a "
+        "new scene or after the preset or shading changed, and your own changes are kept)",
+        default=False,
+        options={"SKIP_SAVE"},
+    )
 
     def run(self, context: Any) -> set[str]:
-        from .scene_build import ensure_default_light
+        from .scene_build import panel_render_settings, prepare_render
 
         scene = context.scene
         settings = scene.label_volumes
         path, note = render_output_path(self.filepath or settings.render_path)
         atlas_mod.resolve_scene_grid_paths(scene)  # a copied .blend: re-point or refuse
         root = props.active_root(context)
-        lit = root is not None and root.label_volumes.shading == "lit"
-        configure_render(
-            scene, preset=settings.render_preset, size=tuple(settings.render_size),
-            background=tuple(settings.background), lit=lit,
-        )  # fmt: skip
-        if lit:
-            ensure_default_light(scene)
+        wanted = panel_render_settings(scene, root)
+        apply = self.apply_preset or preset_pending(scene, wanted)
+        prepare_render(scene, wanted, apply_preset=apply, keep_world=True)
         if scene.camera is None and root is not None:
             lo, hi = bounds(root)
             camera.frame_bounds_camera(scene, lo, hi, atlas_mod.world_matrix(root))

@@ -39,18 +39,14 @@ from bpy.props import (
 from ..convert.manifest import Manifest
 from . import atlas as atlas_mod
 from . import materials, sync
-from .render_settings import PRESETS
+from .presets import DEFAULT_PRESET, preset_items
 from .transfer import MAX_ALPHA
 
 SHADING_ITEMS = [
     ("emission", "Emission", "Colour is emitted, light only absorbed (VTK with shading off)"),
     ("lit", "Lit", "Colour is the scattering albedo, lit by lights and the world"),
 ]
-PRESET_ITEMS = [
-    ("draft", "Draft", "4 samples, coarse ray marching, no denoising: quick previews"),
-    ("final", "Final", "16 samples, fine ray marching, denoised"),
-]
-assert {p[0] for p in PRESET_ITEMS} == set(PRESETS)
+PRESET_ITEMS = preset_items()  # names and tooltips from the one preset table
 
 _suspended = 0  # > 0 while settings are filled in from the objects: updates do nothing
 
@@ -310,7 +306,7 @@ class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
         poll=_poll_atlas,
         description="The atlas (its root empty) the panel shows",
     )
-    render_preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default="draft")
+    render_preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default=DEFAULT_PRESET)
     render_size: IntVectorProperty(
         name="Size", description="Render width and height in pixels", size=2, min=1,
         soft_max=4096, default=(800, 800),
@@ -323,6 +319,11 @@ class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
         min=0.0,
         max=1.0,
         default=(1.0, 1.0, 1.0),
+    )
+    transparent: BoolProperty(
+        name="Transparent",
+        description="Transparent film: alpha 0 where only the world is seen (PNG, EXR, TIFF)",
+        default=False,
     )
     render_path: StringProperty(
         name="Output",

@@ -3,128 +3,54 @@
 Every option of the command line can also be written in a TOML scene file (``--scene``), with
 the same names (``camera_position = [x, y, z]``, ``structure = {"left_*" = "0.05"}``), and
 several ``[[render]]`` tables that each override them: views, clip positions, turntables, all
-rendered in one process.
+rendered in one process. Paths on the command line are relative to the current folder, paths in
+the scene file relative to the scene file's folder. The jobs themselves and their checks are
+plain data in :mod:`.jobs`; this module only reads arguments and TOML, and runs the batch.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
+import contextlib
+import os
 import sys
+import tempfile
 import time
 import tomllib
-from dataclasses import dataclass, field
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
-from ..convert.errors import InputError, LabelVolumesError
+from ..convert.errors import ArgumentError
+from .jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, job_from_values
+from .output_paths import image_suffixes
+from .presets import DEFAULT_PRESET, PRESET_NAMES, describe_preset
 
-SHADINGS = ("emission", "lit")
-COMPOSITINGS = ("linear", "display")
-PRESET_NAMES = ("draft", "final")
-
-
-class RenderArgumentError(LabelVolumesError):
-    """A render argument or scene-file value is wrong (exit code 2, like argparse's errors)."""
-
-    exit_code = 2
-
-
-@dataclass
-class StructureSpec:
-    """What ``--structure SELECTOR=SPEC`` sets on the structures it selects."""
-
-    selector: str
-    alpha: float | None = None
-    visible: bool | None = None
-    color: tuple[float, float, float] | None = None
-    clipped: bool | None = None
-
-
-@dataclass
-class RenderJob:
-    """One image: the atlas, its look, clip objects, camera and render settings."""
-
-    source: Path
-    output: Path
-    colors: Path | None = None
-    size: tuple[int, int] = (800, 800)
-    samples: int | None = None
-    preset: str = "final"
-    shading: str = "emission"
-    compositing: str = "linear"
-    opacity: float = 0.25
-    unit_distance: float = 1.0
-    edge: float = 0.0
-    structures: list[StructureSpec] = field(default_factory=list)
-    clip_planes: list[tuple[float, ...]] = field(default_factory=list)
-    clip_box: tuple[float, ...] | None = None
-    clip_box_invert: bool = False
-    camera_position: tuple[float, float, float] | None = None
-    camera_focal_point: tuple[float, float, float] | None = None
-    camera_view_up: tuple[float, float, float] | None = None
-    camera_view_angle: float = 30.0
-    view: str | None = None
-    turntable: int = 0
-    background: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    transparent: bool = False
-    save_blend: Path | None = None
-
-
-# ---------------------------------------------------------------------------- parsing
-
-
-def parse_structure_spec(text: str) -> StructureSpec:
-    """Parse ``SELECTOR=SPEC``; SPEC is comma-separated: an opacity, ``hidden``/``visible``,
-    a colour ``#rrggbb``, ``not-clipped``/``clipped``."""
-    selector, sep, spec = text.rpartition("=")
-    if not sep or not selector.strip() or not spec.strip():
-        raise RenderArgumentError(
-            f"--structure {text!r}: expected SELECTOR=SPEC, e.g. 'left_*'=0.05 or 17=hidden"
-        )
-    out = StructureSpec(selector.strip())
-    for item in (part.strip().lower() for part in spec.split(",")):
-        if item in ("hidden", "hide"):
-            out.visible = False
-        elif item in ("visible", "show", "shown"):
-            out.visible = True
-        elif item in ("not-clipped", "unclipped", "noclip"):
-            out.clipped = False
-        elif item == "clipped":
-            out.clipped = True
-        elif item.startswith("#") and len(item) == 7:
-            try:
-                out.color = tuple(int(item[n : n + 2], 16) / 255 for n in (1, 3, 5))
-            except ValueError:
-                raise RenderArgumentError(f"--structure {text!r}: bad colour {item!r}") from None
-        else:
-            try:
-                alpha = float(item)
-            except ValueError:
-                raise RenderArgumentError(
-                    f"--structure {text!r}: {item!r} is not an opacity, hidden, visible, "
-                    "#rrggbb, clipped or not-clipped"
-                ) from None
-            if not 0.0 <= alpha <= 1.0:
-                raise RenderArgumentError(f"--structure {text!r}: opacity must be in 0..1")
-            out.alpha = alpha
-    return out
+__all__ = ["add_render_parser", "hidden_output", "jobs_from_args", "run_render"]
 
 
 def add_render_parser(sub: argparse._SubParsersAction) -> None:
     """Add the ``render`` sub-command to the main parser."""
     p = sub.add_parser(
         "render",
-        help="render an atlas (converted folder or label field) to PNG with Cycles",
+        help="render an atlas (converted folder or label field) to an image with Cycles",
         description="Render a converted atlas folder or a label field headless with Cycles. "
         "Coordinates are world mm of the atlas, as in VTK.",
     )
     p.add_argument("source", type=Path, nargs="?", help="converted folder or label field")
-    p.add_argument("-o", "--output", type=Path, metavar="OUT.png", help="the PNG to write")
+    p.add_argument(
+        "-o", "--output", type=Path, metavar="OUT.png",
+        help=f"the image to write; its extension names the format ({image_suffixes()})",
+    )  # fmt: skip
     p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table for a label field")
     p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="pixels (800 800)")
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
-    p.add_argument("--preset", choices=PRESET_NAMES, help="draft or final (default final)")
+    p.add_argument(
+        "--preset",
+        choices=PRESET_NAMES,
+        help=f"default {DEFAULT_PRESET}; "
+        + "; ".join(f"{name}: {describe_preset(name)}" for name in PRESET_NAMES),
+    )
     p.add_argument("--shading", choices=SHADINGS, help="emission (VTK, default) or lit")
     p.add_argument(
         "--compositing",
@@ -160,7 +86,7 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera-view-angle", type=float, metavar="DEG", help="vertical (30)")
     p.add_argument(
         "--view",
-        choices=("anterior", "posterior", "left", "right", "superior", "inferior"),
+        choices=VIEWS,
         help="a standard anatomical view instead of camera coordinates",
     )
     p.add_argument("--turntable", type=int, metavar="N", help="N frames around the view up")
@@ -171,181 +97,148 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     group.add_argument("--transparent", action="store_true", default=None, help="alpha film")
     p.add_argument("--save-blend", type=Path, metavar="FILE", help="also save the .blend")
     p.add_argument("--scene", type=Path, metavar="FILE.toml", help="render jobs from TOML")
+    p.add_argument(
+        "--verbose", action="store_true", help="also show Blender's own output (render log)"
+    )
     p.set_defaults(run=run_render, parser=p)
 
 
-_CLI_KEYS = {
-    "source", "output", "colors", "size", "samples", "preset", "shading", "compositing", "opacity",
-    "unit_distance", "edge", "structure", "clip_plane", "clip_box", "clip_box_invert",
-    "camera_position", "camera_focal_point", "camera_view_up", "camera_view_angle", "view",
-    "turntable", "background", "transparent", "save_blend",
-}  # fmt: skip
-
-
 def jobs_from_args(args: argparse.Namespace) -> list[RenderJob]:
-    """The render jobs the command line (and its --scene file) asks for."""
-    cli = {k: getattr(args, k) for k in _CLI_KEYS if getattr(args, k, None) is not None}
+    """The render jobs the command line (and its --scene file) asks for, all checked.
+
+    Raises ArgumentError (exit code 2) on any bad value, and where two images (or saved
+    scenes) would go to the same file.
+    """
+    cwd = Path.cwd()
+    cli = {k: getattr(args, k) for k in KEYS if getattr(args, k, None) is not None}
+    for key, value in cli.items():  # command-line paths: from the current folder
+        if KEYS[key] == "path":
+            cli[key] = cwd / Path(value).expanduser()
     if args.scene is None:
-        return [_job(cli, base_dir=Path.cwd(), where="command line")]
-    scene = _read_scene(args.scene)
-    base = {k.replace("-", "_"): v for k, v in scene.items() if k != "render"}
-    unknown = set(base) - _CLI_KEYS
-    if unknown:
-        raise RenderArgumentError(f"{args.scene}: unknown keys {sorted(unknown)}")
-    entries = scene.get("render") or [{}]
-    jobs = []
-    for n, entry in enumerate(entries, start=1):
-        entry = {k.replace("-", "_"): v for k, v in entry.items()}
-        unknown = set(entry) - _CLI_KEYS
-        if unknown:
-            raise RenderArgumentError(
-                f"{args.scene}: [[render]] {n}: unknown keys {sorted(unknown)}"
-            )
-        merged = {**base, **entry, **cli}
-        jobs.append(_job(merged, base_dir=args.scene.parent, where=f"{args.scene} [[render]] {n}"))
+        jobs = [job_from_values(cli, cwd, "command line")]
+    else:
+        jobs = _scene_jobs(cwd / args.scene, cli)
+    _check_distinct(jobs)
     return jobs
+
+
+def _scene_jobs(path: Path, cli: dict[str, Any]) -> list[RenderJob]:
+    scene = _read_scene(path)
+    base = {k.replace("-", "_"): v for k, v in scene.items() if k != "render"}
+    entries = scene.get("render", [{}])
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise ArgumentError(f"{path}: render must be [[render]] tables")
+    entries = entries or [{}]
+    for key, option in (("output", "-o/--output"), ("save_blend", "--save-blend")):
+        if key in cli and len(entries) > 1:
+            raise ArgumentError(
+                f"{option} names one file, but {path} has {len(entries)} [[render]] tables: "
+                f"write {key} in each table instead"
+            )
+    return [
+        job_from_values(
+            {**base, **{k.replace("-", "_"): v for k, v in entry.items()}, **cli},
+            base_dir=path.parent,
+            where=f"{path} [[render]] {n}",
+        )
+        for n, entry in enumerate(entries, start=1)
+    ]
 
 
 def _read_scene(path: Path) -> dict[str, Any]:
     try:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise RenderArgumentError(f"scene file not found: {path}") from None
+        raise ArgumentError(f"scene file not found: {path}") from None
+    except IsADirectoryError:
+        raise ArgumentError(f"scene file {path} is a folder") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise RenderArgumentError(f"{path}: not valid TOML: {exc}") from None
+        raise ArgumentError(f"{path}: not valid TOML: {exc}") from None
 
 
-def _job(values: dict[str, Any], base_dir: Path, where: str) -> RenderJob:
-    def path(key: str) -> Path | None:
-        v = values.get(key)
-        if v is None:
-            return None
-        p = Path(v)
-        return p if p.is_absolute() else base_dir / p
-
-    def vec(key: str, n: int) -> tuple[float, ...] | None:
-        v = values.get(key)
-        if v is None:
-            return None
-        try:
-            t = tuple(float(x) for x in v)
-        except (TypeError, ValueError):
-            t = ()
-        if len(t) != n or not all(math.isfinite(x) for x in t):
-            raise RenderArgumentError(f"{where}: {key} needs {n} numbers, got {v!r}")
-        return t
-
-    if values.get("source") is None:
-        raise RenderArgumentError(f"{where}: SOURCE (a converted folder or label field) is needed")
-    if values.get("output") is None:
-        raise RenderArgumentError(f"{where}: -o/--output OUT.png is needed")
-    structures_raw = values.get("structure") or []
-    if isinstance(structures_raw, dict):  # TOML: structure = {"left_*" = "0.05"}
-        structures_raw = [f"{k}={v}" for k, v in structures_raw.items()]
-    planes = values.get("clip_plane") or []
-    if planes and not isinstance(planes[0], list | tuple):
-        planes = [planes]
-    job = RenderJob(
-        source=path("source"),
-        output=path("output"),
-        colors=path("colors"),
-        structures=[parse_structure_spec(str(s)) for s in structures_raw],
-        clip_planes=[_vec6(p, where) for p in planes],
-        clip_box=vec("clip_box", 6),
-        camera_position=vec("camera_position", 3),
-        camera_focal_point=vec("camera_focal_point", 3),
-        camera_view_up=vec("camera_view_up", 3),
-        save_blend=path("save_blend"),
-    )
-    size = vec("size", 2)
-    if size is not None:
-        if min(size) < 1 or max(size) > 16384 or any(s != int(s) for s in size):
-            raise RenderArgumentError(f"{where}: size must be two whole numbers 1..16384")
-        job.size = (int(size[0]), int(size[1]))
-    numbers = {"samples": int, "turntable": int, "opacity": float, "unit_distance": float,
-               "edge": float, "camera_view_angle": float}  # fmt: skip
-    for key, kind in numbers.items():
-        if values.get(key) is not None:
-            try:
-                setattr(job, key, kind(values[key]))
-            except (TypeError, ValueError):
-                raise RenderArgumentError(f"{where}: {key} must be a number") from None
-    for key, choices in (("preset", PRESET_NAMES), ("shading", SHADINGS),
-                         ("compositing", COMPOSITINGS)):  # fmt: skip
-        if values.get(key) is not None:
-            if values[key] not in choices:
-                raise RenderArgumentError(f"{where}: {key} must be one of {', '.join(choices)}")
-            setattr(job, key, values[key])
-    job.view = values.get("view")
-    job.clip_box_invert = bool(values.get("clip_box_invert", False))
-    job.transparent = bool(values.get("transparent", False))
-    background = vec("background", 3)
-    if background is not None:
-        job.background = background
-    _check(job, where)
-    return job
-
-
-def _vec6(v: Any, where: str) -> tuple[float, ...]:
-    try:
-        t = tuple(float(x) for x in v)
-    except (TypeError, ValueError):
-        t = ()
-    if len(t) != 6:
-        raise RenderArgumentError(f"{where}: clip_plane needs OX OY OZ NX NY NZ, got {v!r}")
-    if not any(t[3:]):
-        raise RenderArgumentError(f"{where}: clip plane normal must not be zero")
-    return t
-
-
-def _check(job: RenderJob, where: str) -> None:
-    if not 0.0 <= job.opacity <= 1.0:
-        raise RenderArgumentError(f"{where}: --opacity must be in 0..1, got {job.opacity}")
-    if job.unit_distance <= 0:
-        raise RenderArgumentError(f"{where}: --unit-distance must be > 0 mm")
-    if not 0.0 <= job.edge <= 1.0:
-        raise RenderArgumentError(f"{where}: --edge must be in 0..1")
-    if job.samples is not None and job.samples < 1:
-        raise RenderArgumentError(f"{where}: --samples must be at least 1")
-    if job.turntable < 0:
-        raise RenderArgumentError(f"{where}: --turntable must be >= 0")
-    if not 0.0 < job.camera_view_angle < 180.0:
-        raise RenderArgumentError(f"{where}: --camera-view-angle must be in (0, 180) degrees")
-    if not all(0.0 <= c <= 1.0 for c in job.background):
-        raise RenderArgumentError(f"{where}: --background takes display values 0..1")
-    if job.clip_box is not None:
-        b = job.clip_box
-        if not (b[0] < b[1] and b[2] < b[3] and b[4] < b[5]):
-            raise RenderArgumentError(f"{where}: --clip-box needs XMIN < XMAX, YMIN < YMAX, ...")
-    if job.output.suffix.lower() != ".png":
-        raise RenderArgumentError(f"{where}: the output must be a .png file")
-    if not job.source.exists():
-        raise InputError(f"source not found: {job.source}")
-    if job.colors is not None and not job.colors.is_file():
-        raise InputError(f"colour table not found: {job.colors}")
+def _check_distinct(jobs: list[RenderJob]) -> None:
+    """No image and no saved scene is written twice by one batch."""
+    seen: dict[Path, int] = {}
+    for n, job in enumerate(jobs, start=1):
+        files = image_paths(job) + ([job.save_blend] if job.save_blend is not None else [])
+        for path in files:
+            key = Path(os.path.abspath(path))
+            if key in seen:
+                which = f"jobs {seen[key]} and {n}" if seen[key] != n else f"job {n}"
+                raise ArgumentError(
+                    f"{path} would be written twice ({which}): give each its own file"
+                )
+            seen[key] = n
 
 
 # ---------------------------------------------------------------------------- running
 
 
 def run_render(args: argparse.Namespace) -> int:
-    """Entry point of ``label-volumes render``."""
+    """Entry point of ``label-volumes render``: progress on stderr, one summary line."""
     jobs = jobs_from_args(args)
-    from .scene_build import render_jobs
-
     start = time.perf_counter()
-    written = render_jobs(jobs, report=lambda line: print(line, file=sys.stderr, flush=True))
+    with hidden_output(hide=not args.verbose):
+        from .scene_build import render_jobs
+
+        written = render_jobs(jobs, report=lambda line: print(line, file=sys.stderr, flush=True))
     shown = ", ".join(str(p) for p in written[:3]) + (" ..." if len(written) > 3 else "")
     print(f"rendered {len(written)} images in {time.perf_counter() - start:.1f} s: {shown}")
     return 0
 
 
-__all__ = [
-    "RenderArgumentError",
-    "RenderJob",
-    "StructureSpec",
-    "add_render_parser",
-    "jobs_from_args",
-    "parse_structure_spec",
-    "run_render",
-]
+@contextlib.contextmanager
+def hidden_output(hide: bool = True) -> Iterator[None]:
+    """Within the block, what Blender itself prints (render log lines, ``Saved: ...``, library
+    warnings) goes nowhere, at the level of the process's file descriptors 1 and 2; Python's
+    ``sys.stdout`` and ``sys.stderr`` keep writing where they wrote before."""
+    if not hide:
+        yield
+        return
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
+    swapped: dict[str, TextIO] = {}
+    try:
+        for fd, name in ((1, "stdout"), (2, "stderr")):
+            stream = getattr(sys, name)
+            if _writes_to(stream, fd):
+                swapped[name] = stream
+                setattr(sys, name, _reopen(stream, saved[fd]))
+        with tempfile.TemporaryFile() as sink:
+            _flush_c_streams()
+            for fd in saved:
+                os.dup2(sink.fileno(), fd)
+            try:
+                yield
+            finally:
+                _flush_c_streams()
+                for fd, copy in saved.items():
+                    os.dup2(copy, fd)
+    finally:
+        for name, stream in swapped.items():
+            getattr(sys, name).close()
+            setattr(sys, name, stream)
+        for copy in saved.values():
+            os.close(copy)
+
+
+def _writes_to(stream: Any, fd: int) -> bool:
+    try:
+        return stream.fileno() == fd
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _reopen(stream: TextIO, fd: int) -> TextIO:
+    """A line-buffered text stream like ``stream`` on a copy of ``fd``."""
+    encoding = getattr(stream, "encoding", None) or "utf-8"
+    return open(os.dup(fd), "w", encoding=encoding, errors="backslashreplace", buffering=1)
+
+
+def _flush_c_streams() -> None:
+    """Flush C's stdio buffers (Blender prints through them) before file descriptors move."""
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)

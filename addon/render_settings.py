@@ -1,75 +1,13 @@
 """Cycles render settings for label volumes, and a safe way to render a still.
 
-:func:`configure_render` sets a scene up for Cycles on the CPU with biased ray marching
-(``volume_biased``; Cycles 5.0's default null-scattering integrator is far slower and noisier for
-emission-absorption), neutral colour management (Standard, look None, exposure 0, gamma 1), the
-world Background node at the requested display colour (converted to scene-linear) and 8-bit PNG
-output. :func:`render_still` renders to a file atomically. Presets live in :data:`PRESETS`.
-
-Measurements behind the presets: the seed scene (149 structures of the seed brain atlas, seed
-camera, clip plane z <= 255.25, opacity 0.25 per mm, emission, white background), 400 x 400,
-box filter, bpy 5.0.1 on 2 CPU cores shared with other jobs (times are single renders inside
-one warm process, +-15 %; 21 % of the image is brain). RMSE in 8-bit sRGB levels over the
-whole image (inside the silhouette in brackets) against a reference of the same scene: biased
-ray marching at step rate 0.25 (max steps 4096), 2 x 16 samples with seeds 0 and 1 averaged
-(566 s under load); its own noise, RMSE(half A, half B) / 2, is 0.34 (0.74). Why not an unbiased
-reference: Cycles 5.0's unbiased (null-scattering) volumes spend about 6 s *per volume object*
-preparing before the first sample, whatever the resolution (1, 4, 8 structures at 32 px, 1 spp:
-6.4, 25.0, 50.6 s under load; 3.5 s per structure in a quieter run), i.e. 9-15 min for this
-scene per render. ``benchmarks/render.py`` checks on a 4-structure part of the scene that
-unbiased renders converge to the biased reference without a plateau (RMSE 4.18, 2.90, 1.78,
-1.07, 0.69 at 1, 4, 16, 64, 256 spp, 200 px): its bias is below 0.7.
-
-=========  =======  =======  ========  ============  ==================================
-step rate  samples  denoise  time (s)  RMSE /255     notes
-=========  =======  =======  ========  ============  ==================================
-4          1        no       2.1       3.49 (7.57)   <- draft
-4          1        OIDN     2.8       2.03 (4.38)
-4          2        no       4.0       2.60 (5.64)
-4          4        no       6.7       1.72 (3.74)
-2          1        no       2.4       2.16 (4.69)
-2          1        OIDN     2.6       1.50 (3.24)   <- final
-2          2        OIDN     5.0       1.44 (3.10)
-2          4        OIDN     9.1       1.04 (2.21)
-2          8        OIDN     16.4      0.72 (1.52)
-1          1        no       3.2       1.75 (3.80)
-1          1        OIDN     3.4       1.36 (2.94)
-1          2        no       6.2       1.72 (3.74)
-1          2        OIDN     6.5       1.38 (2.98)
-1          4        no       11.6      1.06 (2.29)
-1          4        OIDN     11.9      0.95 (2.02)
-1          8        OIDN     23.0      0.63 (1.31)   (old final was 16 spp: 98 s)
-0.5        1        OIDN     5.1       1.30 (2.80)
-0.5        2        OIDN     9.7       1.36 (2.93)
-0.5        4        no       18.0      1.01 (2.19)
-=========  =======  =======  ========  ============  ==================================
-
-Without denoising: rate 2 at 2, 4, 8 spp 1.90, 1.19, 0.75; rate 0.5 at 1 and 2 spp 1.62, 1.67.
-Pixel filter (rate 1, 1 spp, OIDN): box 1.36, Gaussian 1.5 1.42, Blackman-Harris 1.5 1.44
-(against the box-filtered reference, so partly a filter mismatch; at 4 spp without OIDN
-Gaussian/B-H blur to 1.34/1.47 against box 1.06): box stays. Render time is about
-1.3 s + 1.9 s / step rate per sample at 400 px plus a small scene sync, and about 4x that at
-800 px (rate 2, 1 spp: 8.3-8.4 s; rate 1: 11.6 s). 2 samples hardly
-beat 1 (measured, not investigated); 4 cut the error by 30-40 % at 4x the cost. OIDN
-(``_cycles.with_openimagedenoise``) costs only 0.2-0.5 s here and gives the best error per
-second at 1 spp.
-
-``final`` (rate 2, 1 spp, OIDN) is the cheapest setting with an error at the level of rate 1
-and 1 spp (1.50 vs 1.36-1.75) and renders the seed scene at 800 px in 8.9-9.8 s (rate 1,
-1 spp, OIDN: 12.6-12.9 s; rate 1 without OIDN 11.6 s; measured side by side, two runs each),
-which keeps the whole ``label-volumes render`` command, conversion included, under 20 s
-(``benchmarks/render.py``: 12.9-13.2 s with an empty cache, 10.0-10.3 s warm).
-Its 800 px render box-averaged to 400 px scores 0.95 (1.98) against the 400 px reference
-(rate 1, 1 spp, OIDN: 0.86; rate 1 without OIDN: 1.08; rate 2 without OIDN: 1.26). For
-higher quality pass ``--samples 4`` (4x the time, error -30 %). ``draft`` (rate 4, 1 spp, no
-denoising) is for previews: 2.1 s at 400 px against 2.6 s, at about twice the error; the
-per-sample cost has a floor (about 1.3 s at 400 px), so no setting is much faster. Side by
-side at 400 px, rate 1 and 2 at 1 spp with OIDN and the reference are hard to tell apart.
-
-Earlier measurements on five overlapping soft spheres (256 px, against an unbiased 1024-sample
-render) agree: OIDN at 4 spp beat 64 spp without it; on a hard 3 mm sphere the box filter of
-width 1 spreads an edge over fewer pixels than Gaussian 1.5 or Blackman-Harris 1.5 (Cycles'
-default), integrates exactly over each pixel's area and keeps flat regions exact.
+:func:`configure_render` sets a scene up for Cycles from :class:`.jobs.RenderSettings`: the
+image size, film and neutral colour management (Standard, look None, exposure 0, gamma 1) always;
+the preset's sampling (CPU, biased ray marching, ``volume_biased``: Cycles 5.0's default
+null-scattering integrator is far slower and noisier for emission-absorption, bounces, filter)
+only where asked for; the world Background at the requested display colour (converted to
+scene-linear) unless the user's own world is to be kept. Everything is checked before the scene
+is touched. :func:`render_still` renders to a file atomically, in the format its extension
+names. The presets and the measurements behind them live in :mod:`.presets`.
 """
 
 from __future__ import annotations
@@ -77,94 +15,39 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ..convert.colors import srgb_to_linear
 from ..convert.errors import LabelVolumesError
+from .jobs import RenderSettings
+from .output_paths import ImageFormat, image_format
+from .presets import BOUNCES, PRESETS, RenderPreset
 
 __all__ = [
+    "APPLIED_PRESET_PROP",
     "PRESETS",
     "RenderError",
     "RenderPreset",
+    "RenderSettings",
+    "applied_preset",
     "configure_render",
     "denoising_available",
+    "image_format",
+    "is_plain_world",
+    "preset_pending",
     "render_still",
     "set_world_color",
 ]
 
+#: On the scene: which preset (and shading) :func:`configure_render` last applied, e.g.
+#: ``"final:emission"``. Saved with the .blend, so a reopened scene knows its settings are ours.
+APPLIED_PRESET_PROP = "lv_applied_preset"
+
 
 class RenderError(LabelVolumesError, RuntimeError):
     """A render could not be written."""
-
-
-@dataclass(frozen=True)
-class RenderPreset:
-    """One row of :data:`PRESETS`: everything ``configure_render`` sets that a preset decides."""
-
-    samples: int
-    volume_step_rate: float
-    volume_max_steps: int
-    use_denoising: bool
-    pixel_filter_type: str
-    filter_width: float
-    use_adaptive_sampling: bool
-    adaptive_threshold: float
-    #: Samples for ``lit`` shading, always denoised: scattering is noisy where emission is not
-    #: (the sample cut open, 256 px: 1 spp is speckled, 8 spp denoised is clean, 7.6 s).
-    lit_samples: int = 8
-
-
-#: The preset table, in one place. Values chosen from the measurements in the module docstring.
-PRESETS: dict[str, RenderPreset] = {
-    "draft": RenderPreset(
-        samples=1,
-        volume_step_rate=4.0,
-        volume_max_steps=1024,
-        use_denoising=False,
-        pixel_filter_type="BOX",
-        filter_width=1.0,
-        use_adaptive_sampling=False,
-        adaptive_threshold=0.0,
-        lit_samples=2,
-    ),
-    "final": RenderPreset(
-        samples=1,
-        volume_step_rate=2.0,
-        volume_max_steps=1024,
-        use_denoising=True,
-        pixel_filter_type="BOX",
-        filter_width=1.0,
-        use_adaptive_sampling=False,
-        adaptive_threshold=0.0,
-        lit_samples=8,
-    ),
-}
-
-#: Bounces for emission-absorption (no scattering: nothing to bounce) and for lit volumes.
-#: Measured on five overlapping volume objects (draft, 256 px): transparent_max_bounces 0, 2, 8
-#: or 1024 and max_bounces 0 or 12 give identical images: volume objects are marched as one
-#: volume stack and crossing their bounds costs no bounce. Transparent bounces only matter for
-#: transparent surfaces (e.g. a future clipping-plane helper mesh), so Cycles' default 8 stays.
-BOUNCES: dict[bool, dict[str, int]] = {
-    False: {
-        "max_bounces": 0,
-        "diffuse_bounces": 0,
-        "glossy_bounces": 0,
-        "transmission_bounces": 0,
-        "volume_bounces": 0,
-        "transparent_max_bounces": 8,
-    },
-    True: {
-        "max_bounces": 8,
-        "diffuse_bounces": 2,
-        "glossy_bounces": 2,
-        "transmission_bounces": 4,
-        "volume_bounces": 2,
-        "transparent_max_bounces": 8,
-    },
-}
 
 
 def denoising_available() -> bool:
@@ -222,67 +105,134 @@ def set_world_color(
     world.color = lin  # for the viewport's solid mode; Cycles ignores it
 
 
+def _preset_key(settings: RenderSettings) -> str:
+    return f"{settings.preset}:{'lit' if settings.lit else 'emission'}"
+
+
+def applied_preset(scene: Any) -> str | None:
+    """The preset and shading last applied to ``scene`` (``"draft:lit"``), or None."""
+    value = scene.get(APPLIED_PRESET_PROP)
+    return None if value is None else str(value)
+
+
+def preset_pending(scene: Any, settings: RenderSettings) -> bool:
+    """Whether ``settings``' preset still has to be applied: the scene never had one (it is
+    new to Label Volumes), or another preset or shading was applied last.
+
+    Once applied, the scene's Cycles settings are the user's: a render with the same preset
+    keeps whatever they changed (``configure_render(..., apply_preset=preset_pending(...))``).
+    """
+    return applied_preset(scene) != _preset_key(settings)
+
+
+def is_plain_world(world: Any) -> bool:
+    """Whether ``world`` is missing or just a Background node with nothing linked into it,
+    i.e. recolouring it loses nothing the user built (a sky, an HDRI, a gradient)."""
+    if world is None or world.node_tree is None:
+        return True
+    tree = world.node_tree
+    outputs = [n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld"]
+    if not outputs:
+        return True
+    for out in outputs:
+        for sock in out.inputs:
+            for link in sock.links:
+                node = link.from_node
+                if node.bl_idname != "ShaderNodeBackground" or any(
+                    i.is_linked for i in node.inputs
+                ):
+                    return False
+    return True
+
+
 def configure_render(
     scene: Any,
+    settings: RenderSettings | None = None,
     *,
-    preset: str = "draft",
-    size: tuple[int, int] = (800, 800),
-    samples: int | None = None,
-    background: tuple[float, float, float] | None = (1.0, 1.0, 1.0),
-    transparent: bool = False,
-    threads: int | None = None,
-    lit: bool = False,
-    denoise: bool | None = None,
-    compositing: str = "linear",
+    apply_preset: bool = True,
+    keep_world: bool = False,
 ) -> RenderPreset:
-    """Set ``scene`` up for Cycles CPU renders of label volumes; returns the preset applied.
+    """Set ``scene`` up for Cycles renders of label volumes; returns the preset row in effect.
 
-    * ``preset``: a key of :data:`PRESETS` (``"draft"`` or ``"final"``); ``samples`` and
-      ``denoise`` override its sample count and denoising.
-    * ``size``: output (width, height) in pixels, at 100 %.
-    * ``background``: display colour (sRGB 0..1, like VTK's ``SetBackground``) of the world, or
-      None to leave the world alone.
-    * ``transparent``: transparent film (alpha 0 where only the world is seen; RGBA PNG).
-    * ``threads``: a fixed thread count, or None for automatic.
-    * ``lit``: False for emission-absorption (no bounces at all), True for lit, scattering
-      volumes (a few volume and surface bounces).
+    ``settings`` (default :class:`.jobs.RenderSettings()`) is checked first: a bad value
+    raises :class:`ArgumentError` and leaves the scene untouched. Then, always: Cycles, the
+    size at 100 %, the film (transparent or not), neutral colour management so that label
+    colours come out as written (``display`` compositing writes the film Raw), RGBA output for
+    a transparent film, and ``settings.samples``/``threads`` where given.
 
-    Colour management is made neutral (view transform Standard, look None, exposure 0, gamma 1)
-    so label colours come out as written; volumes are ray-marched (biased, step rate from the
-    preset); output is an 8-bit PNG. Raises ValueError on an unknown preset or bad size.
+    * ``apply_preset``: also set the preset's sampling (CPU, samples, denoising, biased ray
+      marching and its step rate, bounces for the shading, pixel filter, seed, 8-bit PNG
+      output for plain F12 renders) and record it
+      on the scene (:func:`applied_preset`). False keeps the scene's own Cycles settings (a
+      user's 64 samples stay 64); see :func:`preset_pending`.
+    * ``keep_world``: keep a world node tree the user built (:func:`is_plain_world` is False)
+      as it is; a missing or plain world still gets ``settings.background``. False makes the
+      world a plain Background of that colour. ``background=None`` never touches the world.
     """
-    if preset not in PRESETS:
-        raise ValueError(f"unknown render preset {preset!r}; expected one of {sorted(PRESETS)}")
-    p = PRESETS[preset]
-    if lit:
+    settings = RenderSettings() if settings is None else settings
+    settings.check()
+    p = PRESETS[settings.preset]
+    if settings.lit:
         p = replace(p, samples=p.lit_samples, use_denoising=True)
-    if samples is not None:
-        if int(samples) < 1:
-            raise ValueError(f"samples must be >= 1, got {samples}")
-        p = replace(p, samples=int(samples))
-    if denoise is not None:
-        p = replace(p, use_denoising=bool(denoise))
+    if settings.samples is not None:
+        p = replace(p, samples=int(settings.samples))
+    if settings.denoise is not None:
+        p = replace(p, use_denoising=bool(settings.denoise))
     if p.use_denoising and not denoising_available():
         p = replace(p, use_denoising=False)
-    width, height = (int(v) for v in size)
-    if width < 1 or height < 1:
-        raise ValueError(f"render size must be positive, got {size!r}")
 
     render = scene.render
     render.engine = "CYCLES"
-    render.resolution_x = width
-    render.resolution_y = height
+    render.resolution_x, render.resolution_y = (int(v) for v in settings.size)
     render.resolution_percentage = 100
     render.pixel_aspect_x = 1.0
     render.pixel_aspect_y = 1.0
-    render.film_transparent = bool(transparent)
+    render.film_transparent = bool(settings.transparent)
     render.use_border = False
-    if threads is None:
-        render.threads_mode = "AUTO"
-    else:
+    if settings.threads is not None:
         render.threads_mode = "FIXED"
-        render.threads = max(1, int(threads))
+        render.threads = int(settings.threads)
+    elif apply_preset:
+        render.threads_mode = "AUTO"
 
+    cy = scene.cycles
+    if apply_preset:
+        _apply_preset(scene, p, settings)
+    else:
+        if settings.samples is not None:
+            cy.samples = p.samples
+        if settings.denoise is not None:
+            cy.use_denoising = p.use_denoising
+
+    view = scene.view_settings
+    # display: the shader already blends sRGB numbers (materials.set_compositing); write them
+    # without applying the sRGB curve a second time
+    view.view_transform = "Raw" if settings.compositing == "display" else "Standard"
+    view.look = "None"
+    view.exposure = 0.0
+    view.gamma = 1.0
+    view.use_curve_mapping = False
+    scene.display_settings.display_device = "sRGB"
+    scene.sequencer_colorspace_settings.name = "sRGB"
+
+    img = render.image_settings
+    if apply_preset:
+        img.file_format = "PNG"
+        img.color_depth = "8"
+        img.compression = 15
+    with contextlib.suppress(AttributeError, TypeError):  # JPEG has no RGBA
+        img.color_mode = "RGBA" if settings.transparent else "RGB"
+    with contextlib.suppress(AttributeError, TypeError):
+        img.color_management = "FOLLOW_SCENE"
+
+    if settings.background is not None and not (keep_world and not is_plain_world(scene.world)):
+        set_world_color(
+            scene, settings.background, display_values=settings.compositing == "display"
+        )
+    return p
+
+
+def _apply_preset(scene: Any, p: RenderPreset, settings: RenderSettings) -> None:
     cy = scene.cycles
     cy.device = "CPU"
     cy.samples = p.samples
@@ -299,37 +249,13 @@ def configure_render(
     cy.volume_biased = True
     cy.volume_step_rate = p.volume_step_rate
     cy.volume_max_steps = p.volume_max_steps
-    for key, value in BOUNCES[bool(lit)].items():
+    for key, value in BOUNCES[bool(settings.lit)].items():
         setattr(cy, key, value)
     cy.pixel_filter_type = p.pixel_filter_type
     cy.filter_width = p.filter_width
     cy.seed = 0
     cy.use_animated_seed = False
-
-    view = scene.view_settings
-    if compositing not in ("linear", "display"):
-        raise ValueError(f"compositing must be 'linear' or 'display', got {compositing!r}")
-    # display: the shader already blends sRGB numbers (materials.set_compositing); write them
-    # without applying the sRGB curve a second time
-    view.view_transform = "Raw" if compositing == "display" else "Standard"
-    view.look = "None"
-    view.exposure = 0.0
-    view.gamma = 1.0
-    view.use_curve_mapping = False
-    scene.display_settings.display_device = "sRGB"
-    scene.sequencer_colorspace_settings.name = "sRGB"
-
-    img = render.image_settings
-    img.file_format = "PNG"
-    img.color_mode = "RGBA" if transparent else "RGB"
-    img.color_depth = "8"
-    img.compression = 15
-    with contextlib.suppress(AttributeError, TypeError):
-        img.color_management = "FOLLOW_SCENE"
-
-    if background is not None:
-        set_world_color(scene, background, display_values=compositing == "display")
-    return p
+    scene[APPLIED_PRESET_PROP] = _preset_key(settings)
 
 
 #: Pixels rendered beyond each edge of a denoised image and cut off afterwards:
@@ -339,20 +265,27 @@ OVERSCAN_PX = 4
 
 
 def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | None = None) -> Path:
-    """Render ``scene``'s current frame to ``path`` (format from the scene) and return the path.
+    """Render ``scene``'s current frame to ``path`` and return the path.
 
-    The render goes to a temporary file in the destination folder, renamed into place once it
-    is complete, so a failed render never leaves a half-written or stale-looking file; an
-    existing file at ``path`` is replaced only on success. Raises :class:`RenderError` when the
-    folder does not exist or is not writable, when the scene has no camera, or when Blender
-    writes nothing. This is the one function in the add-on's library code that uses bpy.ops.
+    The file format is the one the extension names (:data:`.output_paths.IMAGE_FORMATS`:
+    PNG, JPEG, OpenEXR, TIFF; another extension raises :class:`ArgumentError`); the scene's
+    own image settings are used where they already are of that format, and restored after.
+    The path is taken literally: braces are not Blender 5's path templates.
+
+    The image is rendered to a hidden temporary file in the destination folder, renamed into
+    place once it is complete, so a failed render never leaves a half-written or
+    stale-looking file; an existing file at ``path`` is replaced only on success. Raises
+    :class:`RenderError` when the folder does not exist or is not writable, when the scene has
+    no camera, or when Blender writes nothing. This is the one function in the add-on's
+    library code that uses bpy.ops.
 
     ``overscan`` pixels (default :data:`OVERSCAN_PX` when denoising, else 0) are rendered
     around the image with the same camera geometry and cut off before the file is placed.
     """
+    dest = Path(path).expanduser().resolve()
+    fmt = image_format(dest)
     if overscan is None:
         overscan = OVERSCAN_PX if scene.cycles.use_denoising else 0
-    dest = Path(path).expanduser().resolve()
     folder = dest.parent
     if not folder.is_dir():
         raise RenderError(f"cannot render to {dest}: folder {folder} does not exist")
@@ -360,10 +293,9 @@ def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | No
         raise RenderError(f"cannot render to {dest}: folder {folder} is not writable")
     if scene.camera is None:
         raise RenderError("cannot render: the scene has no camera (scene.camera is None)")
-    ext = dest.suffix or ".png"
     try:
         fd, tmp_name = tempfile.mkstemp(
-            prefix=f".{dest.stem}.", suffix=f".partial{ext}", dir=folder
+            prefix=f".{dest.stem}.", suffix=f".partial{dest.suffix}", dir=folder
         )
     except OSError as exc:
         raise RenderError(f"cannot render to {dest}: {exc}") from exc
@@ -373,14 +305,14 @@ def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | No
     old = (render.filepath, render.use_file_extension)
     try:
         tmp.unlink()  # Blender must create the file itself: its existence then means success
-        render.filepath = str(tmp)
+        render.filepath = _literal(str(tmp))
         render.use_file_extension = False
-        with _overscanned(scene, overscan):
+        with _image_settings(scene, fmt), _overscanned(scene, overscan):
             result = _render_operator(scene)
         if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
         if overscan:
-            _crop_png(tmp, overscan)
+            _crop(tmp, overscan, fmt)
         os.replace(tmp, dest)
     except RenderError:
         raise
@@ -391,6 +323,29 @@ def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | No
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     return dest
+
+
+def _literal(path: str) -> str:
+    """``path`` escaped for Blender 5's path templates: ``{`` and ``}`` are doubled."""
+    return path.replace("{", "{{").replace("}", "}}")
+
+
+@contextlib.contextmanager
+def _image_settings(scene: Any, fmt: ImageFormat):
+    """Write ``fmt`` for the duration; the scene's settings stay where they are of that format."""
+    img = scene.render.image_settings
+    if img.file_format == fmt.file_format:
+        yield
+        return
+    saved = (img.file_format, img.color_mode, img.color_depth)
+    try:
+        img.file_format = fmt.file_format
+        img.color_mode = "RGBA" if fmt.alpha and scene.render.film_transparent else "RGB"
+        img.color_depth = fmt.color_depth
+        yield
+    finally:
+        img.file_format = saved[0]
+        img.color_mode, img.color_depth = saved[1:]
 
 
 @contextlib.contextmanager
@@ -421,15 +376,27 @@ def _overscanned(scene: Any, margin: int):
         render.resolution_x, render.resolution_y = width, height
 
 
-def _crop_png(path: Path, margin: int) -> None:
-    """Cut ``margin`` pixels off every side of a PNG, bit for bit."""
-    from .png import read_png, write_png
+def _crop(path: Path, margin: int, fmt: ImageFormat) -> None:
+    """Cut ``margin`` pixels off every side of the image file, in its own format (PNG bit for
+    bit through :mod:`.png`, the others through Blender's image buffers)."""
+    if fmt.file_format == "PNG":
+        from .png import read_png, write_png
 
+        try:
+            image = read_png(path)
+        except OSError as exc:
+            raise RenderError(f"cannot read back the rendered image: {exc}") from exc
+        write_png(path, image[margin:-margin, margin:-margin])
+        return
+    import imbuf
+
+    image = imbuf.load(str(path))
     try:
-        image = read_png(path)
-    except OSError as exc:
-        raise RenderError(f"cannot read back the rendered image: {exc}") from exc
-    write_png(path, image[margin:-margin, margin:-margin])
+        w, h = image.size
+        image.crop((margin, margin), (w - margin - 1, h - margin - 1))
+        imbuf.write(image, filepath=str(path))
+    finally:
+        image.free()
 
 
 def _render_operator(scene: Any) -> set[str]:

@@ -1,25 +1,52 @@
-"""Turn render jobs into a Blender scene and images: atlas, looks, clips, camera, settings."""
+"""Turn render jobs into a Blender scene and images: atlas, looks, clips, camera, settings.
+
+:func:`prepare_render` is the one render setup of the command line (:func:`build_scene`) and
+the add-on's *Render* operator (with :func:`panel_render_settings`); :func:`render_jobs` runs a
+batch, each job in a scene holding its own atlas only.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..convert.errors import ArgumentError
+from ..convert.manifest import is_atlas_folder
 from . import atlas as atlas_mod
 from . import clip, materials
 from .camera import VtkCamera, frame_bounds_camera, set_vtk_camera, standard_view
-from .render_cli import RenderArgumentError
+from .jobs import RenderJob, RenderSettings, image_paths
+from .presets import RenderPreset
 from .render_settings import configure_render, render_still
 
+__all__ = [
+    "apply_clips",
+    "apply_looks",
+    "build_scene",
+    "camera_as_vtk",
+    "ensure_default_light",
+    "job_camera",
+    "panel_properties",
+    "panel_render_settings",
+    "place_camera",
+    "prepare_render",
+    "render_jobs",
+    "store_panel_state",
+    "turntable_cameras",
+]
 
-class SelectorError(RenderArgumentError):
-    """A --structure selector matches no structure (a bad argument: exit code 2)."""
+Report = Callable[[str], None]
 
 
-def apply_looks(atlas: atlas_mod.Atlas, job: Any) -> None:
+def _silent(line: str) -> None:
+    """A report that shows nothing."""
+
+
+def apply_looks(atlas: atlas_mod.Atlas, job: RenderJob) -> None:
     """Atlas-wide opacity and shading, then each --structure spec in order."""
     materials.set_shading(atlas.material, job.shading)
     materials.set_compositing(atlas.material, job.compositing)
@@ -37,7 +64,7 @@ def apply_looks(atlas: atlas_mod.Atlas, job: Any) -> None:
     for spec in job.structures:
         selected = atlas_mod.structures_matching(atlas, spec.selector)
         if not selected:
-            raise SelectorError(f"--structure {spec.selector!r} matches no structure")
+            raise ArgumentError(f"--structure {spec.selector!r} matches no structure")
         for obj in selected:
             materials.set_structure_look(
                 obj, color_srgb=spec.color, alpha=spec.alpha, visible=spec.visible,
@@ -45,7 +72,7 @@ def apply_looks(atlas: atlas_mod.Atlas, job: Any) -> None:
             )  # fmt: skip
 
 
-def apply_clips(atlas: atlas_mod.Atlas, job: Any) -> None:
+def apply_clips(atlas: atlas_mod.Atlas, job: RenderJob) -> None:
     """Replace the atlas's clip objects by the job's planes and box."""
     for obj in clip.clip_objects(atlas.root):
         clip.remove_clip(obj)
@@ -59,7 +86,7 @@ def apply_clips(atlas: atlas_mod.Atlas, job: Any) -> None:
     clip.rebuild_clip_group(atlas.root)
 
 
-def job_camera(atlas: atlas_mod.Atlas, job: Any) -> VtkCamera | None:
+def job_camera(atlas: atlas_mod.Atlas, job: RenderJob) -> VtkCamera | None:
     """The VTK camera the job asks for, or None for the default framing camera."""
     lo, hi = atlas.bounds_mm()
     centre = tuple((np.add(lo, hi) / 2).tolist())
@@ -79,7 +106,10 @@ def job_camera(atlas: atlas_mod.Atlas, job: Any) -> VtkCamera | None:
     else:
         position = job.camera_position
     up = job.camera_view_up or (0.0, 0.0, 1.0)
-    return VtkCamera(position, focal, up, job.camera_view_angle)
+    try:
+        return VtkCamera(position, focal, up, job.camera_view_angle)
+    except ValueError as exc:  # the focal point defaulted to the atlas centre
+        raise ArgumentError(f"{exc} (the focal point is the atlas centre)") from None
 
 
 def place_camera(scene: Any, atlas: atlas_mod.Atlas, cam: VtkCamera | None) -> Any:
@@ -108,35 +138,110 @@ def turntable_cameras(cam: VtkCamera, frames: int) -> list[VtkCamera]:
     return out
 
 
-def frame_path(output: Path, n: int) -> Path:
-    """The file of turntable frame n: ``{frame}`` in the name, or ``_NNN`` before .png."""
-    if "{frame" in output.name:
-        return output.with_name(output.name.format(frame=n))
-    return output.with_name(f"{output.stem}_{n:03d}{output.suffix}")
+def build_scene(
+    job: RenderJob, scene: Any | None = None, loaded: dict | None = None, report: Report = _silent
+) -> atlas_mod.Atlas:
+    """Load (or reuse) the job's atlas and set looks, clips and render settings.
 
-
-def build_scene(job: Any, scene: Any | None = None, loaded: dict | None = None) -> atlas_mod.Atlas:
-    """Load (or reuse) the job's atlas and set looks, clips and render settings."""
+    ``loaded`` caches atlases between jobs of one batch: an atlas of another source is
+    removed from the scene first, so each job renders (and saves) its own atlas only.
+    """
     import bpy
 
     scene = scene or bpy.data.scenes[0]
     key = (str(job.source.resolve()), str(job.colors))
-    atlas = (loaded or {}).get(key)
+    loaded = {} if loaded is None else loaded
+    for other in [k for k in loaded if k != key]:
+        atlas_mod.remove_atlas(loaded.pop(other).folder)
+    atlas = loaded.get(key)
     if atlas is None:
-        atlas = atlas_mod.load(job.source, job.colors, scene=scene)
-        if loaded is not None:
-            loaded[key] = atlas
+        atlas = loaded[key] = _load(job, scene, report)
     apply_looks(atlas, job)
     apply_clips(atlas, job)
-    configure_render(
-        scene, preset=job.preset, size=job.size, samples=job.samples,
-        background=None if job.transparent else job.background, transparent=job.transparent,
-        lit=job.shading == "lit",
-        compositing=job.compositing,
-    )  # fmt: skip
-    if job.shading == "lit":
-        ensure_default_light(scene)
+    prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
     return atlas
+
+
+def _load(job: RenderJob, scene: Any, report: Report) -> atlas_mod.Atlas:
+    """The job's atlas; a label field is converted into the cache first, saying so."""
+    if job.source.is_dir():
+        return atlas_mod.load_atlas(job.source, scene=scene)
+    from ..convert.progress import terminal_progress
+
+    folder = atlas_mod.cache_folder(job.source, job.colors)
+    if not is_atlas_folder(folder):
+        report(f"converting {job.source.name} into the cache {folder} (once per file)")
+        atlas_mod.cached_conversion(
+            job.source, job.colors, progress=terminal_progress("converting")
+        )
+    return atlas_mod.load_atlas(folder, scene=scene, name=atlas_mod.stem(job.source))
+
+
+def prepare_render(
+    scene: Any, settings: RenderSettings, *, apply_preset: bool, keep_world: bool
+) -> RenderPreset:
+    """The one render setup: :func:`.render_settings.configure_render`, and a sun light for
+    lit shading where the scene has no light. Returns the preset row in effect."""
+    applied = configure_render(scene, settings, apply_preset=apply_preset, keep_world=keep_world)
+    if settings.lit:
+        ensure_default_light(scene)
+    return applied
+
+
+def panel_render_settings(scene: Any, root: Any | None) -> RenderSettings:
+    """The render settings the panel shows (``scene.label_volumes``) for the atlas ``root``:
+    preset, size, background, film; shading and compositing from the atlas itself."""
+    s = scene.label_volumes
+    material = atlas_mod.atlas_material_of(root) if root is not None else None
+    compositing = (
+        "linear" if material is None else str(material.get(materials.COMPOSITING_PROP, "linear"))
+    )
+    transparent = bool(s.transparent)
+    return RenderSettings(
+        preset=s.render_preset,
+        size=(int(s.render_size[0]), int(s.render_size[1])),
+        background=None if transparent else tuple(float(c) for c in s.background),
+        transparent=transparent,
+        lit=root is not None and root.label_volumes.shading == "lit",
+        compositing=compositing,
+    )
+
+
+def store_panel_state(scene: Any, atlas: atlas_mod.Atlas, job: RenderJob) -> None:
+    """Make the scene open ready to edit: the panel shows the atlas and its structure list,
+    and its render settings are the job's, so *Render* renders what the job rendered."""
+    from . import properties
+
+    properties.populate(atlas.root, atlas.manifest)
+    s = scene.label_volumes
+    s.atlas = atlas.root
+    s.render_preset = job.preset
+    s.render_size = job.size
+    s.background = job.background
+    s.transparent = job.transparent
+    s.render_path = str(image_paths(job)[-1])  # the view the saved camera shows
+
+
+@contextlib.contextmanager
+def panel_properties() -> Iterator[None]:
+    """The add-on's properties registered for the block (where they are not already), so that
+    a saved scene carries the panel's state."""
+    import bpy
+
+    if hasattr(bpy.types.Scene, "label_volumes"):
+        yield
+        return
+    from . import properties
+
+    for cls in properties.classes:
+        bpy.utils.register_class(cls)
+    properties.on_register()
+    try:
+        yield
+    finally:
+        properties.on_unregister()
+        for cls in reversed(properties.classes):
+            bpy.utils.unregister_class(cls)
 
 
 def ensure_default_light(scene: Any) -> Any:
@@ -153,8 +258,12 @@ def ensure_default_light(scene: Any) -> Any:
     return obj
 
 
-def render_jobs(jobs: list[Any], report: Callable[[str], None] = lambda line: None) -> list[Path]:
-    """Render every job in one Blender session; returns the images written."""
+def render_jobs(jobs: list[RenderJob], report: Report = _silent) -> list[Path]:
+    """Render every job in one Blender session; returns the images written.
+
+    Each job's scene holds its own atlas only; ``--save-blend`` files open with the panel's
+    state (see :func:`store_panel_state`).
+    """
     import bpy
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -162,30 +271,31 @@ def render_jobs(jobs: list[Any], report: Callable[[str], None] = lambda line: No
     loaded: dict = {}
     written: list[Path] = []
     images = sum(max(1, j.turntable) for j in jobs)
-    for job in jobs:
-        atlas = build_scene(job, scene, loaded)
-        cam = job_camera(atlas, job)
-        if job.turntable:
-            if cam is None:
-                place_camera(scene, atlas, None)
-                cam = camera_as_vtk(scene, atlas)
-            views = [
-                (frame_path(job.output, n), c)
-                for n, c in enumerate(turntable_cameras(cam, job.turntable))
-            ]
-        else:
-            views = [(job.output, cam)]
-        for path, view in views:
-            place_camera(scene, atlas, view)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            w, h = job.size
-            report(f"[{len(written) + 1}/{images}] rendering {path} ({w}x{h}, {job.preset})")
-            written.append(render_still(scene, path))
-        if job.save_blend is not None:
-            job.save_blend.parent.mkdir(parents=True, exist_ok=True)
-            bpy.ops.wm.save_as_mainfile(
-                filepath=str(job.save_blend.resolve()), check_existing=False
-            )
+    with panel_properties():
+        for job in jobs:
+            atlas = build_scene(job, scene, loaded, report)
+            cam = job_camera(atlas, job)
+            if job.turntable:
+                if cam is None:
+                    place_camera(scene, atlas, None)
+                    cam = camera_as_vtk(scene, atlas)
+                views = list(
+                    zip(image_paths(job), turntable_cameras(cam, job.turntable), strict=True)
+                )
+            else:
+                views = [(job.output, cam)]
+            for path, view in views:
+                place_camera(scene, atlas, view)
+                path.parent.mkdir(parents=True, exist_ok=True)
+                w, h = job.size
+                report(f"[{len(written) + 1}/{images}] rendering {path} ({w}x{h}, {job.preset})")
+                written.append(render_still(scene, path))
+            if job.save_blend is not None:
+                store_panel_state(scene, atlas, job)
+                job.save_blend.parent.mkdir(parents=True, exist_ok=True)
+                bpy.ops.wm.save_as_mainfile(
+                    filepath=str(job.save_blend.resolve()), check_existing=False
+                )
     return written
 
 

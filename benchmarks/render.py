@@ -123,7 +123,7 @@ def worker(spec: dict) -> None:
     """Runs in a fresh process: build the seed scene once, then render or time builds."""
     import bpy
 
-    from label_volumes.addon.render_cli import RenderJob
+    from label_volumes.addon.jobs import RenderJob, RenderSettings
     from label_volumes.addon.render_settings import render_still
     from label_volumes.addon.scene_build import build_scene, job_camera, place_camera
 
@@ -167,7 +167,7 @@ def worker(spec: dict) -> None:
         if r.get("preset"):
             from label_volumes.addon.render_settings import configure_render
 
-            p = configure_render(scene, preset=r["preset"], size=(size, size))
+            p = configure_render(scene, RenderSettings(preset=r["preset"], size=(size, size)))
             settings = {"samples": p.samples, "volume_biased": True,
                         "volume_step_rate": p.volume_step_rate,
                         "volume_max_steps": p.volume_max_steps,

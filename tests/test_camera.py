@@ -11,6 +11,7 @@ import pytest
 from label_volumes.addon.camera import (
     SEED_CAMERA,
     VtkCamera,
+    camera_problem,
     frame_bounds_camera,
     project_vtk,
     set_vtk_camera,
@@ -95,10 +96,13 @@ def test_points_behind_the_camera_are_nan() -> None:
 
 
 def test_degenerate_cameras_are_refused() -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"position \(0, 0, 1\) is the focal point"):
         VtkCamera((0, 0, 1), (0, 0, 1), (0, 1, 0))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"view up \(0, 0, 5\) is parallel to the view dir"):
         VtkCamera((0, 0, 1), (0, 0, 0), (0, 0, 5))
+    with pytest.raises(ValueError, match="view up is zero"):
+        VtkCamera((0, 0, 1), (0, 0, 0), (0, 0, 0))
+    assert camera_problem((0, 0, 1), (0, 0, 0), (0, 1, 0)) is None
 
 
 # --- standard views ------------------------------------------------------------------------
@@ -276,6 +280,7 @@ def _absorbing_material(bpy, sigma: float):
 @pytest.mark.render
 @pytest.mark.parametrize("size", [(96, 96), (96, 64)])
 def test_rendered_blob_lands_where_vtk_projects_it(blender, tmp_path: Path, size) -> None:
+    from label_volumes.addon.jobs import RenderSettings
     from label_volumes.addon.render_settings import configure_render, render_still
 
     bpy = blender
@@ -294,7 +299,7 @@ def test_rendered_blob_lands_where_vtk_projects_it(blender, tmp_path: Path, size
     scene.collection.objects.link(obj)
     obj.parent = root  # matrix_parent_inverse stays identity: atlas mm in the root's space
 
-    configure_render(scene, preset="draft", size=size, samples=4, background=(1, 1, 1))
+    configure_render(scene, RenderSettings(preset="draft", size=size, samples=4))
     set_vtk_camera(scene, CAM, m, bounds_mm=BOX)
     out = render_still(scene, tmp_path / "blob.png")
 

@@ -9,12 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from label_volumes.addon.render_cli import (
-    RenderArgumentError,
-    add_render_parser,
-    jobs_from_args,
-    parse_structure_spec,
-)
+from label_volumes.addon.jobs import parse_structure_spec
+from label_volumes.addon.render_cli import add_render_parser, jobs_from_args
+from label_volumes.convert.errors import ArgumentError
 
 from conftest import DATA
 from helpers import read_png, run, srgb8
@@ -61,9 +58,17 @@ def test_structure_specs():
         (1.0, 128 / 255, 0.0),
     )
     assert parse_structure_spec("17=hidden").visible is False
-    for bad in ("17", "=0.1", "x=2", "x=bogus", "x=#12"):
-        with pytest.raises(RenderArgumentError):
-            parse_structure_spec(bad)
+    bad = {
+        "17": "expected SELECTOR=SPEC",
+        "=0.1": "expected SELECTOR=SPEC",
+        "x=2": "opacity must be in 0..1",
+        "x=bogus": "'bogus' is not an opacity, hidden, visible, #rrggbb, clipped or not-clipped",
+        "x=#12": "'#12' is not an opacity",
+        "x=#12345g": "bad colour '#12345g'",
+    }
+    for text, message in bad.items():
+        with pytest.raises(ArgumentError, match=f"^--structure '{text}': {message}"):
+            parse_structure_spec(text)
 
 
 def test_scene_file_with_several_renders(tmp_path):
@@ -90,28 +95,140 @@ clip_plane = [0, 0, 40, 0, 0, -1]
     assert [s.selector for s in jobs[1].structures] == ["left_*", "300"]
     assert jobs[1].clip_planes == [(0, 0, 40, 0, 0, -1)] and jobs[1].turntable == 3
     scene.write_text(scene.read_text() + "\nbogus = 1\n")
-    with pytest.raises(RenderArgumentError, match="unknown keys"):
+    with pytest.raises(
+        ArgumentError, match=r"views.toml \[\[render\]\] 2: unknown keys \['bogus'\]$"
+    ):
         jobs_from_args(parse("--scene", str(scene)))
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--opacity", "2"], "opacity"),
-        (["--size", "0", "10"], "size"),
-        (["--structure", "nothing*=0.1"], "matches no structure"),
-        (["--structure", "x=loud"], "not an opacity"),
-        (["--clip-box", "1", "0", "0", "1", "0", "1"], "clip-box"),
-        (["--camera-view-angle", "200"], "view-angle"),
-        (["--background", "2", "0", "0"], "background"),
+        (["--opacity", "2"], "command line: --opacity must be in 0..1, got 2.0"),
+        (["--size", "0", "10"], "command line: size must be two whole numbers 1..16384"),
+        (["--structure", "nothing*=0.1"], "--structure 'nothing*' matches no structure"),
+        (["--structure", "x=loud"], "--structure 'x=loud': 'loud' is not an opacity, hidden, "
+         "visible, #rrggbb, clipped or not-clipped"),
+        (["--clip-box", "1", "0", "0", "1", "0", "1"],
+         "command line: --clip-box needs XMIN < XMAX, YMIN < YMAX, ..."),
+        (["--camera-view-angle", "200"],
+         "command line: --camera-view-angle must be in (0, 180) degrees"),
+        (["--background", "2", "0", "0"], "command line: --background takes display values 0..1"),
+        # options that were silently ignored
+        (["--clip-box-invert"], "command line: --clip-box-invert needs a --clip-box to invert"),
+        (["--camera-view-up", "0", "0", "1"], "command line: --camera-view-up needs "
+         "--camera-position (without a position the framing camera chooses its own view up)"),
+        (["--view", "left", "--camera-focal-point", "0", "0", "0"],
+         "command line: --view left and --camera-focal-point exclude each other"),
+        # cameras that cannot be placed (were: exit 1 with a traceback)
+        (["--camera-position", "1", "2", "3", "--camera-focal-point", "1", "2", "3"],
+         "command line: the camera position (1, 2, 3) is the focal point: the camera has no "
+         "direction to look in"),
+        (["--camera-position", "0", "0", "9", "--camera-focal-point", "0", "0", "1",
+          "--camera-view-up", "0", "0", "2"],
+         "command line: the camera view up (0, 0, 2) is parallel to the view direction "
+         "(0, 0, -1): choose a view up across it"),
+        # outputs that cannot be written: refused before rendering
+        (["--save-blend", "/proc/x.blend"], "command line: cannot write the scene "
+         "/proc/x.blend: folder /proc is not writable"),
+        (["--save-blend", "{tmp}/x.txt"], "command line: --save-blend {tmp}/x.txt: the file "
+         "must end in .blend"),
+        (["-o", "{tmp}/garbage.mha/x.png"], "command line: cannot write the image "
+         "{tmp}/garbage.mha/x.png: {tmp}/garbage.mha is a file, not a folder"),
+        (["-o", "{tmp}/x.bmp"], "command line: cannot write the image {tmp}/x.bmp: extension "
+         "'.bmp'; use one of .png, .jpg, .jpeg, .exr, .tif, .tiff"),
+        (["-o", "{tmp}/x.jpg", "--transparent"], "command line: x.jpg: JPEG has no alpha "
+         "channel for --transparent; use .png, .exr or .tif"),
+        (["-o", "{tmp}/t{x}_{frame}.png", "--turntable", "2"], "command line: turntable output "
+         "'t{x}_{frame}.png': only {frame} (or e.g. {frame:03d}) may stand in braces; write "
+         "{{ and }} for literal braces ('x')"),
     ],
-)
+)  # fmt: skip
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, args, message):
+    (tmp_path / "garbage.mha").write_text("not an image")
     out = tmp_path / "x.png"
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     code, _, err = run(capsys, "render", SAMPLE, "-o", str(out), "--size", "32", "32", *args)
     assert code == 2, err
-    assert message in err.strip().splitlines()[-1]
-    assert not out.exists()
+    assert err.strip().splitlines()[-1] == "label-volumes: error: " + message.replace(
+        "{tmp}", str(tmp_path)
+    )
+    assert "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["garbage.mha"]
+
+
+def test_colors_with_a_converted_folder_exit_2(tmp_path, capsys):
+    """--colors was ignored where SOURCE is a converted folder."""
+    out = str(tmp_path / "x.png")
+    code, _, err = run(capsys, "render", str(tmp_path), "--colors", COLORS, "-o", out)
+    assert code == 2
+    assert err.strip().splitlines() == [
+        f"label-volumes: error: command line: --colors applies to a label field; {tmp_path} "
+        "is a converted folder, whose colours were fixed when it was converted"
+    ]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ('transparent = "no"', "transparent must be true or false, got 'no'"),
+        ("turntable = 2.7", "turntable must be a whole number, got 2.7"),
+        ('view = "front"', "view must be one of anterior, posterior, left, right, superior, "
+         "inferior, got 'front'"),
+        ("size = [32.5, 32]", "size must be two whole numbers, got [32.5, 32]"),
+        ('opacity = "0.1"', "opacity must be a number, got '0.1'"),
+        ("camera_position = [1, 2]", "camera_position needs 3 numbers, got [1, 2]"),
+    ],
+)  # fmt: skip
+def test_scene_file_values_of_the_wrong_kind_exit_2(tmp_path, capsys, line, message):
+    """transparent = "no" gave RGBA, turntable = 2.7 two frames, view = "front" a traceback."""
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'source = "{SAMPLE}"\n[[render]]\noutput = "x.png"\n{line}\n')
+    code, _, err = run(capsys, "render", "--scene", str(scene))
+    assert code == 2
+    assert err.strip().splitlines() == [f"label-volumes: error: {scene} [[render]] 1: {message}"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_scene_file_paths_relative_to_it_command_line_paths_to_the_cwd(tmp_path, monkeypatch):
+    """-o and --save-blend on the command line were taken relative to the TOML's folder."""
+    scenes, work = tmp_path / "scenes", tmp_path / "work"
+    scenes.mkdir()
+    work.mkdir()
+    (scenes / "atlas.mha").write_bytes((DATA / "sample_labels.mha").read_bytes())
+    scene = scenes / "one.toml"
+    scene.write_text('source = "atlas.mha"\nsave_blend = "in_toml.blend"\n[[render]]\n')
+    monkeypatch.chdir(work)
+    (job,) = jobs_from_args(parse("--scene", "../scenes/one.toml", "-o", "out/x.png"))
+    assert job.source == scenes / "atlas.mha" and job.save_blend == scenes / "in_toml.blend"
+    assert job.output == work / "out" / "x.png"
+
+
+@pytest.mark.parametrize(
+    ("toml", "args", "message"),
+    [
+        ('[[render]]\nview = "left"\n[[render]]\nview = "right"\n', ["-o", "x.png"],
+         "-o/--output names one file, but {scene} has 2 [[render]] tables: write output in "
+         "each table instead"),
+        ('output = "x.png"\n[[render]]\n[[render]]\nsave_blend = "b.blend"\n', [],
+         "{tmp}/x.png would be written twice (jobs 1 and 2): give each its own file"),
+        ('[[render]]\noutput = "t.png"\nturntable = 2\n[[render]]\noutput = "t_001.png"\n', [],
+         "{tmp}/t_001.png would be written twice (jobs 1 and 2): give each its own file"),
+        ('[[render]]\noutput = "a.png"\nsave_blend = "s.blend"\n[[render]]\n'
+         'output = "b.png"\nsave_blend = "s.blend"\n', [],
+         "{tmp}/s.blend would be written twice (jobs 1 and 2): give each its own file"),
+    ],
+)  # fmt: skip
+def test_no_file_is_written_twice_by_a_batch(tmp_path, capsys, toml, args, message):
+    """-o with a multi-image TOML used to overwrite one file with every image."""
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'source = "{SAMPLE}"\nsize = [32, 32]\n{toml}')
+    code, _, err = run(capsys, "render", "--scene", str(scene), *args)
+    assert code == 2
+    want = message.replace("{scene}", str(scene)).replace("{tmp}", str(tmp_path))
+    assert err.strip().splitlines() == [f"label-volumes: error: {want}"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
 
 
 def test_missing_source_exits_1(tmp_path, capsys):

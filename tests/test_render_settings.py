@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -11,13 +12,17 @@ import pytest
 
 from label_volumes.addon import render_settings as rs
 from label_volumes.addon.camera import VtkCamera, set_vtk_camera
+from label_volumes.addon.jobs import RenderSettings
+from label_volumes.addon.presets import DEFAULT_PRESET, PRESET_NAMES, preset_items
 from label_volumes.addon.render_settings import (
     PRESETS,
     RenderError,
     configure_render,
+    preset_pending,
     render_still,
 )
 from label_volumes.convert.colors import srgb_to_linear
+from label_volumes.convert.errors import ArgumentError
 
 CAM = VtkCamera(position=(0.0, -100.0, 0.0), focal_point=(0.0, 0.0, 0.0), view_up=(0, 0, 1))
 
@@ -36,6 +41,13 @@ def _read_png(path: Path) -> np.ndarray:
     return arr.reshape(h, w, -1)[::-1]
 
 
+def cfg(scene, *, apply_preset: bool = True, keep_world: bool = False, **settings):
+    """configure_render with RenderSettings(**settings)."""
+    return configure_render(
+        scene, RenderSettings(**settings), apply_preset=apply_preset, keep_world=keep_world
+    )
+
+
 def _scene_with_camera(bpy):
     from mathutils import Matrix
 
@@ -47,7 +59,7 @@ def _scene_with_camera(bpy):
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_preset_values_are_applied(blender, preset: str) -> None:
     scene = blender.data.scenes[0]
-    p = configure_render(scene, preset=preset, size=(64, 48), background=(1, 1, 1))
+    p = cfg(scene, preset=preset, size=(64, 48), background=(1, 1, 1))
     assert p == PRESETS[preset]
     r, cy, view = scene.render, scene.cycles, scene.view_settings
     assert r.engine == "CYCLES" and cy.device == "CPU"
@@ -67,37 +79,81 @@ def test_preset_values_are_applied(blender, preset: str) -> None:
     assert (img.file_format, img.color_mode, img.color_depth) == ("PNG", "RGB", "8")
 
 
-def test_presets_are_ordered_draft_faster_final_cleaner() -> None:
+def test_presets_are_the_measured_rows() -> None:
     draft, final = PRESETS["draft"], PRESETS["final"]
     # emission-absorption ray marching is nearly noise-free at 1 spp: final spends its time on
     # a finer step and the denoiser (benchmarks/results/render.md), draft on neither
-    assert draft.volume_step_rate > final.volume_step_rate
-    assert final.use_denoising and not draft.use_denoising
-    assert draft.samples <= final.samples and draft.lit_samples < final.lit_samples
+    assert (draft.samples, draft.volume_step_rate, draft.use_denoising) == (1, 4.0, False)
+    assert (final.samples, final.volume_step_rate, final.use_denoising) == (1, 2.0, True)
+    assert (draft.lit_samples, final.lit_samples) == (2, 8)
+
+
+def test_preset_texts_choices_and_defaults_come_from_one_table(blender) -> None:
+    """The panel's tooltips said "4 samples"/"16 samples" for presets of 1 sample, and the
+    default preset was draft in two places and final in a third."""
+    import argparse
+
+    from label_volumes.addon import properties
+    from label_volumes.addon.jobs import RenderJob
+    from label_volumes.addon.render_cli import add_render_parser
+
+    assert dict((n, t) for n, _, t in preset_items()) == {
+        "draft": "1 sample, ray-march step rate 4, no denoising; lit shading: 2 samples, "
+        "denoised: quick previews",
+        "final": "1 sample, ray-march step rate 2, denoised; lit shading: 8 samples, "
+        "denoised: finished pictures",
+    }
+    assert preset_items() == properties.PRESET_ITEMS
+    panel = properties.LabelVolumesSceneSettings.__annotations__["render_preset"].keywords
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    add_render_parser(sub)
+    cli = parser.parse_args(["render", "x", "-o", "x.png"])
+    action = next(a for a in sub.choices["render"]._actions if a.dest == "preset")
+    assert tuple(action.choices) == PRESET_NAMES == ("draft", "final")
+    assert cli.preset is None  # the job's default applies
+    defaults = {panel["default"], RenderJob(source=Path("x"), output=Path("x.png")).preset,
+                RenderSettings().preset}  # fmt: skip
+    assert defaults == {DEFAULT_PRESET} == {"final"}
 
 
 def test_overrides_and_options(blender) -> None:
     scene = blender.data.scenes[0]
-    configure_render(scene, preset="final", samples=3, threads=1, transparent=True, lit=True)
+    cfg(scene, preset="final", samples=3, threads=1, transparent=True, lit=True)
     assert scene.cycles.samples == 3
     assert scene.render.threads_mode == "FIXED" and scene.render.threads == 1
     assert scene.render.film_transparent is True
     assert scene.render.image_settings.color_mode == "RGBA"
     assert scene.cycles.volume_bounces > 0
-    configure_render(scene, preset="draft", denoise=True)
+    cfg(scene, preset="draft", denoise=True)
     assert scene.cycles.use_denoising == rs.denoising_available()
     assert scene.render.threads_mode == "AUTO"
-    with pytest.raises(ValueError, match="preset"):
-        configure_render(scene, preset="ultra")
-    with pytest.raises(ValueError):
-        configure_render(scene, size=(0, 10))
-    with pytest.raises(ValueError):
-        configure_render(scene, samples=0)
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"preset": "ultra"}, "unknown render preset 'ultra'; expected one of draft, final"),
+        ({"size": (0, 10)}, "render size must be two whole numbers 1..16384, got (0, 10)"),
+        ({"samples": 0}, "samples must be a whole number >= 1, got 0"),
+        ({"compositing": "vtk"}, "compositing must be one of linear, display, got 'vtk'"),
+        ({"background": (2, 0, 0)}, "background takes 3 display values 0..1, got (2, 0, 0)"),
+    ],
+)
+def test_configure_render_checks_everything_before_touching_the_scene(blender, settings, message):
+    """A bad value used to raise half-way, after the size and film had been changed."""
+    scene = blender.data.scenes[0]
+    scene.render.resolution_x, scene.cycles.samples = 123, 77
+    with pytest.raises(ArgumentError) as caught:
+        cfg(scene, **{"size": (64, 64), **settings})
+    assert str(caught.value) == message
+    assert (scene.render.resolution_x, scene.cycles.samples, scene.world) == (123, 77, None)
+    assert scene.render.engine != "CYCLES"
 
 
 def test_world_colour_is_scene_linear(blender) -> None:
     scene = blender.data.scenes[0]
-    configure_render(scene, background=(0.2, 0.5, 0.8))
+    cfg(scene, background=(0.2, 0.5, 0.8))
     tree = scene.world.node_tree
     bg = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
     out = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeOutputWorld")
@@ -107,7 +163,7 @@ def test_world_colour_is_scene_linear(blender) -> None:
     )
     assert bg.inputs["Strength"].default_value == 1.0
     # Background None leaves the world alone.
-    configure_render(scene, background=None)
+    cfg(scene, background=None)
     np.testing.assert_allclose(
         bg.inputs["Color"].default_value[:3], srgb_to_linear((0.2, 0.5, 0.8)), atol=1e-6
     )
@@ -122,7 +178,7 @@ def test_denoiser_is_in_this_build() -> None:
 @pytest.mark.parametrize("colour", [(1.0, 1.0, 1.0), (0.2, 0.5, 0.8), (0.9, 0.1, 0.35)])
 def test_background_pixels_are_the_display_colour(blender, tmp_path: Path, colour) -> None:
     scene = _scene_with_camera(blender)
-    configure_render(scene, preset="draft", size=(32, 32), samples=1, background=colour)
+    cfg(scene, preset="draft", size=(32, 32), samples=1, background=colour)
     out = render_still(scene, tmp_path / "bg.png")
     px = _read_png(out)
     assert px.shape == (32, 32, 3)
@@ -133,7 +189,7 @@ def test_background_pixels_are_the_display_colour(blender, tmp_path: Path, colou
 @pytest.mark.render
 def test_transparent_film_gives_alpha_zero(blender, tmp_path: Path) -> None:
     scene = _scene_with_camera(blender)
-    configure_render(scene, preset="draft", size=(32, 32), samples=1, transparent=True)
+    cfg(scene, preset="draft", size=(32, 32), samples=1, transparent=True)
     px = _read_png(render_still(scene, tmp_path / "alpha.png"))
     assert px.shape == (32, 32, 4)
     assert (px[..., 3] == 0).all()
@@ -142,7 +198,7 @@ def test_transparent_film_gives_alpha_zero(blender, tmp_path: Path) -> None:
 @pytest.mark.render
 def test_render_still_replaces_an_old_file_and_leaves_no_temporary(blender, tmp_path: Path):
     scene = _scene_with_camera(blender)
-    configure_render(scene, preset="draft", size=(16, 16), samples=1)
+    cfg(scene, preset="draft", size=(16, 16), samples=1)
     dest = tmp_path / "still.png"
     dest.write_bytes(b"old")
     assert render_still(scene, dest) == dest.resolve()
@@ -204,9 +260,116 @@ def test_a_failed_render_leaves_nothing_behind(blender, tmp_path: Path, monkeypa
 
 def test_lit_shading_takes_more_samples_and_denoises(blender) -> None:
     scene = blender.data.scenes[0]
-    applied = configure_render(scene, preset="draft", lit=True)
+    applied = cfg(scene, preset="draft", lit=True)
     assert scene.cycles.samples == PRESETS["draft"].lit_samples == applied.samples > 1
     assert scene.cycles.use_denoising == rs.denoising_available()
     assert scene.cycles.volume_bounces > 0
-    configure_render(scene, preset="draft", lit=False)
+    cfg(scene, preset="draft", lit=False)
     assert scene.cycles.samples == PRESETS["draft"].samples and not scene.cycles.use_denoising
+
+
+# --- the user's own settings are kept ---------------------------------------------------------
+
+
+def _sky_world(bpy, scene):
+    """A world as users build it: a Sky Texture linked into the Background, strength 3."""
+    world = bpy.data.worlds.new("Sky")
+    scene.world = world
+    tree = world.node_tree
+    bg = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
+    sky = tree.nodes.new("ShaderNodeTexSky")
+    tree.links.new(sky.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = 3.0
+    return world, bg, sky
+
+
+def test_kept_world_and_cycles_settings_stay_the_users(blender) -> None:
+    """configure_render used to unlink the sky, reset the strength to 1 and samples to 1."""
+    scene = blender.data.scenes[0]
+    settings = RenderSettings(preset="draft", size=(40, 30), background=(1.0, 1.0, 1.0))
+    assert preset_pending(scene, settings)  # a new scene
+    configure_render(scene, settings, apply_preset=True, keep_world=True)
+    assert not preset_pending(scene, settings)
+    world, bg, sky = _sky_world(blender, scene)
+    scene.cycles.samples, scene.cycles.volume_step_rate = 64, 0.5
+    configure_render(scene, settings, apply_preset=False, keep_world=True)
+    assert (scene.cycles.samples, scene.cycles.volume_step_rate) == (64, 0.5)
+    assert scene.world == world and bg.inputs["Color"].links[0].from_node == sky
+    assert bg.inputs["Strength"].default_value == 3.0
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (40, 30)
+    # another preset or shading is pending again; an explicit --samples always applies
+    assert preset_pending(scene, replace(settings, preset="final"))
+    assert preset_pending(scene, replace(settings, lit=True))
+    configure_render(scene, replace(settings, samples=5), apply_preset=False, keep_world=True)
+    assert scene.cycles.samples == 5
+    # a plain Background is recoloured under keep_world; keep_world=False replaces any world
+    configure_render(scene, settings, apply_preset=False, keep_world=False)
+    assert not bg.inputs["Color"].is_linked and bg.inputs["Strength"].default_value == 1.0
+
+
+# --- output formats and literal paths ---------------------------------------------------------
+
+
+def _pixels(bpy, path: Path) -> tuple[np.ndarray, str]:
+    """An image file's float pixels (as Blender reads them) and its format."""
+    image = bpy.data.images.load(str(path))
+    try:
+        w, h = image.size
+        px = np.empty(w * h * image.channels, dtype=np.float32)
+        image.pixels.foreach_get(px)
+        return px.reshape(h, w, image.channels), image.file_format
+    finally:
+        bpy.data.images.remove(image)
+
+
+@pytest.mark.render
+@pytest.mark.parametrize(
+    ("name", "magic", "file_format", "preset"),
+    [
+        ("x.jpg", b"\xff\xd8\xff", "JPEG", "draft"),
+        ("x.JPEG", b"\xff\xd8\xff", "JPEG", "final"),
+        ("x.exr", b"\x76\x2f\x31\x01", "OPEN_EXR", "final"),
+        ("x.tif", b"II*\x00", "TIFF", "draft"),
+    ],
+)
+def test_render_still_writes_the_format_its_extension_names(
+    blender, tmp_path: Path, name, magic, file_format, preset
+) -> None:
+    """render_still(x.jpg) used to write PNG data named .jpg. Denoised (final) renders are
+    cropped in their own format; the scene's PNG settings are restored afterwards."""
+    scene = _scene_with_camera(blender)
+    cfg(scene, preset=preset, size=(24, 20), background=(0.2, 0.5, 0.8))
+    out = render_still(scene, tmp_path / name)
+    assert out.read_bytes()[: len(magic)] == magic
+    px, fmt = _pixels(blender, out)
+    assert fmt == file_format and px.shape[:2] == (20, 24)
+    want = srgb_to_linear((0.2, 0.5, 0.8)) if file_format == "OPEN_EXR" else (0.2, 0.5, 0.8)
+    np.testing.assert_allclose(px[..., :3].reshape(-1, 3).mean(0), want, atol=3 / 255)
+    assert scene.render.image_settings.file_format == "PNG"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name]
+
+
+def test_render_still_refuses_an_unknown_extension(blender, tmp_path: Path) -> None:
+    scene = _scene_with_camera(blender)
+    with pytest.raises(ArgumentError) as caught:
+        render_still(scene, tmp_path / "x.bmp")
+    assert str(caught.value) == (
+        f"cannot write the image {tmp_path / 'x.bmp'}: extension '.bmp'; use one of "
+        ".png, .jpg, .jpeg, .exr, .tif, .tiff"
+    )
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("relative", ["run{1}/x.png", "brain{{x}}.png", "a{blend_name}.png"])
+def test_braces_in_paths_are_literal(blender, tmp_path: Path, relative: str) -> None:
+    """Blender 5 reads {...} in render paths as templates: 'run{1}' failed to parse and
+    'brain{{x}}.png' left a hidden partial file named with single braces."""
+    scene = _scene_with_camera(blender)
+    cfg(scene, preset="draft", size=(16, 16))
+    dest = tmp_path / relative
+    dest.parent.mkdir(exist_ok=True)
+    assert render_still(scene, dest) == dest.resolve()
+    assert dest.read_bytes()[:4] == b"\x89PNG"
+    every = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
+    assert every == [relative]

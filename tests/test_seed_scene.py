@@ -57,7 +57,7 @@ def compare(ours: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
 
 
 def seed_job(source: Path, colors: Path, output: Path):
-    from label_volumes.addon.render_cli import RenderJob
+    from label_volumes.addon.jobs import RenderJob
 
     return RenderJob(
         source=source, output=output, colors=colors, size=(SIZE, SIZE), preset="draft",
