@@ -16,7 +16,7 @@ from ..convert.manifest import is_atlas_folder
 from ..convert.readers import file_browser_glob
 from ..convert.smoothing import DEFAULT_SMOOTH
 from . import atlas as atlas_mod
-from . import camera
+from . import camera, sync
 from . import properties as props
 from .operators_common import ERRORS, UNDOABLE, Guarded, abspath
 
@@ -85,7 +85,7 @@ def after_load(context: Any, atlas: atlas_mod.Atlas) -> None:
     scene = context.scene
     scene.label_volumes.atlas = atlas.root
     if bpy.data.filepath:
-        props.make_paths_relative(os.path.dirname(bpy.data.filepath))
+        sync.make_paths_relative(os.path.dirname(bpy.data.filepath))
     if scene.camera is None:
         lo, hi = atlas.bounds_mm()
         camera.frame_bounds_camera(scene, lo, hi, atlas.atlas_to_world)

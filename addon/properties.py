@@ -14,16 +14,15 @@ or the shared material's value nodes (:func:`.materials.set_shading`,
 :func:`.materials.set_edge_emphasis`): no node tree is ever rebuilt.
 
 Paths: a ``save_pre`` handler makes the atlas volumes' file paths relative to the .blend (see
-:func:`make_paths_relative`), so a project folder holding the .blend and its atlas can move.
+:func:`.sync.make_paths_relative`), so a project folder holding the .blend and its atlas can
+move.
 """
 
 import contextlib
-import os
 from collections.abc import Iterator
 from typing import Any
 
 import bpy
-from bpy.app.handlers import persistent
 from bpy.props import (
     BoolProperty,
     CollectionProperty,
@@ -365,65 +364,19 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
         settings.active_index = 0
 
 
-# --- relative paths -------------------------------------------------------------------------
-
-
-def make_paths_relative(base_dir: str) -> int:
-    """Make the file paths of every atlas volume relative to ``base_dir``; returns how many.
-
-    Paths on another drive (Windows) or already relative are left alone.
-    """
-    changed = 0
-    for obj in bpy.data.objects:
-        if obj.type != "VOLUME" or atlas_mod.LABEL_PROP not in obj or obj.library is not None:
-            continue
-        volume = obj.data
-        if volume.library is not None or volume.filepath.startswith("//"):
-            continue
-        try:
-            rel = bpy.path.relpath(volume.filepath, start=base_dir)
-        except ValueError:
-            continue
-        if rel != volume.filepath:
-            volume.filepath = rel
-            changed += 1
-    return changed
-
-
-@persistent
-def _save_pre(filepath: str = "", *args: Any) -> None:
-    """Before saving: atlas volume paths relative to the .blend.
-
-    A saved file's paths are made relative to its current folder: Blender then rebases
-    relative paths itself when "Save As" moves the file ("Remap Relative", on by default). An
-    unsaved file's paths are made relative to the folder it is being saved to.
-    """
-    base = bpy.data.filepath or filepath
-    if base:
-        make_paths_relative(os.path.dirname(os.path.abspath(base)))
-
-
 classes = (LabelVolumesStructure, LabelVolumesAtlasSettings, LabelVolumesSceneSettings)
 
 
 def on_register() -> None:
-    """Attach the settings to Object and Scene; install the save handler and :mod:`.sync`'s."""
+    """Attach the settings to Object and Scene; install :mod:`.sync`'s handlers."""
     bpy.types.Object.label_volumes = PointerProperty(type=LabelVolumesAtlasSettings)
     bpy.types.Scene.label_volumes = PointerProperty(type=LabelVolumesSceneSettings)
-    if _save_pre not in bpy.app.handlers.save_pre:
-        bpy.app.handlers.save_pre.append(_save_pre)
     sync.install()
 
 
 def on_unregister() -> None:
     """Undo :func:`on_register`."""
     sync.uninstall()
-    for handler in list(bpy.app.handlers.save_pre):
-        if handler is _save_pre or (
-            getattr(handler, "__module__", None) == __name__
-            and getattr(handler, "__name__", None) == _save_pre.__name__
-        ):  # also a copy left by an earlier import of this module (a reload)
-            bpy.app.handlers.save_pre.remove(handler)
     for owner in (bpy.types.Scene, bpy.types.Object):
         if hasattr(owner, "label_volumes"):
             del owner.label_volumes

@@ -6,6 +6,7 @@
   looked at), and clips duplicated by hand are added.
 - After undo/redo, after loading a file and before a render every clip group gets the full
   check (:func:`.clip.sync_clip_group`).
+- Before saving, atlas volume paths become relative to the .blend (:func:`make_paths_relative`).
 - After loading a file, structure volumes whose grid files no longer resolve (a .blend copied
   to another folder) are re-pointed at the atlas folder recorded on the root
   (:func:`.atlas.resolve_grid_paths`); where that is gone too, rendering reports the error.
@@ -15,6 +16,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 from typing import Any
 
@@ -78,7 +80,43 @@ def _on_render_pre(*args: Any) -> None:
         sync_all_clips()
 
 
+def make_paths_relative(base_dir: str) -> int:
+    """Make the file paths of every atlas volume relative to ``base_dir``; returns how many.
+
+    Paths on another drive (Windows) or already relative are left alone.
+    """
+    changed = 0
+    for obj in bpy.data.objects:
+        if obj.type != "VOLUME" or atlas_mod.LABEL_PROP not in obj or obj.library is not None:
+            continue
+        volume = obj.data
+        if volume.library is not None or volume.filepath.startswith("//"):
+            continue
+        try:
+            rel = bpy.path.relpath(volume.filepath, start=base_dir)
+        except ValueError:
+            continue
+        if rel != volume.filepath:
+            volume.filepath = rel
+            changed += 1
+    return changed
+
+
+@persistent
+def _save_pre(filepath: str = "", *args: Any) -> None:
+    """Before saving: atlas volume paths relative to the .blend.
+
+    A saved file's paths are made relative to its current folder: Blender then rebases
+    relative paths itself when "Save As" moves the file ("Remap Relative", on by default). An
+    unsaved file's paths are made relative to the folder it is being saved to.
+    """
+    base = bpy.data.filepath or filepath
+    if base:
+        make_paths_relative(os.path.dirname(os.path.abspath(base)))
+
+
 HANDLERS = (
+    ("save_pre", _save_pre),
     ("depsgraph_update_post", _on_depsgraph_update),
     ("undo_post", _on_undo),
     ("redo_post", _on_undo),
