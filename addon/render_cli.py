@@ -183,7 +183,8 @@ def run_render(args: argparse.Namespace) -> int:
 
         written = render_jobs(jobs, report=lambda line: print(line, file=sys.stderr, flush=True))
     shown = ", ".join(str(p) for p in written[:3]) + (" ..." if len(written) > 3 else "")
-    print(f"rendered {len(written)} images in {time.perf_counter() - start:.1f} s: {shown}")
+    images = "1 image" if len(written) == 1 else f"{len(written)} images"
+    print(f"rendered {images} in {time.perf_counter() - start:.1f} s: {shown}")
     return 0
 
 

@@ -36,6 +36,11 @@ CUBE_CAMERA = (
 @pytest.fixture
 def cube_field(tmp_path):
     """A 40 mm cube of label 7 at 1 mm spacing, centred at (10, 20, 30) mm, and a red table."""
+    return make_cube(tmp_path)
+
+
+def make_cube(tmp_path):
+    """The files of :func:`cube_field` in ``tmp_path``: (cube.mha, red.txt)."""
     import SimpleITK as sitk
 
     a = np.zeros((60, 60, 60), np.int16)
