@@ -12,6 +12,7 @@ from typing import Any
 import bpy
 from bpy.props import BoolProperty, FloatProperty, StringProperty
 
+from ..convert import cache
 from ..convert.manifest import is_atlas_folder
 from ..convert.readers import file_browser_glob
 from ..convert.smoothing import DEFAULT_SMOOTH
@@ -28,7 +29,8 @@ class ConversionJob:
 
     ``step()`` converts one more structure and returns True once the conversion is complete
     (at once when the cache already holds it). Errors propagate from ``step()``; the
-    converter has then already removed what it wrote.
+    converter has then already removed what it wrote. A cache hit counts as a use of its
+    folder; a finished conversion also applies the cache's cap (:func:`cache.record_use`).
     """
 
     def __init__(self, source: Path, colors: Path | None = None, smooth: float | None = None):
@@ -44,6 +46,8 @@ class ConversionJob:
         if not is_atlas_folder(self.folder):
             options = ConvertOptions(colors=self.colors, smooth=self.smooth, force=True)
             self._steps = iter_convert(self.source, self.folder, options)
+        else:
+            cache.record_use(self.folder, converted=False)
 
     @property
     def finished(self) -> bool:
@@ -60,6 +64,7 @@ class ConversionJob:
             self.done, self.total, self.what = next(self._steps)
         except StopIteration:
             self._steps = None
+            cache.record_use(self.folder, converted=True)
             return True
         except BaseException:
             self._steps = None

@@ -292,6 +292,34 @@ def test_conversion_job_steps_and_cancel_leaves_no_cache(addon, tmp_path, sample
     assert [p.name for p in cache.iterdir()] == [job.folder.name]
 
 
+def test_import_label_field_marks_cache_use_and_applies_the_cap(addon, tmp_path, monkeypatch,
+                                                                sample_labels, sample_colors):  # fmt: skip
+    import json
+    import os
+    import time
+
+    from label_volumes.convert import cache
+
+    bpy = addon
+    monkeypatch.setenv(cache.CAP_ENV, "0.000001")  # 1 kB: not even one atlas fits
+    old = tmp_path / "cache" / "old"
+    (old / "structures").mkdir(parents=True)
+    (old / "structures" / "1_x.vdb").write_bytes(b"\0" * 10)
+    (old / "atlas.json").write_text(json.dumps({"schema_version": 2, "source": {"path": "x"}}))
+    bpy.ops.label_volumes.import_label_field(
+        filepath=str(sample_labels), color_table=str(sample_colors)
+    )
+    made = cache.cache_folder(sample_labels, sample_colors)
+    assert not old.exists()  # the cap, applied after the conversion ...
+    assert [e.folder for e in cache.entries()] == [made]  # ... never to the folder just made
+    stamp = time.time() - 10 * 24 * 3600
+    os.utime(made, (stamp, stamp))
+    bpy.ops.label_volumes.import_label_field(
+        filepath=str(sample_labels), color_table=str(sample_colors)
+    )
+    assert made.stat().st_mtime > time.time() - 60  # a cache hit counts as a use
+
+
 def test_load_atlas_operator(addon, tmp_path, sample_labels, sample_colors):
     from label_volumes.convert.pipeline import ConvertOptions, convert
 
