@@ -292,8 +292,9 @@ def test_conversion_job_steps_and_cancel_leaves_no_cache(addon, tmp_path, sample
     assert [p.name for p in cache.iterdir()] == [job.folder.name]
 
 
-def test_import_label_field_marks_cache_use_and_applies_the_cap(addon, tmp_path, monkeypatch,
-                                                                sample_labels, sample_colors):  # fmt: skip
+def test_import_label_field_marks_cache_use_and_applies_the_cap(
+    addon, tmp_path, monkeypatch, sample_labels, sample_colors
+):
     import json
     import os
     import time
