@@ -48,6 +48,10 @@ __all__ = [
 Vec3 = tuple[float, float, float]
 
 
+#: VTK's default vertical view angle (degrees), the seed's too.
+DEFAULT_VIEW_ANGLE_DEG = 30.0
+
+
 @dataclass(frozen=True)
 class VtkCamera:
     """A VTK-style perspective camera in atlas millimetres.
@@ -58,7 +62,7 @@ class VtkCamera:
     position: Vec3
     focal_point: Vec3
     view_up: Vec3
-    view_angle_deg: float = 30.0
+    view_angle_deg: float = DEFAULT_VIEW_ANGLE_DEG
 
     def __post_init__(self) -> None:
         for field in ("position", "focal_point", "view_up"):
@@ -131,7 +135,7 @@ SEED_CAMERA = VtkCamera(
     position=(-256.0, -256.0, 512.0),
     focal_point=(0.0, 0.0, 255.0),
     view_up=(0.46, -0.80, -0.38),
-    view_angle_deg=30.0,
+    view_angle_deg=DEFAULT_VIEW_ANGLE_DEG,
 )
 
 
@@ -314,7 +318,7 @@ def frame_bounds_camera(
     atlas_to_world: Matrix,
     direction: Sequence[float] = (-256.0, -256.0, 257.0),
     view_up: Sequence[float] = (0.46, -0.80, -0.38),
-    view_angle_deg: float = 30.0,
+    view_angle_deg: float = DEFAULT_VIEW_ANGLE_DEG,
     margin: float = 1.1,
     name: str = "Label Volumes Camera",
 ) -> Any:
@@ -385,7 +389,7 @@ def standard_view(
     bbox_max_mm: Sequence[float],
     space: str = "RAS",
     *,
-    view_angle_deg: float = 30.0,
+    view_angle_deg: float = DEFAULT_VIEW_ANGLE_DEG,
     margin: float = 1.1,
     aspect: float = 1.0,
 ) -> VtkCamera:

@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.errors import ArgumentError, InputError
-from .camera import STANDARD_VIEWS, camera_problem
+from .camera import DEFAULT_VIEW_ANGLE_DEG, STANDARD_VIEWS, camera_problem
+from .materials import COMPOSITING_MODES, DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM, SHADING_MODES
 from .output_paths import check_frame_name, check_writable, frame_path, image_format
-from .presets import DEFAULT_PRESET, PRESET_NAMES
+from .presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES
 
 __all__ = [
     "COMPOSITINGS",
@@ -35,8 +36,8 @@ __all__ = [
     "parse_structure_spec",
 ]
 
-SHADINGS = ("emission", "lit")
-COMPOSITINGS = ("linear", "display")
+SHADINGS = SHADING_MODES
+COMPOSITINGS = COMPOSITING_MODES
 VIEWS: tuple[str, ...] = tuple(STANDARD_VIEWS)
 MAX_SIZE = 16384
 
@@ -51,9 +52,9 @@ class RenderSettings:
     """
 
     preset: str = DEFAULT_PRESET
-    size: tuple[int, int] = (800, 800)
+    size: tuple[int, int] = DEFAULT_SIZE
     samples: int | None = None
-    background: tuple[float, float, float] | None = (1.0, 1.0, 1.0)
+    background: tuple[float, float, float] | None = DEFAULT_BACKGROUND
     transparent: bool = False
     lit: bool = False
     compositing: str = "linear"
@@ -103,13 +104,13 @@ class RenderJob:
     source: Path
     output: Path
     colors: Path | None = None
-    size: tuple[int, int] = (800, 800)
+    size: tuple[int, int] = DEFAULT_SIZE
     samples: int | None = None
     preset: str = DEFAULT_PRESET
     shading: str = "emission"
     compositing: str = "linear"
-    opacity: float = 0.25
-    unit_distance: float = 1.0
+    opacity: float = DEFAULT_ALPHA
+    unit_distance: float = DEFAULT_UNIT_DISTANCE_MM
     edge: float = 0.0
     structures: list[StructureSpec] = field(default_factory=list)
     clip_planes: list[tuple[float, ...]] = field(default_factory=list)
@@ -118,10 +119,10 @@ class RenderJob:
     camera_position: tuple[float, float, float] | None = None
     camera_focal_point: tuple[float, float, float] | None = None
     camera_view_up: tuple[float, float, float] | None = None
-    camera_view_angle: float = 30.0
+    camera_view_angle: float = DEFAULT_VIEW_ANGLE_DEG
     view: str | None = None
     turntable: int = 0
-    background: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    background: tuple[float, float, float] = DEFAULT_BACKGROUND
     transparent: bool = False
     save_blend: Path | None = None
 

@@ -6,7 +6,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, StringProperty
 
 from ..convert.errors import InputError
-from . import clip
+from . import clip, materials
 from . import properties as props
 from .operators_common import UNDOABLE, Guarded, NeedsAtlas, bounds, root_or_error
 
@@ -45,7 +45,9 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(Guarded, NeedsAtlas, bpy.types.Ope
     bl_label = "Apply Opacity to Selected"
     bl_options = UNDOABLE
 
-    opacity: FloatProperty(name="Opacity", min=0.0, max=props.MAX_ALPHA, default=0.25)
+    opacity: FloatProperty(
+        name="Opacity", min=0.0, max=props.MAX_ALPHA, default=materials.DEFAULT_ALPHA
+    )
 
     def run(self, context: Any) -> set[str]:
         settings = root_or_error(context).label_volumes

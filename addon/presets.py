@@ -75,7 +75,9 @@ from dataclasses import dataclass
 
 __all__ = [
     "BOUNCES",
+    "DEFAULT_BACKGROUND",
     "DEFAULT_PRESET",
+    "DEFAULT_SIZE",
     "PRESETS",
     "PRESET_NAMES",
     "RenderPreset",
@@ -133,6 +135,11 @@ PRESETS: dict[str, RenderPreset] = {
 
 #: The preset of the command line, the panel and ``configure_render`` alike.
 DEFAULT_PRESET = "final"
+
+#: The render size (pixels) and background (display sRGB 0..1) of the command line, the TOML
+#: reader, the panel and ``configure_render`` alike.
+DEFAULT_SIZE: tuple[int, int] = (800, 800)
+DEFAULT_BACKGROUND: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
 #: The preset names, in table order (the command line's ``--preset`` choices).
 PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)

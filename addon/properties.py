@@ -38,7 +38,7 @@ from bpy.props import (
 from ..convert.manifest import Manifest
 from . import atlas as atlas_mod
 from . import materials, sync
-from .presets import DEFAULT_PRESET, preset_items
+from .presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, preset_items
 from .transfer import MAX_ALPHA
 
 SHADING_ITEMS = [
@@ -308,7 +308,7 @@ class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
     render_preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default=DEFAULT_PRESET)
     render_size: IntVectorProperty(
         name="Size", description="Render width and height in pixels", size=2, min=1,
-        soft_max=4096, default=(800, 800),
+        soft_max=4096, default=DEFAULT_SIZE,
     )  # fmt: skip
     background: FloatVectorProperty(
         name="Background",
@@ -317,7 +317,7 @@ class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
         size=3,
         min=0.0,
         max=1.0,
-        default=(1.0, 1.0, 1.0),
+        default=DEFAULT_BACKGROUND,
     )
     transparent: BoolProperty(
         name="Transparent",
@@ -355,8 +355,11 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
             item.object = obj  # colour, opacity, visible and clipped are read from it
         first = next(iter(objects.values()), None)
         if first is not None:
-            settings.opacity = min(float(first.get(materials.ALPHA_PROP, 0.25)), MAX_ALPHA)
-            settings.unit_distance = float(first.get(materials.UNIT_DISTANCE_PROP, 1.0))
+            alpha = first.get(materials.ALPHA_PROP, materials.DEFAULT_ALPHA)
+            settings.opacity = min(float(alpha), MAX_ALPHA)
+            settings.unit_distance = float(
+                first.get(materials.UNIT_DISTANCE_PROP, materials.DEFAULT_UNIT_DISTANCE_MM)
+            )
         material = atlas_mod.atlas_material_of(root)
         if material is not None:
             settings.shading = materials.shading(material)

@@ -24,7 +24,7 @@ from typing import Any, TextIO
 from ..convert.errors import ArgumentError
 from .jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, job_from_values
 from .output_paths import image_suffixes
-from .presets import DEFAULT_PRESET, PRESET_NAMES, describe_preset
+from .presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
 
 __all__ = ["add_render_parser", "hidden_output", "jobs_from_args", "run_render"]
 
@@ -43,7 +43,9 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         help=f"the image to write; its extension names the format ({image_suffixes()})",
     )  # fmt: skip
     p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table for a label field")
-    p.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), help="pixels (800 800)")
+    p.add_argument(
+        "--size", type=int, nargs=2, metavar=("W", "H"), help="pixels ({} {})".format(*DEFAULT_SIZE)
+    )
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
     p.add_argument(
         "--preset",

@@ -24,21 +24,9 @@ from label_volumes.addon.render_settings import (
 from label_volumes.convert.colors import srgb_to_linear
 from label_volumes.convert.errors import ArgumentError
 
+from helpers import read_png
+
 CAM = VtkCamera(position=(0.0, -100.0, 0.0), focal_point=(0.0, 0.0, 0.0), view_up=(0, 0, 1))
-
-
-def _read_png(path: Path) -> np.ndarray:
-    """(h, w, c) uint8, top row first, read by VTK (independently of Blender)."""
-    vtk = pytest.importorskip("vtk")
-    from vtk.util.numpy_support import vtk_to_numpy
-
-    reader = vtk.vtkPNGReader()
-    reader.SetFileName(str(path))
-    reader.Update()
-    img = reader.GetOutput()
-    w, h, _ = img.GetDimensions()
-    arr = vtk_to_numpy(img.GetPointData().GetScalars())
-    return arr.reshape(h, w, -1)[::-1]
 
 
 def cfg(scene, *, apply_preset: bool = True, keep_world: bool = False, **settings):
@@ -117,6 +105,31 @@ def test_preset_texts_choices_and_defaults_come_from_one_table(blender) -> None:
     assert defaults == {DEFAULT_PRESET} == {"final"}
 
 
+def test_defaults_come_from_their_one_definition() -> None:
+    from label_volumes.addon import materials, operators_edit, properties
+    from label_volumes.addon.camera import DEFAULT_VIEW_ANGLE_DEG
+    from label_volumes.addon.jobs import RenderJob
+    from label_volumes.addon.presets import DEFAULT_BACKGROUND, DEFAULT_SIZE
+
+    def default(cls, name):
+        return cls.__annotations__[name].keywords["default"]
+
+    job = RenderJob(source=Path("x"), output=Path("x.png"))
+    scene = properties.LabelVolumesSceneSettings
+    atlas = properties.LabelVolumesAtlasSettings
+    op = operators_edit.LABEL_VOLUMES_OT_apply_opacity_selected
+    assert job.size == RenderSettings().size == tuple(default(scene, "render_size"))
+    assert job.size == DEFAULT_SIZE == (800, 800)
+    assert job.background == RenderSettings().background == tuple(default(scene, "background"))
+    assert job.background == DEFAULT_BACKGROUND == (1.0, 1.0, 1.0)
+    assert job.opacity == default(atlas, "opacity") == default(atlas, "selection_opacity")
+    assert job.opacity == default(op, "opacity") == materials.DEFAULT_ALPHA == 0.25
+    assert job.unit_distance == default(atlas, "unit_distance")
+    assert job.unit_distance == materials.DEFAULT_UNIT_DISTANCE_MM == 1.0
+    assert job.camera_view_angle == VtkCamera((0, 0, 1), (0, 0, 0), (0, 1, 0)).view_angle_deg
+    assert job.camera_view_angle == DEFAULT_VIEW_ANGLE_DEG == 30.0
+
+
 def test_overrides_and_options(blender) -> None:
     scene = blender.data.scenes[0]
     cfg(scene, preset="final", samples=3, threads=1, transparent=True, lit=True)
@@ -180,7 +193,7 @@ def test_background_pixels_are_the_display_colour(blender, tmp_path: Path, colou
     scene = _scene_with_camera(blender)
     cfg(scene, preset="draft", size=(32, 32), samples=1, background=colour)
     out = render_still(scene, tmp_path / "bg.png")
-    px = _read_png(out)
+    px = read_png(out)
     assert px.shape == (32, 32, 3)
     want = np.round(np.asarray(colour) * 255)
     assert np.abs(px.reshape(-1, 3).astype(float) - want).max() <= 2
@@ -190,7 +203,7 @@ def test_background_pixels_are_the_display_colour(blender, tmp_path: Path, colou
 def test_transparent_film_gives_alpha_zero(blender, tmp_path: Path) -> None:
     scene = _scene_with_camera(blender)
     cfg(scene, preset="draft", size=(32, 32), samples=1, transparent=True)
-    px = _read_png(render_still(scene, tmp_path / "alpha.png"))
+    px = read_png(render_still(scene, tmp_path / "alpha.png"))
     assert px.shape == (32, 32, 4)
     assert (px[..., 3] == 0).all()
 
