@@ -169,8 +169,14 @@ class VIEW3D_PT_label_volumes_render(_AtlasSubPanel, bpy.types.Panel):
         col.prop(settings, "render_preset")
         col.prop(settings, "render_size")
         col.prop(settings, "background")
+        col.prop(settings, "transparent")
         col.prop(settings, "render_path")
         layout.operator("label_volumes.render_still", icon="RENDER_STILL")
+        # Presets apply by themselves only to a new scene or a changed preset: ask for it here.
+        again = layout.operator(
+            "label_volumes.render_still", text="Apply Preset and Render", icon="PRESET"
+        )
+        again.apply_preset = True
         layout.operator("label_volumes.export_vdb", icon="EXPORT")
 
 

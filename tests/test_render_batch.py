@@ -171,6 +171,9 @@ def test_render_operator_keeps_the_users_world_and_samples(addon, tmp_path, samp
     scene.label_volumes.render_preset = "final"  # asked for: another preset
     assert bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "c.png")) == {"FINISHED"}
     assert scene.cycles.samples == 1 and scene.cycles.volume_step_rate == 2.0
+    scene.cycles.samples = 64  # asked for: the panel's "Apply Preset and Render"
+    result = bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "d.png"), apply_preset=True)
+    assert result == {"FINISHED"} and scene.cycles.samples == 1
 
 
 def test_the_ui_does_not_import_the_command_line_and_cli_does_not_hide_import_errors():

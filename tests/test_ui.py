@@ -179,6 +179,33 @@ def test_panels_draw_existing_properties_and_operators(loaded):
             "unit_distance", "render_preset", "atlas"} <= props  # fmt: skip
 
 
+def test_render_panel_has_transparent_and_apply_preset(loaded):
+    """The scene's ``transparent`` had no checkbox and ``apply_preset`` no button."""
+    import bpy
+
+    from label_volumes.addon.panel import VIEW3D_PT_label_volumes_render
+
+    buttons = []
+
+    class Recording(FakeLayout):
+        def operator(self, idname, **kwargs):
+            super().operator(idname, **kwargs)
+            buttons.append(SimpleNamespace(idname=idname, text=kwargs.get("text")))
+            return buttons[-1]
+
+        def _sub(self, *args, **kwargs):
+            return Recording(self.calls)
+
+        row = column = box = split = grid_flow = _sub
+
+    calls = []
+    VIEW3D_PT_label_volumes_render.draw(SimpleNamespace(layout=Recording(calls)), bpy.context)
+    assert ("prop", "transparent") in calls
+    renders = [b for b in buttons if b.idname == "label_volumes.render_still"]
+    assert [getattr(b, "apply_preset", False) for b in renders] == [False, True]
+    assert renders[1].text == "Apply Preset and Render"
+
+
 def test_structure_list_filters_by_name(loaded):
     from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
 
