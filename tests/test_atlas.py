@@ -12,13 +12,13 @@ from label_volumes.addon import materials
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.pipeline import ConvertOptions, convert
 
-from conftest import DATA
+from helpers import SAMPLE_COLORS, SAMPLE_LABELS
 
 
 @pytest.fixture(scope="module")
 def sample_folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("atlas") / "sample"
-    convert(DATA / "sample_labels.mha", out, ConvertOptions(colors=DATA / "sample_colors.txt"))
+    convert(SAMPLE_LABELS, out, ConvertOptions(colors=SAMPLE_COLORS))
     return out
 
 
@@ -78,13 +78,13 @@ def test_remove_atlas_leaves_nothing(blender, sample_folder):
 
 def test_label_field_is_converted_once_into_the_cache(blender, tmp_path, monkeypatch):
     monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
-    a = atlas_mod.load(DATA / "sample_labels.mha", DATA / "sample_colors.txt")
+    a = atlas_mod.load(SAMPLE_LABELS, SAMPLE_COLORS)
     assert a.folder.parent == tmp_path / "cache" and a.name == "sample_labels"
     manifest = a.folder / "atlas.json"
     stamp = manifest.stat().st_mtime_ns
-    b = atlas_mod.load(DATA / "sample_labels.mha", DATA / "sample_colors.txt")
+    b = atlas_mod.load(SAMPLE_LABELS, SAMPLE_COLORS)
     assert b.folder == a.folder and manifest.stat().st_mtime_ns == stamp
-    c = atlas_mod.load(DATA / "sample_labels.mha")  # another table: another cache entry
+    c = atlas_mod.load(SAMPLE_LABELS)  # another table: another cache entry
     assert c.folder != a.folder and c.structures[300].name.startswith("label_300")
 
 

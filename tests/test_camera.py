@@ -154,9 +154,9 @@ def test_standard_views_point_the_right_way(space: str) -> None:
 
 
 def test_standard_view_rejects_bad_names() -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^unknown view 'frontal'; expected one of \['anterior'"):
         standard_view("frontal", *BOX, "RAS")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^unknown space 'RAI'; expected 'RAS', 'LPS' or 'unk"):
         standard_view("anterior", *BOX, "RAI")
 
 

@@ -121,11 +121,11 @@ def test_plane_orientation_and_validation(blender, tmp_path):
     z = plane.matrix_basis.to_3x3() @ Vector((0.0, 0.0, 1.0))
     assert tuple(z) == pytest.approx((0.0, 0.0, -1.0), abs=1e-6)
     assert plane.parent == s.root and tuple(plane.location) == pytest.approx((1.0, 2.0, 3.0))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^clip plane normal must not be zero$"):
         clip.add_clip_plane(s.root, (0, 0, 0), (0, 0, 0))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^clip box needs max > min on every axis, got \(0, 0, 0"):
         clip.add_clip_box(s.root, (0, 0, 0), (1, 0, 1))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=f"^'{s.root.name}' is not a clip object$"):
         clip.remove_clip(s.root)
 
 

@@ -13,11 +13,7 @@ from label_volumes.addon.jobs import parse_structure_spec
 from label_volumes.addon.render_cli import add_render_parser, jobs_from_args
 from label_volumes.convert.errors import ArgumentError
 
-from conftest import DATA
-from helpers import read_png, run, srgb8
-
-SAMPLE = str(DATA / "sample_labels.mha")
-COLORS = str(DATA / "sample_colors.txt")
+from helpers import COLORS, SAMPLE, SAMPLE_LABELS, read_png, run, srgb8
 
 
 def parse(*argv: str) -> argparse.Namespace:
@@ -201,7 +197,7 @@ def test_scene_file_paths_relative_to_it_command_line_paths_to_the_cwd(tmp_path,
     scenes, work = tmp_path / "scenes", tmp_path / "work"
     scenes.mkdir()
     work.mkdir()
-    (scenes / "atlas.mha").write_bytes((DATA / "sample_labels.mha").read_bytes())
+    (scenes / "atlas.mha").write_bytes(SAMPLE_LABELS.read_bytes())
     scene = scenes / "one.toml"
     scene.write_text('source = "atlas.mha"\nsave_blend = "in_toml.blend"\n[[render]]\n')
     monkeypatch.chdir(work)
