@@ -287,6 +287,8 @@ def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | No
     if overscan is None:
         overscan = OVERSCAN_PX if scene.cycles.use_denoising else 0
     folder = dest.parent
+    if folder.exists() and not folder.is_dir():
+        raise RenderError(f"cannot render to {dest}: {folder} is a file, not a folder")
     if not folder.is_dir():
         raise RenderError(f"cannot render to {dest}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK | os.X_OK):

@@ -44,7 +44,11 @@ def _make_temp_sibling(out: Path) -> Path:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
     except OSError as exc:
-        raise OutputError(f"cannot create the output folder {out}: {exc.strerror}") from None
+        blocker = next((p for p in (parent, *parent.parents) if p.exists()), None)
+        why = exc.strerror
+        if blocker is not None and not blocker.is_dir():
+            why = f"{blocker} is a file, not a folder"
+        raise OutputError(f"cannot create the output folder {out}: {why}") from None
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result is an ordinary folder

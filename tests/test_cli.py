@@ -147,7 +147,7 @@ def test_bad_table_line_names_file_and_line(tmp_path, capsys):
     table.write_text("0,background,0,0,0\n2,cortex,10,20,30\n3,wm,10,twenty,30\n")
     code, _, err = run(capsys, "convert", SAMPLE, "--colors", str(table), "-o", str(tmp_path / "o"))
     assert code == 1
-    assert "colors.txt:3:" in err.strip().splitlines()[-1]
+    assert _last_error_line(err) == f"{table}:3: green value 'twenty' is not a number"
 
 
 def test_existing_output_needs_force(tmp_path, capsys):
@@ -155,7 +155,8 @@ def test_existing_output_needs_force(tmp_path, capsys):
     out.mkdir()
     (out / "mine.txt").write_text("x")
     code, _, err = run(capsys, "convert", SAMPLE, "-o", str(out))
-    assert code == 1 and "--force" in err
+    assert code == 1
+    assert _last_error_line(err) == f"output folder is not empty: {out} (use --force to replace it)"
     assert [p.name for p in out.iterdir()] == ["mine.txt"]
     code, stdout, _ = run(capsys, "convert", SAMPLE, "-o", str(out), "--force", "--labels", "40")
     assert code == 0 and "wrote 1 structures" in stdout
@@ -166,7 +167,10 @@ def test_output_impossible_to_create(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     code, _, err = run(capsys, "convert", SAMPLE, "-o", str(blocker / "out"))
-    assert code == 1 and "cannot create" in err
+    assert code == 1  # said "File exists"
+    assert _last_error_line(err) == (
+        f"cannot create the output folder {blocker / 'out'}: {blocker} is a file, not a folder"
+    )
     assert blocker.read_text() == "not a folder"
 
 

@@ -26,5 +26,5 @@ def test_not_a_png(tmp_path):
     bad.write_bytes(b"not a png")
     with pytest.raises(OSError, match="not a readable PNG"):
         read_png(bad)
-    with pytest.raises(OSError):
+    with pytest.raises(OSError, match=r"^not a readable PNG file: .*missing\.png$"):
         read_png(tmp_path / "missing.png")

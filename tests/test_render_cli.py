@@ -234,7 +234,10 @@ def test_no_file_is_written_twice_by_a_batch(tmp_path, capsys, toml, args, messa
 
 def test_missing_source_exits_1(tmp_path, capsys):
     code, _, err = run(capsys, "render", str(tmp_path / "none.mha"), "-o", str(tmp_path / "x.png"))
-    assert code == 1 and "source not found" in err
+    assert code == 1
+    assert err.strip().splitlines() == [
+        f"label-volumes: error: source not found: {tmp_path / 'none.mha'}"
+    ]
 
 
 def test_opacity_through_a_40mm_cube_matches_the_transfer_function(tmp_path, capsys, cube_field):

@@ -225,7 +225,7 @@ def test_render_still_refuses_missing_or_bad_folders(blender, tmp_path: Path) ->
     with pytest.raises(RenderError, match="does not exist"):
         render_still(scene, tmp_path / "missing" / "x.png")
     (tmp_path / "afile").write_text("")
-    with pytest.raises(RenderError):
+    with pytest.raises(RenderError, match=r"afile/x\.png: \S*afile is a file, not a folder$"):
         render_still(scene, tmp_path / "afile" / "x.png")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
@@ -265,7 +265,11 @@ def test_a_failed_render_leaves_nothing_behind(blender, tmp_path: Path, monkeypa
         raise RuntimeError("Error: out of memory")
 
     monkeypatch.setattr(rs, "_render_operator", broken)
-    with pytest.raises(RenderError):
+    message = {
+        "raises": "rendering .*still.png failed: Error: out of memory$",
+        "writes_nothing": r"^Blender wrote no image for .*still.png \(render returned",
+    }[failure]
+    with pytest.raises(RenderError, match=message):
         render_still(scene, dest)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["still.png"]
     assert dest.read_bytes() == b"previous image"

@@ -525,7 +525,7 @@ def test_standard_views_follow_the_atlas_orientation(loaded):
         offset = np.array(cam.matrix_world.translation) - centre
         assert np.argmax(np.abs(offset)) == axis and np.sign(offset[axis]) == sign, view
     assert bpy.ops.label_volumes.frame_atlas() == {"FINISHED"}
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match='enum "sideways" not found in'):
         bpy.ops.label_volumes.standard_view(view="sideways")
 
 
