@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.errors import ArgumentError, InputError
+from .animation import ANIMATION_KEYS, check_animation, frame_count, is_animated, parse_keys
 from .camera import DEFAULT_VIEW_ANGLE_DEG, STANDARD_VIEWS, camera_problem
 from .materials import COMPOSITING_MODES, DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM, SHADING_MODES
 from .output_paths import check_frame_name, check_writable, frame_path, image_format
@@ -125,6 +126,14 @@ class RenderJob:
     background: tuple[float, float, float] = DEFAULT_BACKGROUND
     transparent: bool = False
     save_blend: Path | None = None
+    # Animation and movies (issue 12): keyframe lists of .animation, the movie file.
+    frames: int = 0
+    camera_path: tuple[Any, ...] = ()
+    clip_plane_path: tuple[Any, ...] = ()
+    clip_box_path: tuple[Any, ...] = ()
+    structure_keys: tuple[Any, ...] = ()
+    movie: Path | None = None
+    fps: float | None = None
 
     @property
     def render_settings(self) -> RenderSettings:
@@ -153,6 +162,9 @@ KEYS: dict[str, str] = {
     "camera_position": "vec3", "camera_focal_point": "vec3", "camera_view_up": "vec3",
     "background": "vec3",
 }  # fmt: skip
+#: Animation and movie keys (issue 12; see .animation).
+KEYS.update({"frames": "int", "movie": "path", "fps": "float"})
+KEYS.update(dict.fromkeys(ANIMATION_KEYS, "keys"))
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "preset": PRESET_NAMES, "shading": SHADINGS, "compositing": COMPOSITINGS, "view": VIEWS,
@@ -181,6 +193,8 @@ def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
             raise ArgumentError(f"{where}: {key} must be a file name, got {v!r}")
         p = Path(v).expanduser()
         return Path(os.path.abspath(p if p.is_absolute() else base_dir / p))
+    if kind == "keys":
+        return parse_keys(key, v, where)
     if kind == "bool":
         if not isinstance(v, bool):
             raise ArgumentError(f"{where}: {key} must be true or false, got {v!r}")
@@ -311,6 +325,7 @@ def check_job(job: RenderJob, where: str) -> None:
     elif job.clip_box_invert:
         raise ArgumentError(f"{where}: --clip-box-invert needs a --clip-box to invert")
     _check_camera(job, where)
+    check_animation(job, where)
     try:
         job.render_settings.check()
         fmt = image_format(job.output)
@@ -319,7 +334,7 @@ def check_job(job: RenderJob, where: str) -> None:
                 f"{job.output.name}: {fmt.name} has no alpha channel for --transparent; "
                 "use .png, .exr or .tif"
             )
-        if job.turntable:
+        if is_animated(job):
             check_frame_name(job.output)
         for path in image_paths(job):
             check_writable(path, "image")
@@ -327,6 +342,8 @@ def check_job(job: RenderJob, where: str) -> None:
             if job.save_blend.suffix.lower() != ".blend":
                 raise ArgumentError(f"--save-blend {job.save_blend}: the file must end in .blend")
             check_writable(job.save_blend, "scene")
+        if job.movie is not None:
+            check_writable(job.movie, "movie")
     except ArgumentError as exc:
         raise ArgumentError(f"{where}: {exc}") from None
     if not job.source.exists():
@@ -361,6 +378,6 @@ def _check_camera(job: RenderJob, where: str) -> None:
 
 def image_paths(job: RenderJob) -> list[Path]:
     """Every image file the job writes, in order (one, or one per turntable frame)."""
-    if not job.turntable:
+    if not is_animated(job):
         return [job.output]
-    return [frame_path(job.output, n) for n in range(job.turntable)]
+    return [frame_path(job.output, n) for n in range(frame_count(job))]

@@ -15,13 +15,13 @@ import contextlib
 import os
 import sys
 import tempfile
-import time
 import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, TextIO
 
 from ..convert.errors import ArgumentError
+from .farm_cli import add_farm_arguments, run_batch_command
 from .jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, job_from_values
 from .output_paths import image_suffixes
 from .presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
@@ -102,6 +102,7 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--verbose", action="store_true", help="also show Blender's own output (render log)"
     )
+    add_farm_arguments(p)
     p.set_defaults(run=run_render, parser=p)
 
 
@@ -178,16 +179,7 @@ def _check_distinct(jobs: list[RenderJob]) -> None:
 
 def run_render(args: argparse.Namespace) -> int:
     """Entry point of ``label-volumes render``: progress on stderr, one summary line."""
-    jobs = jobs_from_args(args)
-    start = time.perf_counter()
-    with hidden_output(hide=not args.verbose):
-        from .scene_build import render_jobs
-
-        written = render_jobs(jobs, report=lambda line: print(line, file=sys.stderr, flush=True))
-    shown = ", ".join(str(p) for p in written[:3]) + (" ..." if len(written) > 3 else "")
-    images = "1 image" if len(written) == 1 else f"{len(written)} images"
-    print(f"rendered {images} in {time.perf_counter() - start:.1f} s: {shown}")
-    return 0
+    return run_batch_command(args, jobs_from_args(args))  # see .farm_cli
 
 
 @contextlib.contextmanager
