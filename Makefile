@@ -30,7 +30,7 @@ $(STAMP): pyproject.toml
 		"install it (README, Set-up) or pass PYTHON=/path/to/python$(PY_VERSION)" >&2; exit 1; }
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade "pip>=24" "setuptools>=68"
-	$(PY) -m pip install --quiet $(addprefix --find-links ,$(FIND_LINKS)) -e ".[blender,dev]"
+	$(PY) -m pip install --quiet $(addprefix --find-links ,$(FIND_LINKS)) -e ".[blender,dev,atlases]"
 	@touch $(STAMP)
 
 demo: $(STAMP)

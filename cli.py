@@ -40,7 +40,9 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         epilog="formats:\n" + formats_help(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", type=_path, help="the label field")
+    p.add_argument(
+        "input", type=_path, help="the label field (a file, a BrainGlobe or OME-Zarr folder)"
+    )
     p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
     p.add_argument("-o", "--output", type=_path, required=True, metavar="OUT", help="folder")
     p.add_argument(
@@ -59,6 +61,15 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="convert even a field that looks like an intensity image (MRI/CT)",
     )
+    level = p.add_mutually_exclusive_group()
+    level.add_argument("--level", type=int, metavar="N", help="OME-Zarr: read pyramid level N")
+    level.add_argument(
+        "--voxel-size",
+        type=float,
+        metavar="MM",
+        help="OME-Zarr: read the coarsest level with voxels of at most MM mm (default: the "
+        "finest level that fits $LABEL_VOLUMES_LEVEL_BUDGET_GB, 4 GB)",
+    )
     p.set_defaults(run=_run_convert)
 
 
@@ -74,6 +85,8 @@ def _run_convert(args: argparse.Namespace) -> int:
         labels=parse_label_list(args.labels) if args.labels is not None else None,
         force=args.force,
         treat_as_labels=args.treat_as_labels,
+        level=args.level,
+        voxel_size=args.voxel_size,
     )
     result = convert(
         args.input,
@@ -81,6 +94,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         options,
         progress=terminal_progress("converting"),
         warn=lambda message: print(f"warning: {message}", file=sys.stderr),
+        info=lambda message: print(message, file=sys.stderr),
     )
     print(result.summary())
     return 0

@@ -75,9 +75,10 @@ def stem(path: Path) -> str:
 def load(
     source: str | os.PathLike[str], colors: str | os.PathLike[str] | None = None, **kwargs: Any
 ) -> Atlas:
-    """Load a converted folder, or a label field (converted into the cache first)."""
+    """Load a converted folder, or a label field (a file, or a BrainGlobe or OME-Zarr folder:
+    converted into the cache first)."""
     source = Path(source)
-    if source.is_dir():
+    if is_atlas_folder(source):
         return load_atlas(source, **kwargs)
     smooth = kwargs.pop("smooth", None)
     folder = cached_conversion(source, Path(colors) if colors else None, smooth)

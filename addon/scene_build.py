@@ -8,6 +8,7 @@ batch, each job in a scene holding its own atlas only.
 from __future__ import annotations
 
 import contextlib
+import io
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ __all__ = [
     "place_camera",
     "prepare_render",
     "render_jobs",
+    "save_blend",
     "store_panel_state",
     "turntable_cameras",
 ]
@@ -164,7 +166,7 @@ def build_scene(
 
 def _load(job: RenderJob, scene: Any, report: Report) -> atlas_mod.Atlas:
     """The job's atlas; a label field is converted into the cache first, saying so."""
-    if job.source.is_dir():
+    if is_atlas_folder(job.source):
         return atlas_mod.load_atlas(job.source, scene=scene)
     from ..convert.progress import terminal_progress
 
@@ -293,10 +295,21 @@ def render_jobs(jobs: list[RenderJob], report: Report = _silent) -> list[Path]:
             if job.save_blend is not None:
                 store_panel_state(scene, atlas, job)
                 job.save_blend.parent.mkdir(parents=True, exist_ok=True)
-                bpy.ops.wm.save_as_mainfile(
-                    filepath=str(job.save_blend.resolve()), check_existing=False
-                )
+                report(f"saving {job.save_blend}")
+                save_blend(job.save_blend)
     return written
+
+
+def save_blend(path: Path) -> None:
+    """Save the open file as ``path`` without Blender's ``Info: Saved as ...`` line.
+
+    Blender prints an operator's reports through Python's ``sys.stdout``, which
+    :func:`.render_cli.hidden_output` leaves writing; callers say what they save themselves.
+    """
+    import bpy
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        bpy.ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()), check_existing=False)
 
 
 def camera_as_vtk(scene: Any, atlas: atlas_mod.Atlas) -> VtkCamera:

@@ -67,7 +67,7 @@ def cache_folder(source: Path, colors: Path | None = None, smooth: float | None 
     from .readers import stem
 
     source = Path(source)
-    if not source.is_file():
+    if not source.exists():
         raise InputError(f"label field not found: {source}")
     smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
     key = hashlib.sha256()

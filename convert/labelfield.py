@@ -10,10 +10,17 @@ import numpy as np
 
 @dataclass
 class Segment:
-    """A name and optional sRGB colour (0..1) that the image file itself gives a label."""
+    """A name and optional sRGB colour (0..1) that the image file itself gives a label.
+
+    Atlases with a hierarchy (BrainGlobe) also give an acronym, the parent's label and the
+    path of labels from the root down to this one (``id_path[-1]`` is the label itself).
+    """
 
     name: str
     color: tuple[float, float, float] | None = None
+    acronym: str | None = None
+    parent: int | None = None
+    id_path: tuple[int, ...] | None = None
 
 
 @dataclass
@@ -24,6 +31,10 @@ class LabelField:
     slowest (z). The array is usually a Fortran-ordered view of the file's buffer. A voxel
     centre's world position is ``origin + direction @ (spacing * (i, j, k))``; the columns of
     ``direction`` are the world directions of the index axes.
+
+    ``labels`` may also be a :class:`~.chunked.ChunkedLabels` (an array on disk read chunk by
+    chunk, OME-Zarr): it has ``shape`` and ``dtype`` and is grouped by
+    :func:`~.chunked.group_chunked`.
     """
 
     labels: np.ndarray
@@ -33,6 +44,8 @@ class LabelField:
     space: str = "unknown"
     source: Path | None = None
     segments: dict[int, Segment] = field(default_factory=dict)
+    #: What the reader chose and wants said (a pyramid level, a unit), one line each.
+    notes: list[str] = field(default_factory=list)
     #: Which index axis :meth:`right_handed` reversed (None: the file's own index order).
     reversed_axis: int | None = None
     #: The file's own index-to-world matrix, where :meth:`right_handed` changed it.
@@ -76,11 +89,15 @@ class LabelField:
         step = direction[:, axis] * self.spacing[axis]
         origin = np.asarray(self.origin, dtype=float) + step * (self.dims[axis] - 1)
         direction[:, axis] *= -1.0
-        index = [slice(None)] * 3
-        index[axis] = slice(None, None, -1)
+        if isinstance(self.labels, np.ndarray):
+            index = [slice(None)] * 3
+            index[axis] = slice(None, None, -1)
+            labels = self.labels[tuple(index)]
+        else:
+            labels = self.labels.reversed(axis)
         return replace(
             self,
-            labels=self.labels[tuple(index)],
+            labels=labels,
             origin=(float(origin[0]), float(origin[1]), float(origin[2])),
             direction=direction,
             reversed_axis=axis,

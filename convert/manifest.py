@@ -19,7 +19,9 @@ from .errors import InputError
 
 SCHEMA = "label-volumes-atlas"
 #: 2: every grid is right-handed (``reversed_axis``, ``file_index_to_world`` record how).
-SCHEMA_VERSION = 2
+#: 3: structures have ``acronym``, ``parent`` and ``id_path``; ``groups`` lists the parents
+#: without voxels of their own (hierarchical atlases: BrainGlobe).
+SCHEMA_VERSION = 3
 MANIFEST_NAME = "atlas.json"
 STRUCTURES_DIR = "structures"
 COMBINED_NAME = "atlas.vdb"
@@ -37,6 +39,25 @@ class Structure:
     file: str
     voxel_count: int
     bbox_world: list[list[float]]
+    #: The atlas's short name (BrainGlobe ``acronym``), or None.
+    acronym: str | None = None
+    #: The label of the parent structure or group in the atlas's hierarchy, or None.
+    parent: int | None = None
+    #: Labels from the hierarchy's root down to this structure (the last is its own), or None.
+    id_path: list[int] | None = None
+
+
+@dataclass
+class Group:
+    """A structure of the hierarchy without voxels of its own (``Isocortex``): a parent of
+    structures or groups; no grid file."""
+
+    label: int
+    name: str
+    color: list[float]
+    acronym: str | None = None
+    parent: int | None = None
+    id_path: list[int] | None = None
 
 
 @dataclass
@@ -59,6 +80,8 @@ class Manifest:
     half_float: bool
     converter_version: str
     structures: list[Structure] = field(default_factory=list)
+    #: Parents in the hierarchy without voxels of their own (see :class:`Group`).
+    groups: list[Group] = field(default_factory=list)
     combined_file: str | None = None
     #: The file's own index-to-world matrix (it mirrors where ``reversed_axis`` is set).
     file_index_to_world: list[list[float]] | None = None
@@ -120,10 +143,12 @@ def read_manifest(folder: Path) -> Manifest:
     try:
         source = data.pop("source")
         structures = [Structure(**s) for s in data.pop("structures")]
+        groups = [Group(**g) for g in data.pop("groups", [])]
         return Manifest(
             source_path=source["path"],
             source_sha256=source["sha256"],
             structures=structures,
+            groups=groups,
             **data,
         )
     except (KeyError, TypeError) as exc:

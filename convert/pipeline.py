@@ -11,12 +11,13 @@ import os
 import re
 import time
 from collections import deque
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
+from .chunked import ChunkedLabels, group_chunked, survey
 from .colortables import read_color_table
 from .errors import ArgumentError, InputError
 from .export import write_combined
@@ -26,6 +27,7 @@ from .labelfield import LabelField
 from .manifest import (
     COMBINED_NAME,
     STRUCTURES_DIR,
+    Group,
     Manifest,
     Structure,
     write_manifest,
@@ -52,6 +54,9 @@ class ConvertOptions:
     force: bool = False
     #: Skip the intensity-image check (see labelcheck.py); also skipped when labels are chosen.
     treat_as_labels: bool = False
+    #: The OME-Zarr pyramid level to read, or the largest voxel size (mm) wanted (one of them).
+    level: int | None = None
+    voxel_size: float | None = None
 
 
 @dataclass
@@ -102,8 +107,15 @@ def parse_label_list(text: str) -> set[int]:
 
 
 def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
+    """Hex sha256 of a file's bytes; of a folder (BrainGlobe, OME-Zarr), of every file's
+    relative path and bytes."""
+    path = Path(path)
     h = hashlib.sha256()
+    if path.is_dir():
+        for p in sorted(q for q in path.rglob("*") if q.is_file()):
+            h.update(p.relative_to(path).as_posix().encode() + b"\0")
+            h.update(file_sha256(p).encode())
+        return h.hexdigest()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 22), b""):
             h.update(chunk)
@@ -117,9 +129,12 @@ def convert(
     *,
     progress: Progress = no_progress,
     warn: Callable[[str], None] = lambda message: None,
+    info: Callable[[str], None] = lambda message: None,
 ) -> ConvertResult:
-    """Convert a label field into OUT (see manifest.py for the layout) and return a summary."""
-    steps = iter_convert(source, out, options, warn=warn)
+    """Convert a label field into OUT (see manifest.py for the layout) and return a summary.
+
+    ``info`` hears what the reader chose (an OME-Zarr pyramid level, a BrainGlobe frame)."""
+    steps = iter_convert(source, out, options, warn=warn, info=info)
     while True:
         try:
             done, total, what = next(steps)
@@ -134,6 +149,7 @@ def iter_convert(
     options: ConvertOptions | None = None,
     *,
     warn: Callable[[str], None] = lambda message: None,
+    info: Callable[[str], None] = lambda message: None,
 ) -> Generator[tuple[int, int, str], None, ConvertResult]:
     """The conversion as steps: yields (done, total, structure name) after each structure and
     returns the ConvertResult. Closing the generator early (``.close()``, a cancel) removes
@@ -145,20 +161,30 @@ def iter_convert(
     _check_output_keeps_inputs(out, source, options.colors)
     check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
-    field_ = read_label_field(source)
-    if options.labels is None and not options.treat_as_labels:
+    field_ = read_label_field(source, level=options.level, voxel_size=options.voxel_size)
+    for line in field_.notes:
+        info(line)
+    hierarchical = any(s.id_path for s in field_.segments.values())
+    chunked = isinstance(field_.labels, ChunkedLabels)
+    if options.labels is None and not (options.treat_as_labels or hierarchical or chunked):
         check_label_field(field_.labels, source)  # before the heavy work: fail fast
     field_ = field_.right_handed()
-    groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
-    structures, warnings = resolve_structures(
-        (g.label for g in groups), table, field_.segments or None
-    )
+    if chunked:
+        found = survey(field_.labels)
+        present = _select_labels(found.labels.tolist(), options.labels, warn)
+        stream = group_chunked(field_.labels, found, set(present))
+    else:
+        groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
+        present = [g.label for g in groups]
+        stream = iter(sorted(groups, key=lambda g: -g.count))  # largest first
+    structures, warnings = resolve_structures(present, table, field_.segments or None)
     for message in warnings:
         warn(message)
-    yield 0, len(groups), "read " + source.name
+    yield 0, len(present), "read " + source.name
     # atomic_folder also cleans up on GeneratorExit: a cancelled conversion leaves nothing
     with atomic_folder(out, options.force) as tmp:
-        manifest = yield from _write_atlas(field_, groups, structures, tmp, options)
+        manifest = yield from _write_atlas(field_, stream, len(present), structures, tmp, options)
+        manifest.groups = _hierarchy(manifest.structures, field_)
         manifest.source_path = str(source.resolve())
         manifest.source_sha256 = file_sha256(source)
         write_manifest(manifest, tmp)
@@ -182,12 +208,21 @@ def _check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> 
 def _select(
     groups: list[LabelVoxels], wanted: set[int] | None, warn: Callable[[str], None]
 ) -> list[LabelVoxels]:
-    if not groups:
+    chosen = set(_select_labels([g.label for g in groups], wanted, warn))
+    return [g for g in groups if g.label in chosen]
+
+
+def _select_labels(
+    present: list[int], wanted: set[int] | None, warn: Callable[[str], None]
+) -> list[int]:
+    """The labels to convert: those present, or those of ``--labels`` present (warning about
+    the rest)."""
+    if not present:
         raise InputError("the label field holds only background (every voxel is 0)")
     if wanted is None:
-        return groups
-    chosen = [g for g in groups if g.label in wanted]
-    missing = sorted(wanted - {g.label for g in chosen})
+        return present
+    chosen = [label for label in present if label in wanted]
+    missing = sorted(wanted - set(chosen))
     if not chosen:
         raise InputError("none of the labels asked for with --labels occur in the volume")
     if missing:
@@ -196,13 +231,41 @@ def _select(
     return chosen
 
 
+def _hierarchy(entries: list[Structure], field_: LabelField) -> list[Group]:
+    """Give the structures their acronym, parent and id path from the atlas's hierarchy and
+    return the ancestors without voxels of their own, as groups (root first)."""
+    segments = field_.segments
+    present = {s.label for s in entries}
+    wanted: dict[int, None] = {}
+    for s in entries:
+        seg = segments.get(s.label)
+        if seg is None or not seg.id_path:
+            continue
+        s.acronym, s.parent, s.id_path = seg.acronym, seg.parent, list(seg.id_path)
+        for ancestor in seg.id_path[:-1]:
+            if ancestor not in present:
+                wanted[ancestor] = None
+    groups = []
+    for label in sorted(wanted, key=lambda v: (len(segments[v].id_path or ()), v)):
+        seg = segments.get(label)
+        if seg is None:
+            continue
+        color = [float(c) for c in (seg.color or (0.5, 0.5, 0.5))]
+        path = list(seg.id_path) if seg.id_path else None
+        groups.append(Group(label, seg.name, color, seg.acronym, seg.parent, path))
+    return groups
+
+
 def _write_atlas(
     field_: LabelField,
-    groups: list[LabelVoxels],
+    stream: Iterator[LabelVoxels],
+    total: int,
     structures: dict[int, tuple[str, tuple[float, float, float]]],
     folder: Path,
     options: ConvertOptions,
 ) -> Generator[tuple[int, int, str], None, Manifest]:
+    """Write one grid per structure as ``stream`` hands them over (the in-memory path: largest
+    first; the chunked path: as each completes); the manifest lists them by label."""
     m = field_.index_to_world()
     (folder / STRUCTURES_DIR).mkdir()
     source_name = field_.source.name if field_.source else ""
@@ -225,28 +288,27 @@ def _write_atlas(
     # Cropping and smoothing (numpy, releases the GIL) run in worker threads, largest structure
     # first; OpenVDB objects are made and freed on this thread only (its bindings crash at exit
     # when a grid crosses threads). A bounded window keeps few blocks in memory at once.
-    order = sorted(range(len(groups)), key=lambda n: -groups[n].count)
     results: dict[int, tuple[Structure, object]] = {}
     pending: deque = deque()
 
     def write_next() -> tuple[int, int, str]:
-        n, future = pending.popleft()
-        results[n] = write(groups[n], future.result())
-        return len(results), len(groups), results[n][0].name
+        g, future = pending.popleft()
+        results[g.label] = write(g, future.result())
+        return len(results), total, results[g.label][0].name
 
     with ThreadPoolExecutor(WORKERS) as pool:
-        for n in order:
-            g = groups[n]
-            pending.append((n, pool.submit(density_block, g, field_.dims, options.smooth, m)))
+        for g in stream:
+            pending.append((g, pool.submit(density_block, g, field_.dims, options.smooth, m)))
             if len(pending) > 2 * WORKERS:
                 yield write_next()
         while pending:
             yield write_next()
-    entries = [results[n][0] for n in range(len(groups))]
+    order = sorted(results)
+    entries = [results[label][0] for label in order]
     combined = None
     if options.combined:
         combined = COMBINED_NAME
-        write_combined([results[n][1] for n in range(len(groups))], entries, folder / COMBINED_NAME)
+        write_combined([results[label][1] for label in order], entries, folder / COMBINED_NAME)
     return Manifest(
         source_path="",
         source_sha256="",

@@ -127,7 +127,7 @@ def test_a_converted_folder_given_as_input_says_to_render_it(tmp_path, capsys):
     )
 
 
-def test_a_brainglobe_folder_given_as_input_says_what_to_do(tmp_path, capsys):
+def test_a_damaged_brainglobe_folder_names_the_file(tmp_path, capsys):
     folder = tmp_path / "allen_mouse_25um_v1.2"
     folder.mkdir()
     for name in ("annotation.tiff", "reference.tiff", "structures.json", "metadata.json"):
@@ -135,11 +135,7 @@ def test_a_brainglobe_folder_given_as_input_says_what_to_do(tmp_path, capsys):
     code, _, err = run(capsys, "convert", str(folder), "-o", str(tmp_path / "out"))
     assert code == 1
     line = _last_error_line(err)
-    assert line.startswith(f"{folder} looks like a BrainGlobe atlas folder, whose annotation.tiff")
-    assert line.endswith(
-        "save the annotation volume as NIfTI or NRRD with its voxel size "
-        "(for example with brainglobe-atlasapi and nibabel) and convert that file"
-    )
+    assert line.startswith(f"{folder}/metadata.json: cannot read (Expecting value")
 
 
 def test_bad_table_line_names_file_and_line(tmp_path, capsys):

@@ -133,7 +133,7 @@ def test_manifest_records_geometry_and_provenance(converted, sample_truth):
     """The sample mirrors: the grids are right-handed, the file's own matrix is recorded."""
     _, geometry = sample_truth
     data = json.loads((converted.out / "atlas.json").read_text())
-    assert data["schema_version"] == SCHEMA_VERSION == 2
+    assert data["schema_version"] == SCHEMA_VERSION == 3
     assert data["units"] == "mm"
     assert data["dims"] == [96, 80, 64]
     assert data["spacing"] == pytest.approx([0.8, 0.8, 1.2])
@@ -153,7 +153,10 @@ def test_manifest_records_geometry_and_provenance(converted, sample_truth):
     assert m[:3, 0] == pytest.approx(-file_m[:3, 0])
     assert len(data["structures"]) == 12
     first = data["structures"][0]
-    assert set(first) == {"label", "name", "color", "file", "voxel_count", "bbox_world"}
+    assert {"label", "name", "color", "file", "voxel_count", "bbox_world"} <= set(first)
+    # a flat label field: no hierarchy, no groups
+    assert (first["acronym"], first["parent"], first["id_path"]) == (None, None, None)
+    assert data["groups"] == []
     assert read_manifest(converted.out).structure(2).name == first["name"]
 
 

@@ -561,13 +561,15 @@ def test_64_bit_integers_are_refused(tmp_path: Path, dtype) -> None:
             read_label_field(path)
 
 
-def test_uint32_above_int32_max_is_refused(tmp_path: Path) -> None:
+def test_uint32_labels_up_to_2_32_minus_1_are_read(tmp_path: Path) -> None:
     path = tmp_path / "huge.mha"
     a = _labels(np.uint32)
     a[2, 2, 2] = 2**31
+    a[1, 1, 1] = 2**32 - 1
     sitk.WriteImage(_sitk_image(a), str(path))
-    with pytest.raises(InputError, match=r"huge\.mha: uint32 label values above 2147483647"):
-        read_label_field(path)
+    labels = read_label_field(path).labels
+    assert labels.dtype == np.uint32
+    assert {2**31, 2**32 - 1} <= set(np.unique(labels).tolist())
 
 
 @pytest.mark.parametrize("name", ["empty.mha", "empty.nrrd", "empty.nii", "empty.vti"])

@@ -22,13 +22,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import InputError
+from ..chunked import ChunkedLabels
+from ..errors import ArgumentError, InputError
 from ..labelfield import LabelField
 from ._common import Raw, as_labels, geometry
+from .brainglobe import is_brainglobe, read_brainglobe
 from .metaimage import read_metaimage
 from .mgh import read_mgh
 from .nifti import read_nifti
 from .nrrd import read_nrrd
+from .omezarr import is_omezarr, read_omezarr
 from .vti import read_vti
 
 __all__ = [
@@ -51,9 +54,13 @@ class Format:
     #: File name endings, lower case, matched case-insensitively; double extensions included.
     suffixes: tuple[str, ...]
     #: Reads a file of this format into voxels and geometry (validated by the caller).
-    reader: Callable[[Path], Raw]
+    reader: Callable[..., Raw]
     #: One line for help texts.
     description: str
+    #: For formats stored as folders (no suffix): whether a folder is one.
+    detect: Callable[[Path], bool] | None = None
+    #: Whether the format holds a pyramid (``--level``, ``--voxel-size`` choose a level).
+    pyramid: bool = False
 
 
 FORMATS: tuple[Format, ...] = (
@@ -82,6 +89,21 @@ FORMATS: tuple[Format, ...] = (
         "FreeSurfer volumes (aseg.mgz, aparc+aseg.mgz): gzip or plain",
     ),
     Format("VTK image data", (".vti",), read_vti, "VTK XML image data"),
+    Format(
+        "BrainGlobe atlas",
+        (),
+        read_brainglobe,
+        "classic (annotation.tiff, structures.json) or version 3 (manifest.json)",
+        detect=is_brainglobe,
+    ),
+    Format(
+        "OME-Zarr labels",
+        (),
+        read_omezarr,
+        "image.ome.zarr/labels/NAME, NGFF 0.4 and 0.5, read chunk by chunk",
+        detect=is_omezarr,
+        pyramid=True,
+    ),
 )
 
 #: File name endings the readers accept (matched case-insensitively), in table order.
@@ -89,7 +111,10 @@ SUFFIXES: tuple[str, ...] = tuple(s for f in FORMATS for s in f.suffixes)
 
 
 def format_of(path: str | Path) -> Format | None:
-    """The format a file name says (by its longest matching suffix), or None."""
+    """The format a file name says (by its longest matching suffix), or a folder format that
+    recognises the folder, or None."""
+    if Path(path).is_dir():
+        return next((f for f in FORMATS if f.detect is not None and f.detect(Path(path))), None)
     name = Path(path).name.lower()
     matches = [(len(s), f) for f in FORMATS for s in f.suffixes if name.endswith(s)]
     return max(matches, key=lambda m: m[0])[1] if matches else None
@@ -117,11 +142,9 @@ def file_browser_glob() -> str:
 
 def formats_help() -> str:
     """One line per format for help texts: name, suffixes and description."""
-    return "\n".join(f"  {f.name} ({' '.join(f.suffixes)}): {f.description}" for f in FORMATS)
-
-
-#: Files that mark a BrainGlobe atlas folder (brainglobe-atlasapi's layout).
-BRAINGLOBE_FILES = ("annotation.tiff", "structures.json")
+    return "\n".join(
+        f"  {f.name} ({' '.join(f.suffixes) or 'folder'}): {f.description}" for f in FORMATS
+    )
 
 
 def folder_message(path: Path) -> str:
@@ -134,12 +157,11 @@ def folder_message(path: Path) -> str:
             f"{path} is a folder already converted (it holds atlas.json): render it with "
             f"'label-volumes render {path}', or use Load Atlas in Blender"
         )
-    if all((path / name).is_file() for name in BRAINGLOBE_FILES):
-        return (
-            f"{path} looks like a BrainGlobe atlas folder, whose annotation.tiff is not a format "
-            "read here: save the annotation volume as NIfTI or NRRD with its voxel size "
-            "(for example with brainglobe-atlasapi and nibabel) and convert that file"
-        )
+    labels = path / "labels"
+    if labels.is_dir():
+        names = sorted(p.name for p in labels.iterdir() if is_omezarr(p))
+        if names:
+            return f"{path} is an OME-Zarr image: give one of its label images ({', '.join(names)})"
     fields = sorted(p.name for p in path.iterdir() if p.is_file() and format_of(p) is not None)
     if fields:
         shown = ", ".join(fields[:3]) + (", ..." if len(fields) > 3 else "")
@@ -147,30 +169,39 @@ def folder_message(path: Path) -> str:
     return f"{path} is a folder, not a label field file ({', '.join(SUFFIXES)})"
 
 
-def read_label_field(path: str | Path) -> LabelField:
+def read_label_field(
+    path: str | Path, *, level: int | None = None, voxel_size: float | None = None
+) -> LabelField:
     """Read a 3D integer label field and its index-to-world geometry from ``path``.
 
-    The format is chosen by the file name's suffix (see :data:`FORMATS`). Float files are
-    accepted when every value is an integer and are cast to the smallest integer type that
-    holds them.
+    The format is chosen by the file name's suffix, or for folders by what they hold (see
+    :data:`FORMATS`). Float files are accepted when every value is an integer and are cast to
+    the smallest integer type that holds them. ``level`` or ``voxel_size`` (mm) choose the
+    pyramid level of an OME-Zarr image (default: the finest that fits the memory budget,
+    :func:`.omezarr.budget_bytes`); its labels are then read chunk by chunk by the converter.
 
     Raises:
         InputError: one line naming the file, when it is missing or a folder, of an unknown type,
-            unreadable or truncated, not 3D, multi-component, non-integer, of a 64-bit type
-            (or uint32 above 2**31 - 1), or when every voxel is background (0).
+            unreadable or truncated, not 3D, multi-component, non-integer, of a 64-bit type,
+            or when every voxel is background (0).
     """
     path = Path(path)
-    if path.is_dir():
-        raise InputError(folder_message(path))
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
     fmt = format_of(path)
+    if path.is_dir() and fmt is None:
+        raise InputError(folder_message(path))
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
     if fmt is None:
         raise InputError(
             f"{path}: unknown label field type (expected one of {', '.join(SUFFIXES)})"
         )
+    pyramid = {"level": level, "voxel_size": voxel_size}
+    if not fmt.pyramid and (level is not None or voxel_size is not None):
+        raise ArgumentError(
+            f"--level and --voxel-size choose an OME-Zarr pyramid level; {path} is {fmt.name}"
+        )
     try:
-        raw = fmt.reader(path)
+        raw = fmt.reader(path, **pyramid) if fmt.pyramid else fmt.reader(path)
     except InputError:
         raise
     except MemoryError:
@@ -179,7 +210,7 @@ def read_label_field(path: str | Path) -> LabelField:
         ) from None
     except (OSError, EOFError, ValueError, IndexError, struct.error, zlib.error) as exc:
         raise InputError(f"{path}: cannot read the file ({exc})") from exc
-    labels = as_labels(raw.data, path)
+    labels = raw.data if isinstance(raw.data, ChunkedLabels) else as_labels(raw.data, path)
     spacing, origin, direction = geometry(raw.spacing, raw.origin, raw.direction, path)
     return LabelField(
         labels=labels,
@@ -189,4 +220,5 @@ def read_label_field(path: str | Path) -> LabelField:
         space=raw.space,
         source=path,
         segments=raw.segments,
+        notes=list(raw.notes),
     )

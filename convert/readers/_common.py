@@ -13,6 +13,8 @@ from ..errors import InputError
 from ..labelfield import Segment
 
 INT32_MAX = 2**31 - 1
+#: The largest label value: uint32's (BrainGlobe atlases store ids up to 614454277 and beyond).
+LABEL_MAX = 2**32 - 1
 #: The refusal for integer types wider than the 32 bits the converter handles.
 WIDE_INTEGERS = "voxels are not supported (use an integer type of at most 32 bits)"
 
@@ -27,6 +29,8 @@ class Raw:
     direction: Any
     space: str = "unknown"
     segments: dict[int, Segment] = field(default_factory=dict)
+    #: Lines the reader wants said (which pyramid level it chose, ...).
+    notes: list[str] = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------- header parsing
@@ -74,7 +78,10 @@ def fortran_volume(flat: np.ndarray, dims: tuple[int, int, int]) -> np.ndarray:
 
 
 def as_labels(data: np.ndarray, path: Path) -> np.ndarray:
-    """Validate voxel values and return them as an integer array of at most 32 bits."""
+    """Validate voxel values and return them as an integer array of at most 32 bits.
+
+    Every uint32 value is a label (0 .. 2**32 - 1); 64-bit integer types are refused.
+    """
     if data.ndim != 3 or data.size == 0:
         raise InputError(f"{path}: the voxel data is empty or not 3D")
     if not data.dtype.isnative:
@@ -86,8 +93,6 @@ def as_labels(data: np.ndarray, path: Path) -> np.ndarray:
     if kind in "iu":
         if data.dtype.itemsize > 4:
             raise InputError(f"{path}: {data.dtype} {WIDE_INTEGERS}")
-        if data.dtype == np.uint32 and int(data.max()) > INT32_MAX:
-            raise InputError(f"{path}: uint32 label values above {INT32_MAX} are not supported")
     elif kind == "f":
         data = float_to_int(data, path)
     else:

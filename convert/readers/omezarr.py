@@ -1,0 +1,182 @@
+"""OME-Zarr (OME-NGFF 0.4 and 0.5) label images: ``image.ome.zarr/labels/cells``.
+
+A label image is a multiscale group: ``multiscales[0]`` lists its ``axes`` (time and channel
+axes first, then three space axes, slowest first) and its ``datasets``, one pyramid level each,
+finest first, each with ``coordinateTransformations`` (a ``scale`` and optionally a
+``translation``) in the axes' units; a multiscale-wide transformation may follow. Colours come
+from ``image-label`` (``colors``: ``label-value`` and ``rgba`` 0..255), names from its
+``properties`` (``name`` or ``class``) when present.
+
+World coordinates: voxel (i, j, k) of the chosen level (i the last, fastest array axis) is at
+``scale * index + translation`` in mm, the index axes along world x, y, z. Where the axes carry
+anatomical orientations (BrainGlobe's version 3 atlases) they are used instead: see
+:func:`.brainglobe.anatomical_direction`.
+
+The voxels are not read here: the field's ``labels`` is a :class:`~..chunked.ChunkedLabels`
+that the converter reads chunk by chunk.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..chunked import ChunkedLabels
+from ..colors import rgb255_to_unit
+from ..errors import ArgumentError, InputError
+from ..labelfield import Segment
+from ..zarrio import group_attributes, is_zarr_group, open_array
+from ._common import Raw
+
+#: The default level is the finest whose label array (voxels x bytes per voxel) fits this.
+BUDGET_ENV = "LABEL_VOLUMES_LEVEL_BUDGET_GB"
+DEFAULT_BUDGET_GB = 4.0
+
+#: Length units NGFF names (UDUNITS-2) in millimetres.
+UNITS_MM = {
+    "angstrom": 1e-7, "nanometer": 1e-6, "micrometer": 1e-3, "micron": 1e-3,
+    "millimeter": 1.0, "centimeter": 10.0, "meter": 1e3,
+}  # fmt: skip
+
+#: Anatomical axis orientations (NGFF RFC 4, as BrainGlobe writes them): world RAS direction.
+ANATOMICAL = {
+    "left-to-right": (1, 0, 0), "right-to-left": (-1, 0, 0),
+    "posterior-to-anterior": (0, 1, 0), "anterior-to-posterior": (0, -1, 0),
+    "inferior-to-superior": (0, 0, 1), "superior-to-inferior": (0, 0, -1),
+}  # fmt: skip
+
+
+def is_omezarr(path: Path) -> bool:
+    """Whether ``path`` is an OME-Zarr multiscale group (a label image or an image)."""
+    return path.is_dir() and is_zarr_group(path) and "multiscales" in group_attributes(path)
+
+
+def budget_bytes() -> int:
+    """The memory budget for the default pyramid level (``$LABEL_VOLUMES_LEVEL_BUDGET_GB``)."""
+    text = os.environ.get(BUDGET_ENV, "")
+    try:
+        gb = float(text) if text.strip() else DEFAULT_BUDGET_GB
+    except ValueError:
+        raise ArgumentError(f"${BUDGET_ENV}={text!r} is not a number of GB") from None
+    return int(gb * 1e9)
+
+
+def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | None = None) -> Raw:
+    """Read an OME-Zarr label image's metadata and open the chosen pyramid level lazily."""
+    attrs = group_attributes(path)
+    if "multiscales" not in attrs:
+        labels = attrs.get("labels")
+        hint = f": give one of its label images ({', '.join(labels)})" if labels else ""
+        raise InputError(f"{path} is a Zarr group without multiscales{hint}")
+    ms = attrs["multiscales"][0]
+    axes = [a if isinstance(a, dict) else {"name": a, "type": "space"} for a in ms["axes"]]
+    space = [n for n, a in enumerate(axes) if a.get("type") == "space"]
+    if len(space) != 3 or space != list(range(len(axes) - 3, len(axes))):
+        raise InputError(f"{path}: needs three space axes last, got {[a['name'] for a in axes]}")
+    to_mm = [_unit_mm(a.get("unit"), path) for a in axes[-3:]]
+    levels = []
+    for d in ms["datasets"]:
+        scale, shift = _transform(d.get("coordinateTransformations"), len(axes))
+        outer_scale, outer_shift = _transform(ms.get("coordinateTransformations"), len(axes))
+        scale = scale * outer_scale
+        shift = shift * outer_scale + outer_shift
+        levels.append((d["path"], scale[-3:] * to_mm, shift[-3:] * to_mm))
+    arrays = [open_array(path / p) for p, _, _ in levels]
+    chosen, note = _choose_level(arrays, [s for _, s, _ in levels], level, voxel_size, path)
+    array = arrays[chosen]
+    for n, a in enumerate(axes[:-3]):
+        if int(array.shape[n]) != 1:
+            raise InputError(f"{path}: the {a['name']} axis has {array.shape[n]} entries, not 1")
+    _, scale_kji, shift_kji = levels[chosen]
+    spacing = scale_kji[::-1]  # i is the last (fastest) array axis
+    direction = _direction(axes[-3:])
+    origin = direction @ shift_kji[::-1]  # translation is along the index axes
+    labels = ChunkedLabels(array, prefix=(0,) * (len(axes) - 3), name=str(path))
+    return Raw(labels, spacing, origin, direction, _space(axes), _segments(attrs), [note])
+
+
+def _unit_mm(unit: Any, path: Path) -> float:
+    if unit is None:
+        return UNITS_MM["micrometer"]
+    factor = UNITS_MM.get(str(unit).lower())
+    if factor is None:
+        raise InputError(f"{path}: unknown length unit {unit!r} ({', '.join(UNITS_MM)})")
+    return factor
+
+
+def _transform(items: Any, ndim: int) -> tuple[np.ndarray, np.ndarray]:
+    scale, shift = np.ones(ndim), np.zeros(ndim)
+    for t in items or []:
+        if t.get("type") == "scale":
+            scale = scale * np.asarray(t["scale"], dtype=float)
+        elif t.get("type") == "translation":
+            shift = shift * 1.0 + np.asarray(t["translation"], dtype=float)
+    return scale, shift
+
+
+def _choose_level(
+    arrays: list[Any], scales: list[np.ndarray], level: int | None, size: float | None, path: Path
+) -> tuple[int, str]:
+    """The pyramid level to read and the line saying which and why."""
+
+    def says(n: int, why: str) -> str:
+        shape = "x".join(str(v) for v in reversed(arrays[n].shape[-3:]))
+        mm = ", ".join(f"{s:g}" for s in reversed(scales[n]))
+        return f"{path.name}: pyramid level {n} of {len(arrays)} ({shape} voxels of {mm} mm), {why}"
+
+    if level is not None and size is not None:
+        raise ArgumentError("--level and --voxel-size choose the same thing: give one")
+    if level is not None:
+        if not 0 <= level < len(arrays):
+            raise ArgumentError(f"--level {level}: {path.name} has levels 0 to {len(arrays) - 1}")
+        return level, says(level, "as asked (--level)")
+    if size is not None:
+        if not size > 0:
+            raise ArgumentError(f"--voxel-size {size}: must be a positive number of mm")
+        fits = [n for n, s in enumerate(scales) if float(np.max(s)) <= size * (1 + 1e-6)]
+        n = fits[-1] if fits else 0
+        return n, says(n, f"the coarsest with voxels of at most {size:g} mm (--voxel-size)")
+    budget = budget_bytes()
+    for n, a in enumerate(arrays):
+        if int(np.prod(a.shape)) * np.dtype(a.dtype).itemsize <= budget:
+            why = f"the finest that fits the {budget / 1e9:g} GB budget (${BUDGET_ENV})"
+            return n, says(n, why + "; choose another with --level or --voxel-size")
+    return len(arrays) - 1, says(len(arrays) - 1, "the coarsest (none fits the budget)")
+
+
+def _direction(axes: list[dict[str, Any]]) -> np.ndarray:
+    """Columns: the world directions of index axes i, j, k (the reversed array axes)."""
+    orient = [(a.get("orientation") or {}).get("value") for a in axes]
+    if all(o in ANATOMICAL for o in orient):
+        cols = [ANATOMICAL[o] for o in reversed(orient)]
+        return np.array(cols, dtype=float).T
+    return np.eye(3)
+
+
+def _space(axes: list[dict[str, Any]]) -> str:
+    orient = [(a.get("orientation") or {}).get("value") for a in axes]
+    return "RAS" if all(o in ANATOMICAL for o in orient) else "unknown"
+
+
+def _segments(attrs: dict[str, Any]) -> dict[int, Segment]:
+    """Names and colours from ``image-label`` (label 0, the background, skipped)."""
+    info = attrs.get("image-label") or {}
+    names: dict[int, str] = {}
+    for p in info.get("properties") or []:
+        value = p.get("label-value")
+        name = p.get("name", p.get("class"))
+        if isinstance(value, int) and name is not None:
+            names[value] = str(name)
+    segments: dict[int, Segment] = {}
+    for c in info.get("colors") or []:
+        value, rgba = c.get("label-value"), c.get("rgba")
+        if isinstance(value, int) and value != 0 and rgba is not None and len(rgba) >= 3:
+            color = rgb255_to_unit(*(float(v) for v in rgba[:3]))
+            segments[value] = Segment(names.get(value, f"label_{value}"), color)
+    for value, name in names.items():
+        if value != 0 and value not in segments:
+            segments[value] = Segment(name)
+    return segments
