@@ -104,16 +104,19 @@ def test_render_prints_progress_and_one_summary_line(tmp_path, cube_field):
     for seconds without a word. Blender's output now shows only with --verbose."""
     cube, red = cube_field
     env = {**os.environ, "LABEL_VOLUMES_CACHE": str(tmp_path / "cache")}
-    out = tmp_path / "x.png"
+    out, blend = tmp_path / "x.png", tmp_path / "x.blend"
     cmd = [sys.executable, "-m", "label_volumes", "render", str(cube), "--colors", str(red),
-           "-o", str(out), "--size", "32", "32", "--preset", "draft"]  # fmt: skip
+           "-o", str(out), "--size", "32", "32", "--preset", "draft",
+           "--save-blend", str(blend)]  # fmt: skip
     quiet = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert quiet.returncode == 0, quiet.stderr
+    # not also Blender's 'Info: Saved as "x.blend"' (printed through Python's sys.stdout)
     assert re.fullmatch(rf"rendered 1 image in \d+\.\d s: {re.escape(str(out))}\n", quiet.stdout)
     folder = next((tmp_path / "cache").glob("cube-*"))
     assert quiet.stderr.splitlines() == [
         f"converting cube.mha into the cache {folder} (once per file)",
         f"[1/1] rendering {out} (32x32, draft)",
+        f"saving {blend}",
     ]
     loud = subprocess.run([*cmd, "--verbose"], capture_output=True, text=True, timeout=300, env=env)
     assert loud.returncode == 0, loud.stderr
