@@ -67,6 +67,7 @@ def render_frames(
         job_camera,
         panel_properties,
         place_camera,
+        save_blend,
         store_panel_state,
     )
 
@@ -92,9 +93,8 @@ def render_frames(
             if frame.save_blend is not None:
                 store_panel_state(scene, atlas, job)
                 frame.save_blend.parent.mkdir(parents=True, exist_ok=True)
-                bpy.ops.wm.save_as_mainfile(
-                    filepath=str(frame.save_blend.resolve()), check_existing=False
-                )
+                say(f"saving {frame.save_blend}")
+                save_blend(frame.save_blend)  # without Blender's 'Info: Saved as ...'
             on_frame(frame, "done")
     return written
 
