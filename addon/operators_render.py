@@ -18,6 +18,7 @@ from .operators_common import (
     render_output_path,
     root_or_error,
 )
+from .output_paths import check_writable
 from .render_settings import preset_pending, render_still
 
 # --- render and export ----------------------------------------------------------------------
@@ -56,6 +57,7 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
         if scene.camera is None and root is not None:
             lo, hi = bounds(root)
             camera.frame_bounds_camera(scene, lo, hi, atlas_mod.world_matrix(root))
+        check_writable(path, "image")  # a file where a folder should be, named as such
         path.parent.mkdir(parents=True, exist_ok=True)
         written = render_still(scene, path)
         self.report({"INFO"}, f"rendered {written}{note}")

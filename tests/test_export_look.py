@@ -46,6 +46,8 @@ def test_export_as_converted_ignores_the_edits(edited, tmp_path):
     assert [(s["label"], s["color"]) for s in exported] == [
         (s["label"], s["color"]) for s in source
     ]  # every structure, the colour table's colours
+    for s in source:  # each grid copied byte for byte
+        assert (out / s["file"]).read_bytes() == (atlas_folder(root) / s["file"]).read_bytes()
     assert len(read_grids(out / "atlas.vdb")) == 12
     option = bpy.ops.label_volumes.export_vdb.get_rna_type().properties["edited_look"]
     assert option.default is False
@@ -77,6 +79,20 @@ def test_export_with_the_edited_look(edited, tmp_path):
     assert combined[structures[13]["name"]]["opacity"] == pytest.approx(0.6, abs=1e-6)
 
 
+def test_a_structure_deleted_by_hand_is_left_out_of_the_edited_look_only(edited, tmp_path):
+    from test_clip import delete_like_a_user
+
+    bpy, root = edited
+    items = {item.label: item for item in root.label_volumes.structures}
+    delete_like_a_user(bpy, items[300].object)
+    bpy.ops.label_volumes.export_vdb(directory=str(tmp_path / "edited"), edited_look=True)
+    bpy.ops.label_volumes.export_vdb(directory=str(tmp_path / "converted"))
+    edited_labels = [s["label"] for s in _manifest(tmp_path / "edited")["structures"]]
+    converted_labels = [s["label"] for s in _manifest(tmp_path / "converted")["structures"]]
+    assert 300 in converted_labels and len(converted_labels) == 12
+    assert edited_labels == [lb for lb in converted_labels if lb not in (2, 300)]  # 2: hidden
+
+
 def test_export_into_a_full_folder_names_the_overwrite_option(edited, tmp_path):
     bpy, _ = edited
     out = tmp_path / "full"
@@ -84,7 +100,7 @@ def test_export_into_a_full_folder_names_the_overwrite_option(edited, tmp_path):
     (out / "notes.txt").write_text("keep me\n")
     with pytest.raises(RuntimeError) as error:
         bpy.ops.label_volumes.export_vdb(directory=str(out))
-    message = str(error.value)
-    assert "export folder is not empty" in message and "Overwrite" in message
-    assert "--force" not in message
+    assert str(error.value) == (  # said "use --force", an option of the command line
+        f"Error: export folder is not empty: {out} (turn on Overwrite to replace it)\n"
+    )
     assert (out / "notes.txt").read_text() == "keep me\n"

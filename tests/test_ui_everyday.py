@@ -137,6 +137,21 @@ def test_a_blend_copied_elsewhere_finds_its_atlas_or_says_why(loaded, tmp_path):
         atlas.resolve_grid_paths(bpy.context.scene.label_volumes.atlas)
 
 
+def test_render_still_into_a_file_names_the_file(loaded, tmp_path):
+    """Rendering to garbage.mha/x.png said "[Errno 17] File exists: '.../garbage.mha'"."""
+    import bpy
+
+    (tmp_path / "garbage.mha").write_text("not a folder")
+    dest = tmp_path / "garbage.mha" / "x.png"
+    with pytest.raises(RuntimeError) as error:
+        bpy.ops.label_volumes.render_still(filepath=str(dest))
+    assert str(error.value) == (
+        f"Error: cannot write the image {dest}: {tmp_path / 'garbage.mha'} is a file, "
+        "not a folder\n"
+    )
+    assert (tmp_path / "garbage.mha").read_text() == "not a folder"
+
+
 @pytest.mark.render
 def test_render_in_an_unsaved_file_goes_to_the_temp_folder(loaded, tmp_path, monkeypatch, capfd):
     import tempfile
