@@ -91,8 +91,8 @@ def _vec(v: Any, n: int, what: str) -> tuple[float, ...]:
 
 def parse_keys(key: str, value: Any, where: str) -> tuple[Any, ...]:
     """The keyframes of ``key`` (one of :data:`ANIMATION_KEYS`) from TOML tables, in frame
-    order (structure keys in the order given); ArgumentError for anything else (unknown names, values of the wrong kind, two keys
-    on one frame)."""
+    order (structure keys in the order given); ArgumentError for anything else (unknown
+    names, values of the wrong kind, two keys on one frame)."""
     if not isinstance(value, list | tuple) or not all(isinstance(k, dict) for k in value):
         raise ArgumentError(f"{where}: {key} must be a list of tables with a frame each")
     if not value:

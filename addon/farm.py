@@ -309,8 +309,8 @@ def _run_dask(frames: Sequence[Frame], options: BatchOptions, progress: _Progres
         by_index = {f.index: f for f in frames}
         try:
             for future in as_completed(futures):
-                for index, what in future.result():
-                    progress(by_index[index], what, " (dask)")
+                for index, _ in future.result():  # "skipped": done by a lost attempt
+                    progress(by_index[index], "done", " (dask)")
         except Exception as exc:  # a task failed for good: its error, one line
             raise FarmError(f"a Dask task failed after {TASK_RETRIES} retries: {exc}") from None
 

@@ -1,0 +1,173 @@
+"""One 6-frame clip sweep of the sample (32 px, draft) rendered every way the command offers:
+serially, as two shards, with --workers 2 and on a Dask LocalCluster of 2 worker processes
+(one of them killed mid-run): the same PNGs every time, a movie that decodes to the frames,
+and reruns that render nothing new."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers import COLORS, SAMPLE, read_png
+
+SCENE = f"""
+source = "{SAMPLE}"
+colors = "{COLORS}"
+size = [32, 32]
+preset = "draft"
+[[render]]
+output = "sweep_{{frame:02d}}.png"
+frames = 6
+movie = "sweep.mp4"
+fps = 12
+clip_plane_path = [{{frame = 0, plane = [-50, 0, 0, 1, 0, 0]}},
+                   {{frame = 5, plane = [5, 0, 0, 1, 0, 0]}}]
+"""
+NAMES = [f"sweep_{n:02d}.png" for n in range(6)]
+SUMMARY = re.compile(r"rendered (\d+) images? in \d+\.\d s(?: \((\d+) already rendered\))?(.*)")
+
+
+def render(folder: Path, *options: str) -> tuple[list[str], str]:
+    """``label-volumes render --scene folder/sweep.toml OPTIONS`` in a new process: the
+    images rendered (from the progress lines, their number checked against the summary
+    line), sorted, and stderr."""
+    (folder / "sweep.toml").write_text(SCENE)
+    proc = subprocess.run(
+        [sys.executable, "-m", "label_volumes", "render", "--scene", str(folder / "sweep.toml"),
+         *options],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    summary = SUMMARY.fullmatch(lines[0]) if len(lines) == 1 else None
+    assert summary, proc.stdout
+    images = re.findall(r"^\[\d+/\d+\] render(?:ing|ed) \S*(sweep_\d\d\.png)", proc.stderr, re.M)
+    assert len(images) == int(summary[1]) == len(set(images))
+    return sorted(images), proc.stderr
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory) -> Path:
+    """The sweep rendered serially, with its movie: the reference of every other way."""
+    folder = tmp_path_factory.mktemp("serial")
+    render(folder)
+    return folder
+
+
+def max_diff(a: Path, b: Path) -> int:
+    """The largest difference of two PNGs in 8-bit levels, any channel."""
+    return int(np.abs(read_png(a).astype(int) - read_png(b).astype(int)).max())
+
+
+def assert_same_frames(folder: Path, reference: Path) -> None:
+    assert sorted(p.name for p in folder.glob("sweep_*.png")) == NAMES
+    assert max(max_diff(folder / n, reference / n) for n in NAMES) <= 1  # within 1/255
+
+
+@pytest.mark.render
+def test_the_sweep_moves_and_its_movie_decodes(serial):
+    import av
+
+    coloured = [(np.abs(read_png(serial / n).astype(int) - 255).sum(-1) > 30).mean() for n in NAMES]
+    assert coloured[0] > 0.15 and coloured[-1] < 0.1  # the plane cuts away more and more
+    assert all(a >= b for a, b in itertools.pairwise(coloured))
+    with av.open(str(serial / "sweep.mp4")) as container:
+        stream = container.streams.video[0]
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(stream)]
+        assert (stream.codec_context.name, stream.average_rate) == ("h264", 12)
+    assert len(frames) == 6 and frames[0].shape == (32, 32, 3)
+    # the movie shows the frames in order (within H.264's loss)
+    for n, picture in enumerate(frames):
+        errors = [np.abs(picture.astype(int) - read_png(serial / m)[..., :3]).mean() for m in NAMES]
+        assert errors[n] == min(errors)
+    assert all((serial / f"{n}.json").is_file() for n in NAMES)
+
+
+@pytest.mark.render
+def test_a_rerun_renders_nothing_new(serial, tmp_path):
+    folder = tmp_path / "again"
+    shutil.copytree(serial, folder)
+    before = {p.name: p.stat().st_mtime_ns for p in folder.glob("sweep?[!t]*")}
+    images, _ = render(folder)
+    assert images == []
+    assert {p.name: p.stat().st_mtime_ns for p in folder.glob("sweep?[!t]*")} == before
+    # a new frame rate re-assembles the movie from the same frames, rendering none
+    images, err = render(folder, "--fps", "10")
+    assert images == [] and "assembling" in err
+    import av
+
+    with av.open(str(folder / "sweep.mp4")) as container:
+        assert container.streams.video[0].average_rate == 10
+    assert all((folder / n).stat().st_mtime_ns == before[n] for n in NAMES)
+    images, _ = render(folder, "--rerender", "--frames", "4-5")
+    assert images == NAMES[4:]
+
+
+@pytest.mark.render
+def test_shards_render_disjoint_parts_of_the_same_frames(serial, tmp_path):
+    first, err_first = render(tmp_path, "--shard", "1/2")
+    assert "movie" in err_first and "3 frames still to render" in err_first
+    assert not (tmp_path / "sweep.mp4").exists()
+    second, err_second = render(tmp_path, "--shard", "2/2")
+    assert first == NAMES[:3] and second == NAMES[3:]  # disjoint, and together all six
+    assert "assembling" in err_second and (tmp_path / "sweep.mp4").stat().st_size > 0
+    assert_same_frames(tmp_path, serial)
+
+
+@pytest.mark.render
+@pytest.mark.farm
+def test_two_worker_processes_render_the_same_frames(serial, tmp_path):
+    images, err = render(tmp_path, "--workers", "2")
+    assert sorted(images) == NAMES
+    assert "(worker 1)" in err and "(worker 2)" in err
+    assert len(re.findall(r"^\[\d/6\] rendered ", err, re.M)) == 6
+    assert_same_frames(tmp_path, serial)
+
+
+@pytest.mark.render
+@pytest.mark.farm
+def test_a_dask_local_cluster_renders_the_same_frames_despite_a_killed_worker(serial, tmp_path):
+    """Two worker processes, one task a frame; the worker busy with a task when the first
+    image appears is killed (SIGKILL): its task is retried elsewhere, every frame is there."""
+    from distributed import Client, LocalCluster
+
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                     memory_limit=0) as cluster,
+        Client(cluster) as client,
+    ):  # fmt: skip
+        pids = client.run(os.getpid)
+        killed: list[int] = []
+
+        def kill_a_busy_worker() -> None:
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and not killed:
+                if any(tmp_path.glob("sweep_*.png")):
+                    busy = [w for w, tasks in client.processing().items() if tasks and w in pids]
+                    if busy:
+                        os.kill(pids[busy[0]], signal.SIGKILL)
+                        killed.append(pids[busy[0]])
+                time.sleep(0.02)
+
+        killer = threading.Thread(target=kill_a_busy_worker)
+        killer.start()
+        images, err = render(tmp_path, "--dask", cluster.scheduler_address, "--task-frames", "1")
+        killer.join()
+        assert killed, "no worker was busy to be killed"
+        client.wait_for_workers(2, timeout=60)
+        assert killed[0] not in client.run(os.getpid).values()  # the nanny started a new one
+    assert sorted(images) == NAMES
+    assert len(re.findall(r"^\[\d/6\] rendered .* \(dask\)$", err, re.M)) == 6
+    assert_same_frames(tmp_path, serial)
+    assert (tmp_path / "sweep.mp4").stat().st_size > 0
