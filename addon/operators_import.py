@@ -85,10 +85,18 @@ class ConversionJob:
 
 
 def after_load(context: Any, atlas: atlas_mod.Atlas) -> None:
-    """Fill the new atlas's settings in, make it the panel's atlas, give the scene a camera."""
+    """Fill the new atlas's settings in, make it the panel's atlas, give the scene a camera;
+    a scene new to Label Volumes gets the panel's preset now, so that Cycles settings changed
+    before the first render stay the user's."""
+    from .render_settings import preset_pending
+    from .scene_build import panel_render_settings, prepare_render
+
     props.populate(atlas.root, atlas.manifest)
     scene = context.scene
     scene.label_volumes.atlas = atlas.root
+    wanted = panel_render_settings(scene, atlas.root)
+    if preset_pending(scene, wanted):
+        prepare_render(scene, wanted, apply_preset=True, keep_world=True)
     if bpy.data.filepath:
         sync.make_paths_relative(os.path.dirname(bpy.data.filepath))
     if scene.camera is None:
@@ -212,7 +220,8 @@ class LABEL_VOLUMES_OT_import_label_field(Guarded, bpy.types.Operator):
 
 
 class LABEL_VOLUMES_OT_load_atlas(Guarded, bpy.types.Operator):
-    """Load an already converted atlas folder (atlas.json + structures/)"""
+    """Load a converted atlas folder (atlas.json + structures/), or a BrainGlobe atlas or
+    OME-Zarr label image folder (converted into the cache first)"""
 
     bl_idname = "label_volumes.load_atlas"
     bl_label = "Load Atlas Folder"
@@ -226,8 +235,13 @@ class LABEL_VOLUMES_OT_load_atlas(Guarded, bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def run(self, context: Any) -> set[str]:
+        from ..convert.readers import format_of
+
         folder = abspath(self.directory, "atlas folder")
-        atlas = atlas_mod.load_atlas(folder, scene=context.scene)
+        if not is_atlas_folder(folder) and format_of(folder) is not None:
+            atlas = atlas_mod.load(folder, scene=context.scene)  # BrainGlobe, OME-Zarr
+        else:
+            atlas = atlas_mod.load_atlas(folder, scene=context.scene)
         after_load(context, atlas)
         self.report({"INFO"}, f"loaded {len(atlas.structures)} structures from {folder}")
         return {"FINISHED"}

@@ -137,6 +137,19 @@ def test_a_blend_copied_elsewhere_finds_its_atlas_or_says_why(loaded, tmp_path):
         atlas.resolve_grid_paths(bpy.context.scene.label_volumes.atlas)
 
 
+@pytest.mark.render
+def test_cycles_settings_changed_before_the_first_render_stay(loaded, tmp_path):
+    """Samples set after importing (64) became the preset's 1 at the first render."""
+    import bpy
+
+    scene = bpy.context.scene
+    assert (scene.cycles.samples, scene.cycles.volume_step_rate) == (1, 2.0)  # final, at import
+    scene.cycles.samples = 64
+    scene.label_volumes.render_size = (16, 16)
+    assert bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "x.png")) == {"FINISHED"}
+    assert scene.cycles.samples == 64
+
+
 def test_render_still_into_a_file_names_the_file(loaded, tmp_path):
     """Rendering to garbage.mha/x.png said "[Errno 17] File exists: '.../garbage.mha'"."""
     import bpy
