@@ -157,12 +157,19 @@ def _structure_object(s: Any, folder: Path, collection: Any, root: Any, material
         raise InputError(f"cannot load {folder / s.file}: {message}")
     volume.render.space = "OBJECT"
     obj = bpy.data.objects.new(s.name, volume)
-    obj[LABEL_PROP] = int(s.label)
+    obj[LABEL_PROP] = label_value(s.label)
     obj[NAME_PROP] = s.name
     obj.parent = root
     collection.objects.link(obj)
     materials.assign_material(obj, material)
     return obj
+
+
+def label_value(label: int) -> int | float:
+    """A label as a custom property holds it: Blender's integer properties are 32-bit signed,
+    so labels above 2**31 - 1 (up to 2**32 - 1) are stored as exact floats; ``int()`` reads
+    either back."""
+    return int(label) if int(label) < 2**31 else float(label)
 
 
 def objects_in_scenes() -> set[int]:
@@ -318,16 +325,25 @@ def remove_atlas(folder: str | os.PathLike[str]) -> None:
 
 
 def structures_matching(atlas: Atlas, selector: str) -> list[Any]:
-    """Structure objects selected by a label (``17``), a name or a glob of names (``left_*``)."""
+    """Structure objects selected by a label (``17``), a name or a glob of names (``left_*``),
+    an acronym (``VISp``), or a structure or group and everything below it in the atlas's
+    hierarchy (``Isocortex/**``, by acronym or name)."""
     from fnmatch import fnmatchcase
 
+    from ..convert.hierarchy import structures_selected
+
     selector = selector.strip()
+    below = structures_selected(atlas.manifest, selector)
+    if below is not None:
+        return [atlas.structures[v] for v in below if v in atlas.structures]
     if selector.isdigit():
         obj = atlas.structures.get(int(selector))
         return [obj] if obj is not None else []
     pattern = selector.lower()
+    acronyms = {s.label: (s.acronym or "").lower() for s in atlas.manifest.structures}
     return [
         obj
-        for obj in atlas.structures.values()
+        for label, obj in atlas.structures.items()
         if fnmatchcase(str(obj.get(NAME_PROP, obj.name)).lower(), pattern)
+        or (acronyms.get(label) and fnmatchcase(acronyms[label], pattern))
     ]

@@ -3,7 +3,14 @@
 from typing import Any
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    StringProperty,
+)
 
 from ..convert.errors import InputError
 from . import clip, materials
@@ -58,6 +65,47 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(Guarded, NeedsAtlas, bpy.types.Ope
             raise InputError("no structure is selected: tick structures in the list first")
         for item in chosen:
             item.opacity = value
+        return {"FINISHED"}
+
+
+class LABEL_VOLUMES_OT_subtree_look(Guarded, NeedsAtlas, bpy.types.Operator):
+    """Show, hide or give the "Selected Opacity" to a structure and everything below it in the
+    atlas's hierarchy, in one step"""
+
+    bl_idname = "label_volumes.subtree_look"
+    bl_label = "Apply to Subtree"
+    bl_options = UNDOABLE
+
+    index: IntProperty(
+        name="Item", description="The list item heading the subtree (-1: the active item)",
+        min=-1, default=-1,
+    )  # fmt: skip
+    action: EnumProperty(
+        name="Action",
+        items=[
+            ("OPACITY", "Opacity", "Give the subtree the Selected Opacity"),
+            ("SHOW", "Show", "Show every structure of the subtree"),
+            ("HIDE", "Hide", "Hide every structure of the subtree"),
+        ],
+        default="OPACITY",
+    )
+
+    def run(self, context: Any) -> set[str]:
+        from .tree import item_label, subtree_items
+
+        settings = root_or_error(context).label_volumes
+        index = settings.active_index if self.index < 0 else self.index
+        if not 0 <= index < len(settings.structures):
+            raise InputError(f"the structure list has no item {index}")
+        head = settings.structures[index]
+        chosen = subtree_items(props.present_items(settings), item_label(head))
+        if not chosen:
+            raise InputError(f"no structure lies below {head.name}")
+        for item in chosen:
+            if self.action == "OPACITY":
+                item.opacity = settings.selection_opacity
+            else:
+                item.visible = self.action == "SHOW"
         return {"FINISHED"}
 
 
@@ -175,6 +223,7 @@ class LABEL_VOLUMES_OT_invert_clip(Guarded, bpy.types.Operator):
 classes = (
     LABEL_VOLUMES_OT_select_structures,
     LABEL_VOLUMES_OT_apply_opacity_selected,
+    LABEL_VOLUMES_OT_subtree_look,
     LABEL_VOLUMES_OT_add_clip_plane,
     LABEL_VOLUMES_OT_add_clip_box,
     LABEL_VOLUMES_OT_remove_clip,

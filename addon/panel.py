@@ -11,15 +11,20 @@ import bpy
 from . import clip
 from . import properties as props
 from .camera import STANDARD_VIEWS
+from .tree import item_label
 
 CATEGORY = "Label Volumes"
 
 
 def filter_flags(items: Any, pattern: str, bitflag: int, invert: bool = False) -> list[int]:
-    """UIList filter flags: ``bitflag`` for the items whose name matches ``pattern``."""
+    """UIList filter flags: ``bitflag`` for the items whose name (or acronym) matches
+    ``pattern``."""
     flags = []
     for item in items:
-        shown = props.name_matches(item.name, pattern)
+        acronym = getattr(item, "acronym", "")
+        shown = props.name_matches(item.name, pattern) or bool(
+            acronym and pattern.strip() and props.name_matches(acronym, pattern)
+        )
         flags.append(bitflag if shown != invert else 0)
     return flags
 
@@ -29,28 +34,58 @@ class LABEL_VOLUMES_UL_structures(bpy.types.UIList):
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
         row = layout.row(align=True)
+        for _ in range(item.depth):  # the hierarchy's indent
+            row.label(text="", icon="BLANK1")
+        if item.has_children:
+            row.prop(item, "expanded", text="", emboss=False,
+                     icon="TRIA_DOWN" if item.expanded else "TRIA_RIGHT")  # fmt: skip
+        elif item.depth > 0:  # a leaf of the tree: aligned with its expandable siblings
+            row.label(text="", icon="BLANK1")
+        if item.is_group:
+            self._draw_group(row, item, index)
+            return
         row.prop(item, "selected", text="")
         swatch = row.row()
         swatch.ui_units_x = 1.5
         swatch.prop(item, "color", text="")
-        row.label(text=f"{item.name} ({item.label})")
+        row.label(text=f"{item.name} ({item_label(item)})")
         row.prop(item, "opacity", text="", slider=True)
         row.prop(item, "visible", text="", icon="HIDE_OFF" if item.visible else "HIDE_ON",
                  emboss=False)  # fmt: skip
         row.prop(item, "clipped", text="", icon="MOD_BOOLEAN" if item.clipped else "CANCEL",
                  emboss=False)  # fmt: skip
+        if item.has_children:
+            self._subtree_buttons(row, index)
+
+    @staticmethod
+    def _draw_group(row: Any, item: Any, index: int) -> None:
+        """A group (a parent without voxels): its name and the subtree buttons."""
+        row.label(text=item.acronym or item.name, icon="OUTLINER_COLLECTION")
+        LABEL_VOLUMES_UL_structures._subtree_buttons(row, index)
+
+    @staticmethod
+    def _subtree_buttons(row: Any, index: int) -> None:
+        """Show, hide, give the Selected Opacity: the item and everything below it."""
+        for action, icon in (("SHOW", "HIDE_OFF"), ("HIDE", "HIDE_ON"), ("OPACITY", "BRUSH_DATA")):
+            op = row.operator("label_volumes.subtree_look", text="", icon=icon, emboss=False)
+            op.index, op.action = index, action
 
     def filter_items(self, context, data, propname):
         """Show the structures matching both the list's own filter and the atlas's filter,
-        leaving out those whose object the user deleted."""
+        leaving out those whose object the user deleted; in a hierarchy, the items below a
+        collapsed one are hidden unless a filter is typed (matches show wherever they are)."""
+        from .tree import hidden_by_collapse
+
         items = getattr(data, propname)
         own = filter_flags(items, self.filter_name, self.bitflag_filter_item,
                            self.use_filter_invert)  # fmt: skip
         shared = filter_flags(items, getattr(data, "name_filter", ""), self.bitflag_filter_item)
         present = {item.as_pointer() for item in props.present_items(data)}  # not deleted
+        filtering = bool(self.filter_name.strip() or getattr(data, "name_filter", "").strip())
+        collapsed = set() if filtering else hidden_by_collapse(items)
         flags = [
-            a & b if item.as_pointer() in present else 0
-            for a, b, item in zip(own, shared, items, strict=True)
+            a & b if (item.is_group or item.as_pointer() in present) and n not in collapsed else 0
+            for n, (a, b, item) in enumerate(zip(own, shared, items, strict=True))
         ]
         order = []
         if self.use_filter_sort_alpha:
@@ -107,6 +142,10 @@ class VIEW3D_PT_label_volumes_structures(_AtlasSubPanel, bpy.types.Panel):
         row = layout.row(align=True)
         row.prop(settings, "selection_opacity", slider=True)
         row.operator("label_volumes.apply_opacity_selected", text="Apply to Selected")
+        row = layout.row(align=True)  # the active item and everything below it
+        row.label(text="Active and below:")
+        for action, text in (("SHOW", "Show"), ("HIDE", "Hide"), ("OPACITY", "Opacity")):
+            row.operator("label_volumes.subtree_look", text=text).action = action
 
 
 class VIEW3D_PT_label_volumes_look(_AtlasSubPanel, bpy.types.Panel):

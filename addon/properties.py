@@ -83,7 +83,8 @@ def name_matches(name: str, pattern: str) -> bool:
 
 
 def present_items(settings: Any) -> list[Any]:
-    """The structure list's items whose object is still in a scene (not deleted by hand)."""
+    """The structure list's items whose object is still in a scene (not deleted by hand);
+    groups (hierarchy rows without voxels) are not among them."""
     linked = atlas_mod.objects_in_scenes()
     return [
         item for item in settings.structures
@@ -202,8 +203,23 @@ class LabelVolumesStructure(bpy.types.PropertyGroup):
     round: one source of truth per structure.
     """
 
-    label: IntProperty(name="Label", description="The structure's label value", min=0)
+    label: IntProperty(
+        name="Label",
+        description="The structure's label value (above 2^31 - 1 wrapped: see item_label)",
+    )
     name: StringProperty(name="Name", description="The structure's name")
+    acronym: StringProperty(name="Acronym", description="The atlas's short name, if any")
+    id_path: StringProperty(
+        name="Path", description="Labels from the hierarchy's root down to this one (a, b, c)"
+    )
+    depth: IntProperty(name="Depth", description="Depth in the atlas's hierarchy", min=0)
+    is_group: BoolProperty(
+        name="Group", description="A parent in the hierarchy without voxels of its own"
+    )
+    has_children: BoolProperty(name="Has Children", description="Structures lie below it")
+    expanded: BoolProperty(
+        name="Expanded", description="Show the structures below it in the list", default=True
+    )
     object: PointerProperty(
         name="Object", type=bpy.types.Object, description="The structure's volume object"
     )
@@ -340,19 +356,12 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
 
     Called after loading an atlas; the manifest (if given) orders the list and gives names.
     """
+    from .tree import fill_items
+
     objects = atlas_mod.structure_objects(root)
-    order = [s.label for s in manifest.structures] if manifest is not None else sorted(objects)
     settings = root.label_volumes
     with updates_suspended():
-        settings.structures.clear()
-        for label in order:
-            obj = objects.get(label)
-            if obj is None:
-                continue
-            item = settings.structures.add()
-            item.label = label
-            item.name = str(obj.get(atlas_mod.NAME_PROP, obj.name))
-            item.object = obj  # colour, opacity, visible and clipped are read from it
+        fill_items(settings.structures, objects, manifest)  # the tree where there is one
         first = next(iter(objects.values()), None)
         if first is not None:
             alpha = first.get(materials.ALPHA_PROP, materials.DEFAULT_ALPHA)

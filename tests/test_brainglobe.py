@@ -138,3 +138,105 @@ def test_bad_orientation_is_refused(tmp_path: Path) -> None:
     (folder / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(InputError, match=r"orientation 'aar' is not like 'asr'"):
         read_label_field(folder)
+
+
+# --------------------------------------------------------------------------- in Blender
+
+
+def test_selectors_take_a_subtree_by_acronym_or_name(blender, tmp_path) -> None:
+    from label_volumes.addon import atlas as atlas_mod
+
+    convert(write_brainglobe_classic(tmp_path / "atlas"), tmp_path / "out")
+    a = atlas_mod.load_atlas(tmp_path / "out")
+    assert sorted(a.structures) == [385, 985, 1009, 614454277, 3_000_000_000]
+
+    def labels(selector: str) -> list[int]:
+        return sorted(int(o["lv_label"]) for o in atlas_mod.structures_matching(a, selector))
+
+    cortex = [385, 985, 614454277]
+    assert labels("Isocortex/**") == cortex  # a group, by acronym
+    assert labels("isocortex/**") == cortex
+    assert labels("Basic cell groups and regions/**") == cortex  # by name
+    assert labels("root/**") == [385, 985, 1009, 614454277, 3_000_000_000]
+    assert labels("VISp/**") == [385]  # a structure without children: itself
+    assert labels("VISp") == [385]  # an acronym
+    assert labels("Primary*/**") == [385, 985]
+    assert labels("3000000000") == [3_000_000_000]
+    assert labels("nothing/**") == []
+
+
+def test_a_brainglobe_folder_loads_through_the_cache(blender, tmp_path, monkeypatch) -> None:
+    from label_volumes.addon import atlas as atlas_mod
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    folder = write_brainglobe_v3(tmp_path / "bg")
+    a = atlas_mod.load(folder)
+    assert a.folder.parent == (tmp_path / "cache").resolve()
+    assert a.structures[614454277].name == "Secondary motor area, deep"
+    assert int(a.structures[3_000_000_000]["lv_label"]) == 3_000_000_000
+    assert [g.acronym for g in a.manifest.groups] == ["root", "grey", "Isocortex"]
+
+
+@pytest.fixture
+def addon_tree(blender, tmp_path, monkeypatch):
+    """The add-on registered, a BrainGlobe atlas loaded through Load Atlas Folder."""
+    import label_volumes
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    label_volumes.register()
+    folder = write_brainglobe_classic(tmp_path / "test_mouse_10um_v1.2")
+    assert blender.ops.label_volumes.load_atlas(directory=str(folder)) == {"FINISHED"}
+    yield blender.context.scene.label_volumes.atlas.label_volumes
+    label_volumes.unregister()
+
+
+def _rows(settings) -> list[tuple[str, int, bool]]:
+    return [(item.acronym, item.depth, item.is_group) for item in settings.structures]
+
+
+def test_panel_list_is_the_tree_with_groups(addon_tree) -> None:
+    from label_volumes.addon.tree import item_label
+
+    assert _rows(addon_tree) == [
+        ("root", 0, True), ("grey", 1, True), ("Isocortex", 2, True), ("MOp", 3, False),
+        ("VISp", 3, False), ("MOs6x", 3, False), ("BIG", 1, False), ("fiber tracts", 1, False),
+    ]  # fmt: skip  (children in name order: "Primary motor area" first)
+    assert [item_label(i) for i in addon_tree.structures][-2] == 3_000_000_000
+    assert addon_tree.structures[2].object is None and addon_tree.structures[3].object is not None
+
+
+def _shown(settings, filter_name: str = "") -> list[str]:
+    from types import SimpleNamespace
+
+    from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
+
+    ul = SimpleNamespace(filter_name=filter_name, bitflag_filter_item=1 << 30,
+                         use_filter_invert=False, use_filter_sort_alpha=False)  # fmt: skip
+    flags, _ = LABEL_VOLUMES_UL_structures.filter_items(ul, None, settings, "structures")
+    return [i.acronym for i, f in zip(settings.structures, flags, strict=True) if f]
+
+
+def test_collapsing_hides_the_subtree_and_a_filter_finds_through_it(addon_tree) -> None:
+    addon_tree.structures[1].expanded = False  # grey
+    assert _shown(addon_tree) == ["root", "grey", "BIG", "fiber tracts"]
+    assert _shown(addon_tree, "primary") == ["MOp", "VISp"]  # by name, collapsed or not
+    assert _shown(addon_tree, "MOs6") == ["MOs6x"]  # by acronym
+    addon_tree.structures[1].expanded = True
+    assert len(_shown(addon_tree)) == 8
+
+
+def test_subtree_opacity_and_visibility_in_one_step(addon_tree, blender) -> None:
+    items = {i.acronym: i for i in addon_tree.structures}
+    addon_tree.selection_opacity = 0.05
+    index = list(addon_tree.structures).index(items["Isocortex"])
+    ops = blender.ops.label_volumes
+    assert ops.subtree_look(index=index, action="OPACITY") == {"FINISHED"}
+    assert ops.subtree_look(index=index, action="HIDE") == {"FINISHED"}
+    for acronym in ("VISp", "MOp", "MOs6x"):
+        assert items[acronym].opacity == pytest.approx(0.05)
+        assert not items[acronym].visible and items[acronym].object.hide_render
+    assert items["fiber tracts"].visible
+    assert items["fiber tracts"].opacity != pytest.approx(0.05)
+    addon_tree.active_index = 0  # root: everything, through the active item
+    assert ops.subtree_look(action="SHOW") == {"FINISHED"}
+    assert all(i.visible for i in addon_tree.structures if not i.is_group)
