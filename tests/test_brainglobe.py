@@ -197,10 +197,11 @@ def _rows(settings) -> list[tuple[str, int, bool]]:
 def test_panel_list_is_the_tree_with_groups(addon_tree) -> None:
     from label_volumes.addon.tree import item_label
 
+    # children in name order: "Primary motor area" before "Primary visual area"
     assert _rows(addon_tree) == [
         ("root", 0, True), ("grey", 1, True), ("Isocortex", 2, True), ("MOp", 3, False),
         ("VISp", 3, False), ("MOs6x", 3, False), ("BIG", 1, False), ("fiber tracts", 1, False),
-    ]  # fmt: skip  (children in name order: "Primary motor area" first)
+    ]  # fmt: skip
     assert [item_label(i) for i in addon_tree.structures][-2] == 3_000_000_000
     assert addon_tree.structures[2].object is None and addon_tree.structures[3].object is not None
 
