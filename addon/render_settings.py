@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.colors import srgb_to_linear
-from ..convert.errors import LabelVolumesError
+from ..convert.errors import RenderError
 from .jobs import RenderSettings
 from .output_paths import ImageFormat, image_format
 from .presets import BOUNCES, PRESETS, RenderPreset
@@ -44,10 +44,6 @@ __all__ = [
 #: On the scene: which preset (and shading) :func:`configure_render` last applied, e.g.
 #: ``"final:emission"``. Saved with the .blend, so a reopened scene knows its settings are ours.
 APPLIED_PRESET_PROP = "lv_applied_preset"
-
-
-class RenderError(LabelVolumesError, RuntimeError):
-    """A render could not be written."""
 
 
 def denoising_available() -> bool:

@@ -27,3 +27,7 @@ class ColorTableError(LabelVolumesError):
 
 class OutputError(LabelVolumesError):
     """The output folder cannot be written (exists and is not empty, not creatable, ...)."""
+
+
+class RenderError(LabelVolumesError, RuntimeError):
+    """A render could not be written (no camera, an unwritable folder, Blender failed)."""

@@ -245,6 +245,9 @@ def test_render_still_refuses_an_unwritable_folder(blender, tmp_path: Path) -> N
 
 
 def test_render_still_refuses_a_scene_without_camera(blender, tmp_path: Path) -> None:
+    from label_volumes.convert import errors
+
+    assert RenderError is errors.RenderError and RenderError.exit_code == 1  # the one table
     scene = blender.data.scenes[0]
     with pytest.raises(RenderError, match="camera"):
         render_still(scene, tmp_path / "x.png")
