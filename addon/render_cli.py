@@ -21,8 +21,10 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from ..convert.errors import ArgumentError
+from .camera import DEFAULT_VIEW_ANGLE_DEG
 from .farm_cli import add_farm_arguments, run_batch_command
 from .jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, job_from_values
+from .materials import DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM
 from .output_paths import image_suffixes
 from .presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
 
@@ -60,8 +62,14 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         help="blend colours in linear light (default, physically right) or on display values "
         "as VTK 5 did (darker where structures are semi-transparent)",
     )
-    p.add_argument("--opacity", type=float, metavar="A", help="opacity per unit distance")
-    p.add_argument("--unit-distance", type=float, metavar="D", help="in mm (default 1)")
+    p.add_argument(
+        "--opacity", type=float, metavar="A",
+        help=f"opacity per unit distance (default {DEFAULT_ALPHA:g})",
+    )  # fmt: skip
+    p.add_argument(
+        "--unit-distance", type=float, metavar="D",
+        help=f"in mm (default {DEFAULT_UNIT_DISTANCE_MM:g})",
+    )  # fmt: skip
     p.add_argument("--edge", type=float, metavar="S", help="edge emphasis 0..1 (default 0)")
     p.add_argument(
         "--structure",
@@ -85,7 +93,10 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--camera-position", type=float, nargs=3, metavar=xyz, help="mm")
     p.add_argument("--camera-focal-point", type=float, nargs=3, metavar=xyz, help="mm")
     p.add_argument("--camera-view-up", type=float, nargs=3, metavar=xyz, help="direction")
-    p.add_argument("--camera-view-angle", type=float, metavar="DEG", help="vertical (30)")
+    p.add_argument(
+        "--camera-view-angle", type=float, metavar="DEG",
+        help=f"vertical ({DEFAULT_VIEW_ANGLE_DEG:g})",
+    )  # fmt: skip
     p.add_argument(
         "--view",
         choices=VIEWS,

@@ -106,10 +106,13 @@ def test_preset_texts_choices_and_defaults_come_from_one_table(blender) -> None:
 
 
 def test_defaults_come_from_their_one_definition() -> None:
+    import argparse
+
     from label_volumes.addon import materials, operators_edit, properties
     from label_volumes.addon.camera import DEFAULT_VIEW_ANGLE_DEG
     from label_volumes.addon.jobs import RenderJob
     from label_volumes.addon.presets import DEFAULT_BACKGROUND, DEFAULT_SIZE
+    from label_volumes.addon.render_cli import add_render_parser
 
     def default(cls, name):
         return cls.__annotations__[name].keywords["default"]
@@ -128,6 +131,13 @@ def test_defaults_come_from_their_one_definition() -> None:
     assert job.unit_distance == materials.DEFAULT_UNIT_DISTANCE_MM == 1.0
     assert job.camera_view_angle == VtkCamera((0, 0, 1), (0, 0, 0), (0, 1, 0)).view_angle_deg
     assert job.camera_view_angle == DEFAULT_VIEW_ANGLE_DEG == 30.0
+    sub = argparse.ArgumentParser().add_subparsers()
+    add_render_parser(sub)
+    helps = {a.dest: a.help for a in sub.choices["render"]._actions}
+    assert [helps[k] for k in ("size", "opacity", "unit_distance", "camera_view_angle")] == [
+        "pixels (800 800)", "opacity per unit distance (default 0.25)", "in mm (default 1)",
+        "vertical (30)",
+    ]  # fmt: skip
 
 
 def test_overrides_and_options(blender) -> None:
