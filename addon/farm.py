@@ -32,7 +32,7 @@ from .frames import Frame, batch_frames, is_done, select_frames, sidecar_path
 from .jobs import RenderJob
 from .movie import check_movies, movies_of, ready, write_movie
 
-__all__ = ["BatchOptions", "render_task", "run_batch", "worker_command"]
+__all__ = ["BatchOptions", "FarmError", "render_task", "run_batch", "run_worker", "worker_command"]
 
 Say = Callable[[str], None]
 #: Attempts of a Dask task beyond the first (a failed task or a lost worker).
@@ -65,6 +65,8 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str
     check_movies(jobs, movies)
     if options.workers < 1:
         raise ArgumentError(f"--workers must be at least 1, got {options.workers}")
+    if options.task_frames is not None and options.task_frames < 1:
+        raise ArgumentError(f"--task-frames must be at least 1, got {options.task_frames}")
     numbers = select_frames(len(everything), options.frames, options.shard)
     selected = [everything[n] for n in numbers]
     progress = _Progress(len(selected), say)
@@ -186,58 +188,61 @@ def _frames_file(frames: Sequence[Frame]) -> Iterator[Path]:
             os.unlink(name)
 
 
-def _start_worker(frames: Sequence[Frame], file: Path, verbose: bool) -> subprocess.Popen:
-    return subprocess.Popen(
-        worker_command(file, verbose), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
-    )  # fmt: skip
-
-
-def _follow(proc: subprocess.Popen, frames: Sequence[Frame], on: Callable[[Frame, str], None]
-            ) -> str:  # fmt: skip
-    """Pass the worker's frame events on until it ends; returns its error message or ''."""
+def run_worker(
+    frames: Sequence[Frame], on: Callable[[Frame, str], None], verbose: bool = False
+) -> str:
+    """Render ``frames`` in a new worker process, passing its frame events to ``on`` as they
+    come; returns its error message, or '' where it succeeded. Its stderr goes to a temporary
+    file (a pipe nobody reads while the events are followed could fill up and stall it)."""
     by_index = {f.index: f for f in frames}
     error = ""
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        try:
-            event = json.loads(line)
-        except ValueError:
-            continue
-        if "error" in event:
-            error = event["error"]
-        elif event.get("index") in by_index:
-            on(by_index[event["index"]], event["what"])
-    stderr = proc.stderr.read() if proc.stderr is not None else ""
-    if proc.wait() != 0 and not error:
-        tail = stderr.strip().splitlines()[-3:]
-        error = f"worker exited with code {proc.returncode}: " + " | ".join(tail)
+    with (
+        _frames_file(frames) as file,
+        tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace") as stderr,
+        subprocess.Popen(
+            worker_command(file, verbose), stdout=subprocess.PIPE, stderr=stderr, text=True,
+            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        ) as proc,
+    ):  # fmt: skip
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            try:
+                event = json.loads(line)
+            except ValueError:  # Blender's own output (--verbose): passed on
+                sys.stderr.write(line)
+                continue
+            if not isinstance(event, dict):
+                continue
+            if "error" in event:
+                error = event["error"]
+            elif event.get("index") in by_index:
+                on(by_index[event["index"]], event["what"])
+        proc.wait()
+        stderr.seek(0)
+        if proc.returncode != 0 and not error:
+            tail = stderr.read().strip().splitlines()[-3:]
+            error = f"worker exited with code {proc.returncode}: " + " | ".join(tail)
     return error
 
 
 def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Progress) -> None:
     """Each chunk in its own worker process, all at once; combined progress."""
     errors: list[str] = []
-    with contextlib.ExitStack() as stack:
-        procs = []
-        for n, chunk in enumerate(chunks, start=1):
-            file = stack.enter_context(_frames_file(chunk))
-            procs.append((n, chunk, _start_worker(chunk, file, verbose)))
 
-        def follow(n: int, chunk: Sequence[Frame], proc: subprocess.Popen) -> None:
-            def on(f: Frame, what: str) -> None:
-                if what != "start":
-                    progress(f, what, f" (worker {n})")
+    def work(n: int, chunk: Sequence[Frame]) -> None:
+        def on(f: Frame, what: str) -> None:
+            if what != "start":
+                progress(f, what, f" (worker {n})")
 
-            error = _follow(proc, chunk, on)
-            if error:
-                errors.append(f"worker {n}: {error}")
+        error = run_worker(chunk, on, verbose)
+        if error:
+            errors.append(f"worker {n}: {error}")
 
-        threads = [threading.Thread(target=follow, args=p) for p in procs]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
+    threads = [threading.Thread(target=work, args=(n, c)) for n, c in enumerate(chunks, 1)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
     if errors:
         raise FarmError(errors[0])
 
@@ -249,9 +254,7 @@ def render_task(frames: Sequence[Frame], verbose: bool = False) -> list[tuple[in
     """A Dask task: render ``frames`` in a new worker process; returns (index, done|skipped)
     per frame. Raises RuntimeError (Dask then retries the task) where the process fails."""
     events: list[tuple[int, str]] = []
-    with _frames_file(frames) as file:
-        proc = _start_worker(frames, file, verbose)
-        error = _follow(proc, frames, lambda f, what: events.append((f.index, what)))
+    error = run_worker(frames, lambda f, what: events.append((f.index, what)), verbose)
     if error:
         raise RuntimeError(error)
     return [(i, w) for i, w in events if w != "start"]
