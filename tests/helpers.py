@@ -45,6 +45,7 @@ __all__ = [
     "read_png",
     "read_rgb_levels",
     "run",
+    "sky_world",
     "srgb8",
 ]
 
@@ -90,6 +91,19 @@ def check_snapshot(name: str, snap: dict, folder: Path = SNAPSHOTS) -> None:
             f"no snapshot {path}: write it with {UPDATE_SNAPSHOTS_ENV}=1 and review it", False
         )
     assert snap == json.loads(path.read_text(encoding="utf-8"))
+
+
+def sky_world(bpy, scene) -> tuple:
+    """A world as users build it: a Sky Texture linked into the Background, strength 3.
+    Returns (world, background node, sky node)."""
+    world = bpy.data.worlds.new("Sky")
+    scene.world = world
+    tree = world.node_tree
+    bg = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
+    sky = tree.nodes.new("ShaderNodeTexSky")
+    tree.links.new(sky.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = 3.0
+    return world, bg, sky
 
 
 def srgb8(linear: float) -> float:

@@ -10,20 +10,12 @@ import sys
 
 import numpy as np
 import pytest
+import test_ui
 from test_render_cli import CUBE_CAMERA, make_cube
 
-from helpers import COLORS, SAMPLE, read_png, run
+from helpers import COLORS, SAMPLE, read_png, run, sky_world
 
-
-@pytest.fixture
-def addon(blender, tmp_path, monkeypatch):
-    """The add-on registered in a fresh session, with a private atlas cache."""
-    import label_volumes
-
-    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
-    label_volumes.register()
-    yield blender
-    label_volumes.unregister()
+addon = test_ui.addon  # the add-on registered, with a private atlas cache
 
 
 @pytest.fixture
@@ -138,17 +130,6 @@ def test_the_command_writes_jpeg_and_exr(tmp_path, capsys, cube_field):
         assert out.read_bytes()[: len(magic)] == magic
 
 
-def _sky_world(bpy, scene):
-    world = bpy.data.worlds.new("Sky")
-    scene.world = world
-    tree = world.node_tree
-    bg = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
-    sky = tree.nodes.new("ShaderNodeTexSky")
-    tree.links.new(sky.outputs["Color"], bg.inputs["Color"])
-    bg.inputs["Strength"].default_value = 3.0
-    return bg, sky
-
-
 @pytest.mark.render
 def test_render_operator_keeps_the_users_world_and_samples(addon, tmp_path, sample_labels,
                                                            sample_colors):  # fmt: skip
@@ -164,7 +145,7 @@ def test_render_operator_keeps_the_users_world_and_samples(addon, tmp_path, samp
     scene.label_volumes.render_preset = "draft"
     assert bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "a.png")) == {"FINISHED"}
     assert scene.cycles.samples == 1 and scene.cycles.volume_step_rate == 4.0  # a new scene
-    bg, sky = _sky_world(bpy, scene)
+    _, bg, sky = sky_world(bpy, scene)
     scene.cycles.samples = 64
     assert bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "b.png")) == {"FINISHED"}
     assert scene.cycles.samples == 64

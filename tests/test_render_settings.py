@@ -24,7 +24,7 @@ from label_volumes.addon.render_settings import (
 from label_volumes.convert.colors import srgb_to_linear
 from label_volumes.convert.errors import ArgumentError
 
-from helpers import read_png
+from helpers import read_png, sky_world
 
 CAM = VtkCamera(position=(0.0, -100.0, 0.0), focal_point=(0.0, 0.0, 0.0), view_up=(0, 0, 1))
 
@@ -301,18 +301,6 @@ def test_lit_shading_takes_more_samples_and_denoises(blender) -> None:
 # --- the user's own settings are kept ---------------------------------------------------------
 
 
-def _sky_world(bpy, scene):
-    """A world as users build it: a Sky Texture linked into the Background, strength 3."""
-    world = bpy.data.worlds.new("Sky")
-    scene.world = world
-    tree = world.node_tree
-    bg = next(n for n in tree.nodes if n.bl_idname == "ShaderNodeBackground")
-    sky = tree.nodes.new("ShaderNodeTexSky")
-    tree.links.new(sky.outputs["Color"], bg.inputs["Color"])
-    bg.inputs["Strength"].default_value = 3.0
-    return world, bg, sky
-
-
 def test_kept_world_and_cycles_settings_stay_the_users(blender) -> None:
     """configure_render used to unlink the sky, reset the strength to 1 and samples to 1."""
     scene = blender.data.scenes[0]
@@ -320,7 +308,7 @@ def test_kept_world_and_cycles_settings_stay_the_users(blender) -> None:
     assert preset_pending(scene, settings)  # a new scene
     configure_render(scene, settings, apply_preset=True, keep_world=True)
     assert not preset_pending(scene, settings)
-    world, bg, sky = _sky_world(blender, scene)
+    world, bg, sky = sky_world(blender, scene)
     scene.cycles.samples, scene.cycles.volume_step_rate = 64, 0.5
     configure_render(scene, settings, apply_preset=False, keep_world=True)
     assert (scene.cycles.samples, scene.cycles.volume_step_rate) == (64, 0.5)
