@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -240,54 +241,46 @@ def test_missing_source_exits_1(tmp_path, capsys):
     ]
 
 
-def test_opacity_through_a_40mm_cube_matches_the_transfer_function(tmp_path, capsys, cube_field):
-    """Acceptance 1: alpha 0.05 per 1 mm, red, emission, white: centre G = B = sRGB(0.95^40)."""
-    path, table = cube_field
-    out = tmp_path / "cube.png"
+def _render_cube(capsys, path: Path, table: Path, size: int, *options: str) -> np.ndarray:
+    """The cube rendered by the command with CUBE_CAMERA at size x size: its pixels (RGB)."""
+    out = path.parent / "cube.png"
     code, _, err = run(
-        capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "64", "64",
-        "--preset", "final", "--opacity", "0.05", "--background", "1", "1", "1",
-        *CUBE_CAMERA,
+        capsys, "render", str(path), "--colors", str(table), "-o", str(out),
+        "--size", str(size), str(size), *options, *CUBE_CAMERA,
     )  # fmt: skip
     assert code == 0, err
-    px = read_png(out)[30:34, 30:34, :3].reshape(-1, 3).mean(0)
+    return read_png(out)[..., :3]
+
+
+def test_opacity_through_a_40mm_cube_matches_the_transfer_function(capsys, cube_field):
+    """Acceptance 1: alpha 0.05 per 1 mm, red, emission, white: centre G = B = sRGB(0.95^40)."""
+    image = _render_cube(capsys, *cube_field, 64, "--preset", "final", "--opacity", "0.05",
+                         "--background", "1", "1", "1")  # fmt: skip
+    px = image[30:34, 30:34].reshape(-1, 3).mean(0)
     want = srgb8(0.95**40)
     assert px[0] == pytest.approx(255, abs=4)
     assert px[1] == pytest.approx(want, abs=4) and px[2] == pytest.approx(want, abs=4)
-    corner = read_png(out)[0, 0, :3]
-    assert np.all(corner >= 254)  # white background
+    assert np.all(image[0, 0] >= 254)  # white background
 
 
-def test_display_compositing_blends_like_vtk(tmp_path, capsys, cube_field):
+def test_display_compositing_blends_like_vtk(capsys, cube_field):
     """--compositing display blends the 0..255 numbers as VTK 5 did: G = B = 255 * 0.95^40."""
-    path, table = cube_field
-    out = tmp_path / "cube.png"
-    code, _, err = run(
-        capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "64", "64",
-        "--opacity", "0.05", "--compositing", "display", "--background", "1", "1", "0.5",
-        *CUBE_CAMERA,
-    )  # fmt: skip
-    assert code == 0, err
-    image = read_png(out)
-    px = image[30:34, 30:34, :3].reshape(-1, 3).mean(0)
+    image = _render_cube(capsys, *cube_field, 64, "--opacity", "0.05", "--compositing",
+                         "display", "--background", "1", "1", "0.5")  # fmt: skip
+    px = image[30:34, 30:34].reshape(-1, 3).mean(0)
     t = 0.95**40
     assert px == pytest.approx((255, 255 * t, 0.5 * 255 * t), abs=4)
-    assert image[0, 0, :3] == pytest.approx((255, 255, 128), abs=1)  # background as given
+    assert image[0, 0] == pytest.approx((255, 255, 128), abs=1)  # background as given
 
 
-def test_opaque_structure_shows_its_table_colour(tmp_path, capsys, cube_field):
+def test_opaque_structure_shows_its_table_colour(capsys, cube_field):
     """Acceptance 2 through the command: alpha 1 on black gives the table colour."""
     path, _ = cube_field
     table = path.parent / "teal.txt"
     table.write_text("7,cube,40,160,200\n")
-    out = tmp_path / "opaque.png"
-    code, _, err = run(
-        capsys, "render", str(path), "--colors", str(table), "-o", str(out), "--size", "48", "48",
-        "--preset", "draft", "--opacity", "1", "--background", "0", "0", "0",
-        *CUBE_CAMERA,
-    )  # fmt: skip
-    assert code == 0, err
-    px = read_png(out)[22:26, 22:26, :3].reshape(-1, 3).mean(0)
+    image = _render_cube(capsys, path, table, 48, "--preset", "draft", "--opacity", "1",
+                         "--background", "0", "0", "0")  # fmt: skip
+    px = image[22:26, 22:26].reshape(-1, 3).mean(0)
     assert px == pytest.approx((40, 160, 200), abs=4)
 
 
