@@ -97,7 +97,7 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str
         write_movie(movie)
     for movie in (m for m in movies if not m.ready()):
         missing = sum(not ready(f) for f in movie.frames)
-        say(f"movie {movie.path}: {missing} frames still to render (other shards?)")
+        say(f"movie {movie.path}: not assembled yet, {missing} of its frames still to render")
     return progress.summary(time.perf_counter() - start, [m.path for m in made])
 
 

@@ -117,7 +117,7 @@ def test_a_rerun_renders_nothing_new(serial, tmp_path):
 @pytest.mark.render
 def test_shards_render_disjoint_parts_of_the_same_frames(serial, tmp_path):
     first, err_first = render(tmp_path, "--shard", "1/2")
-    assert "movie" in err_first and "3 frames still to render" in err_first
+    assert "sweep.mp4: not assembled yet, 3 of its frames still to render" in err_first
     assert not (tmp_path / "sweep.mp4").exists()
     second, err_second = render(tmp_path, "--shard", "2/2")
     assert first == NAMES[:3] and second == NAMES[3:]  # disjoint, and together all six
