@@ -363,23 +363,18 @@ STANDARD_VIEWS: dict[str, tuple[str, str]] = {
     "inferior": ("inferior", "anterior"),
 }
 
+_RAS_AXES: dict[str, Vec3] = {
+    "right": (1.0, 0.0, 0.0),
+    "left": (-1.0, 0.0, 0.0),
+    "anterior": (0.0, 1.0, 0.0),
+    "posterior": (0.0, -1.0, 0.0),
+    "superior": (0.0, 0.0, 1.0),
+    "inferior": (0.0, 0.0, -1.0),
+}
+#: Each anatomical direction in world coordinates of each space (LPS: x and y of RAS flipped).
 _AXES: dict[str, dict[str, Vec3]] = {
-    "RAS": {
-        "right": (1.0, 0.0, 0.0),
-        "left": (-1.0, 0.0, 0.0),
-        "anterior": (0.0, 1.0, 0.0),
-        "posterior": (0.0, -1.0, 0.0),
-        "superior": (0.0, 0.0, 1.0),
-        "inferior": (0.0, 0.0, -1.0),
-    },
-    "LPS": {
-        "left": (1.0, 0.0, 0.0),
-        "right": (-1.0, 0.0, 0.0),
-        "posterior": (0.0, 1.0, 0.0),
-        "anterior": (0.0, -1.0, 0.0),
-        "superior": (0.0, 0.0, 1.0),
-        "inferior": (0.0, 0.0, -1.0),
-    },
+    "RAS": _RAS_AXES,
+    "LPS": {name: (-x or 0.0, -y or 0.0, z) for name, (x, y, z) in _RAS_AXES.items()},
 }
 
 

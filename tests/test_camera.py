@@ -163,6 +163,13 @@ def test_standard_view_rejects_bad_names() -> None:
 # --- Blender ---------------------------------------------------------------------------------
 
 
+def _sized_scene(bpy, size: tuple[int, int]):
+    """The first scene rendering ``size`` pixels, and :func:`_root_matrix`."""
+    scene = bpy.data.scenes[0]
+    scene.render.resolution_x, scene.render.resolution_y = size
+    return scene, _root_matrix()
+
+
 def _root_matrix():
     from mathutils import Matrix
 
@@ -191,9 +198,7 @@ def _blender_project(bpy, scene, cam_obj, points_mm, atlas_to_world) -> np.ndarr
 @pytest.mark.parametrize("size", [(96, 96), (120, 80), (64, 100)])
 def test_blender_camera_frames_like_vtk(blender, size: tuple[int, int]) -> None:
     bpy = blender
-    scene = bpy.data.scenes[0]
-    scene.render.resolution_x, scene.render.resolution_y = size
-    m = _root_matrix()
+    scene, m = _sized_scene(bpy, size)
     obj = set_vtk_camera(scene, CAM, m, bounds_mm=BOX)
     rng = np.random.default_rng(3)
     pts = np.asarray(CAM.focal_point) + rng.uniform(-30, 30, size=(50, 3))
@@ -226,9 +231,7 @@ def test_clip_range_keeps_a_millimetre_scene(blender) -> None:
 @pytest.mark.parametrize("size", [(96, 96), (120, 60), (50, 110)])
 def test_frame_bounds_camera_keeps_the_box_in_view(blender, size: tuple[int, int]) -> None:
     bpy = blender
-    scene = bpy.data.scenes[0]
-    scene.render.resolution_x, scene.render.resolution_y = size
-    m = _root_matrix()
+    scene, m = _sized_scene(bpy, size)
     obj = frame_bounds_camera(scene, *BOX, m)
     px = _blender_project(bpy, scene, obj, _corners(BOX), m)
     assert (px[:, 0] > 0).all() and (px[:, 0] < size[0]).all()
