@@ -45,6 +45,7 @@ __all__ = [
     "read_png",
     "read_rgb_levels",
     "run",
+    "sample_scene",
     "sky_world",
     "srgb8",
 ]
@@ -91,6 +92,15 @@ def check_snapshot(name: str, snap: dict, folder: Path = SNAPSHOTS) -> None:
             f"no snapshot {path}: write it with {UPDATE_SNAPSHOTS_ENV}=1 and review it", False
         )
     assert snap == json.loads(path.read_text(encoding="utf-8"))
+
+
+def sample_scene(width: int, height: int, preset: str = "draft") -> str:
+    """The top of a ``--scene`` TOML rendering the sample with its colours (before the
+    ``[[render]]`` tables and any other top-level keys)."""
+    return (
+        f'source = "{SAMPLE}"\ncolors = "{COLORS}"\nsize = [{width}, {height}]\n'
+        f'preset = "{preset}"\n'
+    )
 
 
 def sky_world(bpy, scene) -> tuple:

@@ -14,7 +14,7 @@ from label_volumes.addon.jobs import parse_structure_spec
 from label_volumes.addon.render_cli import add_render_parser, jobs_from_args
 from label_volumes.convert.errors import ArgumentError
 
-from helpers import COLORS, SAMPLE, SAMPLE_LABELS, read_png, run, srgb8
+from helpers import COLORS, SAMPLE, SAMPLE_LABELS, read_png, run, sample_scene, srgb8
 
 
 def parse(*argv: str) -> argparse.Namespace:
@@ -76,12 +76,9 @@ def test_structure_specs():
 def test_scene_file_with_several_renders(tmp_path):
     scene = tmp_path / "views.toml"
     scene.write_text(
-        f"""
-source = "{SAMPLE}"
-colors = "{COLORS}"
-size = [64, 48]
-preset = "draft"
-structure = {{ "left_*" = "0.05", "300" = "hidden" }}
+        sample_scene(64, 48)
+        + """
+structure = { "left_*" = "0.05", "300" = "hidden" }
 [[render]]
 output = "front.png"
 view = "anterior"
@@ -288,21 +285,18 @@ def test_sample_renders_hidden_transparent_and_scene_files(tmp_path):
     """One process: the sample, every structure hidden, transparent film, a turntable."""
     scene = tmp_path / "scene.toml"
     scene.write_text(
-        f"""
-source = "{SAMPLE}"
-colors = "{COLORS}"
-size = [48, 48]
-preset = "draft"
+        sample_scene(48, 48)
+        + """
 [[render]]
 output = "plain.png"
 [[render]]
 output = "hidden.png"
-structure = {{ "*" = "hidden" }}
+structure = { "*" = "hidden" }
 [[render]]
 output = "transparent.png"
 transparent = true
 [[render]]
-output = "turn_{{frame}}.png"
+output = "turn_{frame}.png"
 turntable = 2
 save_blend = "scene.blend"
 """
