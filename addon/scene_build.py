@@ -22,7 +22,7 @@ from . import clip, materials
 from .camera import VtkCamera, frame_bounds_camera, set_vtk_camera, standard_view
 from .jobs import RenderJob, RenderSettings, image_paths
 from .presets import RenderPreset
-from .render_settings import configure_render, render_still
+from .render_settings import configure_render
 
 __all__ = [
     "apply_clips",
@@ -38,7 +38,6 @@ __all__ = [
     "render_jobs",
     "save_blend",
     "store_panel_state",
-    "turntable_cameras",
 ]
 
 Report = Callable[[str], None]
@@ -120,24 +119,6 @@ def place_camera(scene: Any, atlas: atlas_mod.Atlas, cam: VtkCamera | None) -> A
     if cam is None:
         return frame_bounds_camera(scene, lo, hi, atlas.atlas_to_world)
     return set_vtk_camera(scene, cam, atlas.atlas_to_world, bounds_mm=(lo, hi))
-
-
-def turntable_cameras(cam: VtkCamera, frames: int) -> list[VtkCamera]:
-    """``frames`` cameras on a circle around the focal point, about the view-up axis."""
-    p = np.asarray(cam.position, float)
-    f = np.asarray(cam.focal_point, float)
-    up = np.asarray(cam.view_up, float)
-    up = up / np.linalg.norm(up)
-    out = []
-    for n in range(frames):
-        a = 2 * np.pi * n / frames
-        v = p - f
-        # Rodrigues' rotation of v about up by angle a
-        r = v * np.cos(a) + np.cross(up, v) * np.sin(a) + up * np.dot(up, v) * (1 - np.cos(a))
-        out.append(
-            VtkCamera(tuple((f + r).tolist()), cam.focal_point, cam.view_up, cam.view_angle_deg)
-        )
-    return out
 
 
 def build_scene(
@@ -261,43 +242,17 @@ def ensure_default_light(scene: Any) -> Any:
 
 
 def render_jobs(jobs: list[RenderJob], report: Report = _silent) -> list[Path]:
-    """Render every job in one Blender session; returns the images written.
+    """Render every image of every job in this Blender session; returns the images written.
 
     Each job's scene holds its own atlas only; ``--save-blend`` files open with the panel's
-    state (see :func:`store_panel_state`).
+    state (see :func:`store_panel_state`). The one render loop is
+    :func:`.frame_render.render_frames` (animation frames rendered before with the same
+    settings are skipped).
     """
-    import bpy
+    from .frame_render import render_frames
+    from .frames import batch_frames
 
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    scene = bpy.data.scenes[0]
-    loaded: dict = {}
-    written: list[Path] = []
-    images = sum(max(1, j.turntable) for j in jobs)
-    with panel_properties():
-        for job in jobs:
-            atlas = build_scene(job, scene, loaded, report)
-            cam = job_camera(atlas, job)
-            if job.turntable:
-                if cam is None:
-                    place_camera(scene, atlas, None)
-                    cam = camera_as_vtk(scene, atlas)
-                views = list(
-                    zip(image_paths(job), turntable_cameras(cam, job.turntable), strict=True)
-                )
-            else:
-                views = [(job.output, cam)]
-            for path, view in views:
-                place_camera(scene, atlas, view)
-                path.parent.mkdir(parents=True, exist_ok=True)
-                w, h = job.size
-                report(f"[{len(written) + 1}/{images}] rendering {path} ({w}x{h}, {job.preset})")
-                written.append(render_still(scene, path))
-            if job.save_blend is not None:
-                store_panel_state(scene, atlas, job)
-                job.save_blend.parent.mkdir(parents=True, exist_ok=True)
-                report(f"saving {job.save_blend}")
-                save_blend(job.save_blend)
-    return written
+    return render_frames(batch_frames(jobs), report=report)
 
 
 def save_blend(path: Path) -> None:
