@@ -16,6 +16,9 @@ from . import __version__
 from .addon.render_cli import add_render_parser
 from .convert.errors import LabelVolumesError
 from .convert.labelcheck import INSIST_FLAG
+from .convert.mesh_io import DEFAULT_FORMAT
+from .convert.mesh_io import FORMATS as MESH_FORMATS
+from .convert.meshes import DEFAULT_MESH_SMOOTHING
 from .convert.readers import SUFFIXES, formats_help
 from .convert.smoothing import DEFAULT_SMOOTH
 
@@ -70,10 +73,77 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         help="OME-Zarr: read the coarsest level with voxels of at most MM mm (default: the "
         "finest level that fits $LABEL_VOLUMES_LEVEL_BUDGET_GB, 4 GB)",
     )
+    p.add_argument(
+        "--meshes",
+        nargs="?",
+        const=DEFAULT_FORMAT,
+        choices=MESH_FORMATS,
+        metavar="FORMAT",
+        help=f"also write surface meshes into OUT/meshes ({', '.join(MESH_FORMATS)}; default "
+        f"{DEFAULT_FORMAT})",
+    )
+    _mesh_options(p)
     p.set_defaults(run=_run_convert)
 
 
+def _mesh_options(p: argparse.ArgumentParser) -> None:
+    """The options ``convert --meshes`` and ``mesh`` share."""
+    p.add_argument(
+        "--mesh-smoothing",
+        type=int,
+        metavar="N",
+        default=DEFAULT_MESH_SMOOTHING,
+        help="windowed-sinc smoothing iterations, 0 for voxel steps (default %(default)s)",
+    )
+    p.add_argument(
+        "--decimate",
+        type=float,
+        metavar="F",
+        help="keep about this fraction of the triangles (0..1), boundaries stay shared",
+    )
+
+
+def _mesh_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "mesh",
+        help="label field -> one surface mesh per structure (glb, ply, stl, obj)",
+        description="Surface meshes of every structure, with boundaries neighbours share "
+        "exactly, in world mm (glb: metres and glTF's axes, so importers put them where the "
+        "volumes are). OUT is a folder, or a .glb file.",
+    )
+    p.add_argument("input", type=_path, help="the label field")
+    p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
+    p.add_argument(
+        "-o", "--output", type=_path, required=True, metavar="OUT", help="folder or .glb"
+    )
+    p.add_argument("--format", choices=MESH_FORMATS, default=DEFAULT_FORMAT, help="(default glb)")
+    p.add_argument("--labels", metavar="LIST", help="only these, e.g. 1,4,10-20")
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+    _mesh_options(p)
+    p.set_defaults(run=_run_mesh)
+
+
+def _run_mesh(args: argparse.Namespace) -> int:
+    from .convert.mesh_export import MeshOptions, make_meshes
+    from .convert.pipeline import parse_label_list
+
+    options = MeshOptions(args.format, args.mesh_smoothing, args.decimate)
+    result = make_meshes(
+        args.input,
+        args.output,
+        colors=args.colors,
+        labels=parse_label_list(args.labels) if args.labels is not None else None,
+        options=options,
+        force=args.force,
+        progress=lambda step: print(f"meshes: {step}", file=sys.stderr),
+        warn=lambda message: print(f"warning: {message}", file=sys.stderr),
+    )
+    print(result.summary())
+    return 0
+
+
 def _run_convert(args: argparse.Namespace) -> int:
+    from .convert.mesh_export import MeshOptions
     from .convert.pipeline import ConvertOptions, convert, parse_label_list
     from .convert.progress import terminal_progress
 
@@ -87,6 +157,9 @@ def _run_convert(args: argparse.Namespace) -> int:
         treat_as_labels=args.treat_as_labels,
         level=args.level,
         voxel_size=args.voxel_size,
+        meshes=MeshOptions(args.meshes, args.mesh_smoothing, args.decimate)
+        if args.meshes
+        else None,
     )
     result = convert(
         args.input,
@@ -156,6 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _convert_parser(sub)
+    _mesh_parser(sub)
     _cache_parser(sub)
     add_render_parser(sub)
     return parser

@@ -20,7 +20,8 @@ from .errors import InputError
 SCHEMA = "label-volumes-atlas"
 #: 2: every grid is right-handed (``reversed_axis``, ``file_index_to_world`` record how).
 #: 3: structures have ``acronym``, ``parent`` and ``id_path``; ``groups`` lists the parents
-#: without voxels of their own (hierarchical atlases: BrainGlobe).
+#: without voxels of their own (hierarchical atlases: BrainGlobe); meshes (``mesh_format``,
+#: ``mesh_smoothing``, each structure's ``mesh_file`` and ``triangle_count``) where made.
 SCHEMA_VERSION = 3
 MANIFEST_NAME = "atlas.json"
 STRUCTURES_DIR = "structures"
@@ -45,6 +46,10 @@ class Structure:
     parent: int | None = None
     #: Labels from the hierarchy's root down to this structure (the last is its own), or None.
     id_path: list[int] | None = None
+    #: Its surface mesh (relative path; a .glb holds every structure as a node named after
+    #: it) and the mesh's triangle count, where meshes were made (``convert --meshes``).
+    mesh_file: str | None = None
+    triangle_count: int | None = None
 
 
 @dataclass
@@ -87,6 +92,9 @@ class Manifest:
     file_index_to_world: list[list[float]] | None = None
     #: The index axis (0, 1, 2) stored reversed to make the grids right-handed, or None.
     reversed_axis: int | None = None
+    #: The meshes' format (glb, ply, stl, obj) and windowed-sinc iterations, where made.
+    mesh_format: str | None = None
+    mesh_smoothing: int | None = None
     units: str = UNITS
     grid_name: str = GRID_NAME
     schema: str = SCHEMA

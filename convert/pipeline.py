@@ -32,6 +32,7 @@ from .manifest import (
     Structure,
     write_manifest,
 )
+from .mesh_export import MeshOptions, write_meshes
 from .output import atomic_folder, check_output
 from .progress import Progress, no_progress
 from .readers import read_label_field
@@ -54,6 +55,8 @@ class ConvertOptions:
     force: bool = False
     #: Skip the intensity-image check (see labelcheck.py); also skipped when labels are chosen.
     treat_as_labels: bool = False
+    #: Also write surface meshes (``--meshes``), or None.
+    meshes: MeshOptions | None = None
     #: The OME-Zarr pyramid level to read, or the largest voxel size (mm) wanted (one of them).
     level: int | None = None
     voxel_size: float | None = None
@@ -158,6 +161,8 @@ def iter_convert(
     start = time.perf_counter()
     source, out = Path(source), Path(out)
     check_smooth(options.smooth)
+    if options.meshes is not None:
+        options.meshes.check()
     _check_output_keeps_inputs(out, source, options.colors)
     check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
@@ -184,6 +189,9 @@ def iter_convert(
     # atomic_folder also cleans up on GeneratorExit: a cancelled conversion leaves nothing
     with atomic_folder(out, options.force) as tmp:
         manifest = yield from _write_atlas(field_, stream, len(present), structures, tmp, options)
+        if options.meshes is not None:
+            yield len(present), len(present), "meshes"
+            _add_meshes(manifest, field_, tmp, options.meshes)
         manifest.groups = _hierarchy(manifest.structures, field_)
         manifest.source_path = str(source.resolve())
         manifest.source_sha256 = file_sha256(source)
@@ -191,6 +199,20 @@ def iter_convert(
         size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
     voxels = sum(s.voxel_count for s in manifest.structures)
     return ConvertResult(out, manifest, voxels, size, time.perf_counter() - start, warnings)
+
+
+def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: MeshOptions):
+    """Write every structure's mesh into folder/meshes and record it in the manifest."""
+    if isinstance(field_.labels, ChunkedLabels):
+        raise ArgumentError(
+            "--meshes needs the label field in memory: choose a coarser --level or --voxel-size"
+        )
+    rows = [(s.label, s.name, (s.color[0], s.color[1], s.color[2])) for s in manifest.structures]
+    written = write_meshes(field_, rows, folder, options)
+    for s in manifest.structures:
+        if s.label in written:
+            s.mesh_file, s.triangle_count = written[s.label].file, written[s.label].triangle_count
+    manifest.mesh_format, manifest.mesh_smoothing = options.format, options.smoothing
 
 
 def _check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> None:

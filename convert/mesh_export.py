@@ -1,0 +1,183 @@
+"""Meshes of an atlas: written beside the grids (``convert --meshes``) or alone (``mesh``).
+
+Folder layout: ``OUT/meshes/atlas.glb`` (glb: every structure a named node) or
+``OUT/meshes/<label>_<safe_name>.<ply|stl|obj>``; each structure in atlas.json records its
+``mesh_file`` and ``triangle_count``, the manifest the ``mesh_format`` and ``mesh_smoothing``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ArgumentError
+from .labelfield import LabelField
+from .mesh_io import COMBINED_GLB, FORMATS, MESHES_DIR, write_glb, write_obj, write_ply, write_stl
+from .meshes import (
+    DEFAULT_MESH_SMOOTHING,
+    Mesh,
+    check_mesh_options,
+    extract_meshes,
+    present_labels,
+)
+from .structures import safe_name
+
+
+@dataclass
+class MeshOptions:
+    """What ``--meshes``, ``--mesh-smoothing`` and ``--decimate`` ask for."""
+
+    format: str = "glb"
+    smoothing: int = DEFAULT_MESH_SMOOTHING
+    decimate: float | None = None
+
+    def check(self) -> None:
+        """ArgumentError (exit 2) for an unknown format or unusable values."""
+        if self.format not in FORMATS:
+            raise ArgumentError(f"mesh format {self.format!r} is not one of {', '.join(FORMATS)}")
+        check_mesh_options(self.smoothing, self.decimate)
+
+
+@dataclass
+class WrittenMesh:
+    """Where one structure's mesh went."""
+
+    file: str  # relative to the folder it was written into
+    triangle_count: int
+
+
+def write_meshes(
+    field: LabelField,
+    structures: Sequence[tuple[int, str, tuple[float, float, float]]],
+    folder: Path,
+    options: MeshOptions,
+    *,
+    subdir: str = MESHES_DIR,
+    glb_name: str = COMBINED_GLB,
+    progress: Callable[[str], None] = lambda step: None,
+) -> dict[int, WrittenMesh]:
+    """Extract and write the meshes of (label, name, sRGB colour) structures into folder."""
+    options.check()
+    meshes = extract_meshes(
+        field,
+        [label for label, _, _ in structures],
+        smoothing=options.smoothing,
+        decimate=options.decimate,
+        progress=progress,
+    )
+    target = Path(folder) / subdir if subdir else Path(folder)
+    target.mkdir(parents=True, exist_ok=True)
+    prefix = f"{subdir}/" if subdir else ""
+    progress(f"writing {options.format}")
+    written: dict[int, WrittenMesh] = {}
+    present = [(lab, name, color, meshes[lab]) for lab, name, color in structures if lab in meshes]
+    if options.format == "glb":
+        write_glb(target / glb_name, present)
+        for label, _, _, mesh in present:
+            written[label] = WrittenMesh(prefix + glb_name, mesh.triangle_count)
+        return written
+    for label, name, color, mesh in present:
+        stem = f"{label}_{safe_name(name)}"
+        path = target / f"{stem}.{options.format}"
+        _write_one(path, mesh, name, color, options.format)
+        written[label] = WrittenMesh(prefix + path.name, mesh.triangle_count)
+    return written
+
+
+def _write_one(path: Path, mesh: Mesh, name: str, color, fmt: str) -> None:
+    if fmt == "ply":
+        write_ply(path, mesh, color)
+    elif fmt == "stl":
+        write_stl(path, mesh, name)
+    else:
+        write_obj(path, mesh, name, color)
+
+
+@dataclass
+class MeshResult:
+    """What ``label-volumes mesh`` produced, for the closing summary."""
+
+    out: Path
+    structures: int
+    triangles: int
+    seconds: float
+
+    def summary(self) -> str:
+        """The one-line closing summary."""
+        return (
+            f"wrote {self.structures} meshes, {self.triangles} triangles to {self.out} "
+            f"in {self.seconds:.1f} s"
+        )
+
+
+def make_meshes(
+    source: Path,
+    out: Path,
+    *,
+    colors: Path | None = None,
+    labels: set[int] | None = None,
+    options: MeshOptions | None = None,
+    force: bool = False,
+    progress: Callable[[str], None] = lambda step: None,
+    warn: Callable[[str], None] = lambda message: None,
+) -> MeshResult:
+    """``label-volumes mesh``: meshes alone, into OUT (a folder, or a .glb file), atomically."""
+    import os
+    import tempfile
+
+    from .colortables import read_color_table
+    from .output import atomic_folder, check_output
+    from .readers import read_label_field
+    from .structures import resolve_structures
+
+    start = time.perf_counter()
+    options = options or MeshOptions()
+    out = Path(out)
+    single = out.suffix.lower() == ".glb"
+    if single:
+        options.format = "glb"
+    options.check()
+    if single:
+        if out.exists() and not force:
+            from .errors import OutputError
+
+            raise OutputError(f"{out} exists (use --force to replace it)")
+        if not out.parent.is_dir():
+            raise ArgumentError(f"-o {out}: the folder {out.parent} does not exist")
+    else:
+        check_output(out, force)
+    table = read_color_table(colors) if colors is not None else None
+    field = read_label_field(source).right_handed()
+    present = [int(v) for v in present_labels(field.labels)]
+    if labels is not None:
+        present = [v for v in present if v in labels]
+        if not present:
+            from .errors import InputError
+
+            raise InputError("none of the labels asked for with --labels occur in the volume")
+    named, warnings = resolve_structures(present, table, field.segments or None)
+    for message in warnings:
+        warn(message)
+    rows = [(label, *named[label]) for label in present]
+    if single:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
+        os.close(fd)
+        try:
+            written = write_meshes(
+                field, rows, Path(tmp_name).parent, options, subdir="",
+                glb_name=Path(tmp_name).name, progress=progress,
+            )  # fmt: skip
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp_name, 0o666 & ~umask)  # mkstemp makes it private
+            os.replace(tmp_name, out)
+        finally:
+            if os.path.exists(tmp_name):
+                os.unlink(tmp_name)
+    else:
+        with atomic_folder(out, force) as tmp:
+            written = write_meshes(field, rows, tmp, options, subdir="", progress=progress)
+    triangles = sum(w.triangle_count for w in written.values())
+    return MeshResult(out, len(written), triangles, time.perf_counter() - start)

@@ -1,0 +1,119 @@
+"""VTK's side of the meshes: surface nets over all labels, windowed-sinc smoothing, decimation.
+
+Numpy arrays in, numpy arrays out (points in voxel index coordinates); :mod:`.meshes` does the
+rest. Traps handled here: ``vtkSurfaceNets3D`` must be given every label explicitly (left to
+itself it extracts only some), and its own smoothing shrinks small structures (5-12 %) and
+opens cracks, so it is off and ``vtkWindowedSincPolyDataFilter`` smooths the shared mesh.
+Imported only when meshes are made (the converter's grids need no VTK filters).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from vtkmodules.util import numpy_support as nps
+from vtkmodules.vtkCommonCore import vtkPoints
+from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkImageData, vtkPolyData
+from vtkmodules.vtkFiltersCore import (
+    vtkDecimatePro,
+    vtkSurfaceNets3D,
+    vtkWindowedSincPolyDataFilter,
+)
+
+
+def label_surfaces(
+    labels: np.ndarray, wanted: Sequence[int], smoothing: int = 0, pass_band: float = 0.001
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interfaces of ``wanted`` labels: points (N, 3) float32 in index space, quads (M, 4)
+    int64 and label pairs (M, 2) int64 (the first label is on the side the normal leaves).
+
+    ``smoothing`` windowed-sinc iterations run on the whole quad mesh (0: none).
+    """
+    image = vtkImageData()
+    image.SetDimensions(*labels.shape)
+    flat = np.ravel(labels, order="F")
+    if flat.dtype.kind == "u" and flat.dtype.itemsize == 4:
+        flat = flat.astype(np.int64)  # VTK wraps uint32 scalars poorly in SetLabel's doubles
+    image.GetPointData().SetScalars(nps.numpy_to_vtk(flat, deep=False))
+    nets = vtkSurfaceNets3D()
+    nets.SetInputData(image)
+    nets.SetNumberOfLabels(len(wanted))
+    for n, label in enumerate(wanted):
+        nets.SetLabel(n, float(label))
+    nets.SetBackgroundLabel(0)
+    nets.SmoothingOff()
+    nets.SetOutputMeshTypeToQuads()
+    nets.Update()
+    mesh = nets.GetOutput()
+    if smoothing and mesh.GetNumberOfCells():
+        sinc = vtkWindowedSincPolyDataFilter()
+        sinc.SetInputData(mesh)
+        sinc.SetNumberOfIterations(int(smoothing))
+        sinc.SetPassBand(pass_band)
+        sinc.NonManifoldSmoothingOn()  # junctions of three structures move along their line
+        sinc.NormalizeCoordinatesOn()
+        sinc.BoundarySmoothingOff()  # where the field's border cuts a structure
+        sinc.FeatureEdgeSmoothingOff()
+        sinc.Update()
+        smoothed = sinc.GetOutput()
+        smoothed.GetCellData().ShallowCopy(mesh.GetCellData())
+        mesh = smoothed
+    if not mesh.GetNumberOfCells():
+        return np.zeros((0, 3), np.float32), np.zeros((0, 4), np.int64), np.zeros((0, 2), np.int64)
+    points = nps.vtk_to_numpy(mesh.GetPoints().GetData()).astype(np.float32)
+    quads = nps.vtk_to_numpy(mesh.GetPolys().GetConnectivityArray()).reshape(-1, 4)
+    pairs = nps.vtk_to_numpy(mesh.GetCellData().GetArray("BoundaryLabels"))
+    return points, quads.astype(np.int64), pairs.astype(np.int64).reshape(-1, 2)
+
+
+def decimate(
+    points: np.ndarray, triangles: np.ndarray, pairs: np.ndarray, keep: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Keep about ``keep`` of the triangles of every interface (one label pair) on its own,
+    with its border vertices fixed: the junction lines stay where they were, so neighbouring
+    interfaces still meet vertex for vertex. Vertices are welded again by position."""
+    key = pairs[:, 0] * (int(pairs.max()) + 1) + pairs[:, 1]
+    order = np.argsort(key, kind="stable")
+    key, tris, tri_pairs = key[order], triangles[order], pairs[order]
+    bounds = np.flatnonzero(np.diff(key)) + 1
+    out_points, out_tris, out_pairs = [], [], []
+    offset = 0
+    for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(key)], strict=True):
+        patch = tris[lo:hi]
+        used, inverse = np.unique(patch, return_inverse=True)
+        local = inverse.reshape(-1, 3)
+        pts, faces = points[used], local
+        if len(local) >= 8:
+            poly = vtkPolyData()
+            vp = vtkPoints()
+            vp.SetData(nps.numpy_to_vtk(points[used].astype(np.float32), deep=True))
+            poly.SetPoints(vp)
+            cells = vtkCellArray()
+            offsets = np.arange(0, 3 * len(local) + 1, 3, dtype=np.int64)
+            cells.SetData(
+                nps.numpy_to_vtkIdTypeArray(offsets, deep=True),
+                nps.numpy_to_vtkIdTypeArray(local.ravel().astype(np.int64), deep=True),
+            )
+            poly.SetPolys(cells)
+            pro = vtkDecimatePro()
+            pro.SetInputData(poly)
+            pro.SetTargetReduction(1.0 - keep)
+            pro.PreserveTopologyOn()
+            pro.BoundaryVertexDeletionOff()
+            pro.SplittingOff()
+            pro.Update()
+            result = pro.GetOutput()
+            if result.GetNumberOfCells():
+                pts = nps.vtk_to_numpy(result.GetPoints().GetData()).astype(np.float32)
+                conn = nps.vtk_to_numpy(result.GetPolys().GetConnectivityArray())
+                faces = conn.reshape(-1, 3)
+        out_points.append(pts)
+        out_tris.append(faces + offset)
+        out_pairs.append(np.repeat(tri_pairs[lo : lo + 1], len(faces), axis=0))
+        offset += len(pts)
+    all_points = np.concatenate(out_points)
+    # weld: border vertices of neighbouring interfaces are bit-identical copies
+    welded, index = np.unique(all_points, axis=0, return_inverse=True)
+    all_tris = index.reshape(-1)[np.concatenate(out_tris)]
+    return welded, all_tris.astype(np.uint32), np.concatenate(out_pairs)

@@ -1,0 +1,285 @@
+"""Surface meshes: closed, welded to their neighbours, placed, sized and smooth, in every format.
+
+Every check is independent arithmetic on the mesh arrays and on the label field's geometry as
+the sample's generator defines it (not VTK's). The sample is stored mirrored, so orientation
+and placement are checked through the right-handed conversion too.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from label_volumes.convert.mesh_export import MeshOptions, make_meshes, write_meshes
+from label_volumes.convert.mesh_io import read_mesh_file
+from label_volumes.convert.meshes import extract_meshes, present_labels
+from label_volumes.convert.readers import read_label_field
+
+from helpers import SAMPLE_COLORS as COLORS
+from helpers import SAMPLE_LABELS as SAMPLE
+from helpers import run
+
+
+@pytest.fixture(scope="module")
+def truth():
+    """The sample's labels as stored and its geometry, from the generator."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_sample", SAMPLE.parent / "make_sample.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.make_labels()
+
+
+@pytest.fixture(scope="module")
+def meshes():
+    field = read_label_field(SAMPLE).right_handed()
+    return extract_meshes(field, present_labels(field.labels))
+
+
+def _world(geometry: dict, ijk: np.ndarray) -> np.ndarray:
+    d, sp, o = (np.asarray(geometry[k], float) for k in ("direction", "spacing", "origin"))
+    return np.asarray(ijk, float) * sp @ d.T + o
+
+
+def _enclosed_volume(mesh) -> float:
+    v = mesh.vertices.astype(np.float64)
+    t = mesh.triangles
+    return float(np.einsum("ij,ij->i", v[t[:, 0]], np.cross(v[t[:, 1]], v[t[:, 2]])).sum() / 6)
+
+
+def _edge_uses(mesh) -> np.ndarray:
+    """How many triangles use each edge, with vertices welded by position."""
+    _, weld = np.unique(mesh.vertices, axis=0, return_inverse=True)
+    t = weld.reshape(-1)[mesh.triangles]
+    edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    return np.unique(edges, axis=0, return_counts=True)[1]
+
+
+def _mean_neighbour_angle(mesh) -> float:
+    """Mean angle (degrees) between the normals of triangles that share an edge."""
+    v, t = mesh.vertices.astype(np.float64), mesh.triangles.astype(np.int64)
+    n = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    edges = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    face = np.tile(np.arange(len(t)), 3)
+    key = edges[:, 0] * len(v) + edges[:, 1]
+    order = np.argsort(key, kind="stable")
+    key, face = key[order], face[order]
+    same = key[1:] == key[:-1]
+    cos = np.clip((n[face[:-1][same]] * n[face[1:][same]]).sum(1), -1.0, 1.0)
+    return float(np.degrees(np.arccos(cos)).mean())
+
+
+def test_every_structure_mesh_is_closed_and_faces_outward(meshes, truth):
+    labels, _ = truth
+    assert sorted(meshes) == sorted(int(v) for v in np.unique(labels) if v)
+    for label, mesh in meshes.items():
+        uses = _edge_uses(mesh)
+        assert uses.min() == uses.max() == 2, label  # no structure reaches the field's border
+        assert _enclosed_volume(mesh) > 0, label  # outward normals, though the file mirrors
+
+
+def test_neighbours_share_their_boundary_exactly(meshes):
+    """Across all meshes, each triangle occurs once (against the background) or twice, in
+    opposite windings (a boundary two structures share): no gaps and no overlaps."""
+    seen: dict[bytes, list[tuple[int, tuple]]] = {}
+    for label, mesh in meshes.items():
+        corners = mesh.vertices[mesh.triangles]  # (M, 3, 3)
+        for tri in corners:
+            keys = [c.tobytes() for c in tri]
+            start = keys.index(min(keys))
+            cyclic = tuple(keys[start:] + keys[:start])
+            seen.setdefault(b"".join(sorted(keys)), []).append((label, cyclic))
+    shared = 0
+    for uses in seen.values():
+        assert len(uses) in (1, 2)
+        if len(uses) == 2:
+            (a, wa), (b, wb) = uses
+            assert a != b
+            assert wa == (wb[0], wb[2], wb[1])  # the same triangle, wound the other way
+            shared += 1
+    assert shared > 5000  # hemispheres, white matter, ventricles, ... touch over large areas
+
+
+def test_vertices_lie_within_a_voxel_diagonal_of_their_boundary_voxels(meshes, truth):
+    """Each vertex, in world mm, is within one voxel diagonal of a voxel of its structure that
+    touches another label (the voxels within 3 index steps of the vertex are searched: more
+    than a diagonal on every axis)."""
+    labels, geometry = truth
+    d, sp, o = (np.asarray(geometry[k], float) for k in ("direction", "spacing", "origin"))
+    to_index = np.linalg.inv(d @ np.diag(sp))
+    diagonal = float(np.linalg.norm(sp))
+    steps = np.stack(np.meshgrid(*[np.arange(-3, 4)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    shape = np.array(labels.shape)
+    for label, mesh in meshes.items():
+        inside = np.pad(labels == label, 1)
+        interior = inside.copy()
+        for axis in range(3):
+            for step in (-1, 1):
+                interior &= np.roll(inside, step, axis)
+        boundary = inside & ~interior  # padded by one voxel on each side
+        ijk = np.rint((mesh.vertices.astype(np.float64) - o) @ to_index.T).astype(int)
+        cand = ijk[:, None, :] + steps[None, :, :]  # (N, 343, 3) file indices
+        ok = np.all((cand >= -1) & (cand <= shape), axis=-1)
+        safe = np.clip(cand + 1, 0, shape + 1)
+        hit = boundary[safe[..., 0], safe[..., 1], safe[..., 2]] & ok
+        dist = np.linalg.norm(
+            _world(geometry, cand.reshape(-1, 3)).reshape(cand.shape) - mesh.vertices[:, None, :],
+            axis=-1,
+        )
+        nearest = np.where(hit, dist, np.inf).min(axis=1)
+        assert nearest.max() <= diagonal, (label, float(nearest.max()), diagonal)
+
+
+def test_enclosed_volume_matches_the_voxel_count(meshes, truth):
+    labels, geometry = truth
+    voxel = float(np.prod(geometry["spacing"]))
+    checked = 0
+    for label, mesh in meshes.items():
+        count = int((labels == label).sum())
+        if count >= 1000:
+            ratio = _enclosed_volume(mesh) / (count * voxel)
+            assert abs(ratio - 1) <= 0.05, (label, ratio)
+            checked += 1
+    assert checked == 9
+
+
+def test_default_smoothing_removes_the_voxel_steps():
+    field = read_label_field(SAMPLE).right_handed()
+    labels = present_labels(field.labels)
+    steps = extract_meshes(field, labels, smoothing=0)
+    smooth = extract_meshes(field, labels)
+    raw = np.mean([_mean_neighbour_angle(m) for m in steps.values()])
+    done = np.mean([_mean_neighbour_angle(m) for m in smooth.values()])
+    print(f"mean angle between neighbouring triangles: unsmoothed {raw:.1f}, default {done:.1f}")
+    assert raw > 15.0
+    assert done <= 12.0
+    # unsmoothed surface nets are exact: the enclosed volume is the voxel volume
+    voxel = float(np.prod(field.spacing))
+    for label, mesh in steps.items():
+        count = int((field.labels == label).sum())
+        assert _enclosed_volume(mesh) == pytest.approx(count * voxel, rel=1e-4)
+
+
+def test_mirrored_and_right_handed_files_give_the_same_surfaces(tmp_path, truth):
+    """The same world content stored with the opposite handedness: the same triangles."""
+    import nibabel as nib
+
+    labels, geometry = truth
+    m = np.eye(4)
+    m[:3, :3] = np.asarray(geometry["direction"]) @ np.diag(geometry["spacing"])
+    m[:3, 3] = geometry["origin"]
+    flip = np.eye(4)
+    flip[2, 2], flip[2, 3] = -1.0, labels.shape[2] - 1
+    mirrored, twin = tmp_path / "a.nii.gz", tmp_path / "b.nii.gz"
+    nib.save(nib.Nifti1Image(labels, m), str(mirrored))
+    nib.save(nib.Nifti1Image(np.ascontiguousarray(labels[:, :, ::-1]), m @ flip), str(twin))
+    a, b = (read_label_field(p).right_handed() for p in (mirrored, twin))
+    assert np.linalg.det(m[:3, :3]) < 0 < np.linalg.det((m @ flip)[:3, :3])
+    ma, mb = (extract_meshes(f, [13], smoothing=0)[13] for f in (a, b))
+    assert ma.triangle_count == mb.triangle_count
+    np.testing.assert_allclose(
+        np.sort(ma.vertices, axis=0), np.sort(mb.vertices, axis=0), atol=1e-3
+    )
+    assert _enclosed_volume(ma) == pytest.approx(_enclosed_volume(mb), rel=1e-5)
+
+
+@pytest.mark.parametrize("fmt", ["ply", "stl", "obj", "glb"])
+def test_every_format_reads_back_as_written(tmp_path, fmt):
+    field = read_label_field(SAMPLE).right_handed()
+    rows = [(40, "left_caudate_nucleus", (0.9, 0.3, 0.25)), (300, "corpus_callosum", (1, 1, 0))]
+    meshes = extract_meshes(field, [40, 300])
+    written = write_meshes(field, rows, tmp_path, MeshOptions(fmt))
+    for label, name, _ in rows:
+        back = read_mesh_file(tmp_path / written[label].file)
+        mesh = back[name] if fmt == "glb" else next(iter(back.values()))
+        assert mesh.triangle_count == written[label].triangle_count == meshes[label].triangle_count
+        np.testing.assert_allclose(
+            np.sort(mesh.vertices, axis=0), np.sort(meshes[label].vertices, axis=0), atol=2e-4
+        )
+    if fmt == "ply":
+        header = (tmp_path / written[40].file).read_bytes()[:400]
+        assert b"property uchar red" in header and b"format binary_little_endian" in header
+
+
+def test_decimation_keeps_meshes_closed_and_welded():
+    field = read_label_field(SAMPLE).right_handed()
+    labels = present_labels(field.labels)
+    full = extract_meshes(field, labels)
+    half = extract_meshes(field, labels, decimate=0.5)
+    ratio = sum(m.triangle_count for m in half.values()) / sum(
+        m.triangle_count for m in full.values()
+    )
+    assert 0.35 <= ratio <= 0.65
+    for label, mesh in half.items():
+        uses = _edge_uses(mesh)
+        assert uses.min() == uses.max() == 2, label
+        full_volume = _enclosed_volume(full[label])
+        assert _enclosed_volume(mesh) == pytest.approx(full_volume, rel=0.05), label
+
+
+def test_convert_with_meshes_records_them_in_the_manifest(tmp_path, capsys):
+    code, _, err = run(
+        capsys, "convert", str(SAMPLE), "--colors", str(COLORS), "-o", str(tmp_path / "a"),
+        "--meshes",
+    )  # fmt: skip
+    assert code == 0, err
+    data = json.loads((tmp_path / "a" / "atlas.json").read_text())
+    assert data["mesh_format"] == "glb" and data["mesh_smoothing"] == 25
+    glb = read_mesh_file(tmp_path / "a" / "meshes" / "atlas.glb")
+    for s in data["structures"]:
+        assert s["mesh_file"] == "meshes/atlas.glb"
+        assert s["triangle_count"] == glb[s["name"]].triangle_count > 0
+
+
+def test_mesh_command_writes_one_glb(tmp_path, capsys):
+    out = tmp_path / "brain.glb"
+    code, stdout, err = run(capsys, "mesh", str(SAMPLE), "--colors", str(COLORS), "-o", str(out))
+    assert code == 0, err
+    assert stdout.startswith("wrote 12 meshes, ")
+    assert len(read_mesh_file(out)) == 12
+    assert oct(out.stat().st_mode & 0o777) != oct(0o600)
+    assert [p.name for p in tmp_path.iterdir()] == ["brain.glb"]  # no partial file left
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--mesh-smoothing", "-1"], "--mesh-smoothing must be an iteration count"),
+        (["--decimate", "0"], "--decimate is the fraction of triangles to keep"),
+        (["--decimate", "1.5"], "--decimate is the fraction of triangles to keep"),
+    ],
+)
+def test_bad_mesh_options_exit_2(tmp_path, capsys, args, message):
+    code, _, err = run(capsys, "mesh", str(SAMPLE), "-o", str(tmp_path / "m"), *args)
+    assert code == 2
+    assert message in err.strip().splitlines()[-1]
+    assert not (tmp_path / "m").exists()
+
+
+def test_glb_imports_in_blender_where_the_volumes_are(tmp_path, blender, meshes):
+    """Blender's own glTF importer: one object per structure, named, coloured, in place."""
+    import addon_utils
+
+    from label_volumes.convert.colors import srgb_to_linear
+
+    out = tmp_path / "atlas.glb"
+    result = make_meshes(SAMPLE, out, colors=COLORS)
+    assert result.structures == 12
+    addon_utils.enable("io_scene_gltf2", default_set=False)
+    assert blender.ops.import_scene.gltf(filepath=str(out)) == {"FINISHED"}
+    table = {int(r.split(",")[0]): r.split(",") for r in COLORS.read_text().splitlines()[1:]}
+    objects = {o.name: o for o in blender.data.objects if o.type == "MESH"}
+    assert len(objects) == 12
+    for label, row in table.items():
+        obj = objects[row[1]]
+        world = np.array([obj.matrix_world @ v.co for v in obj.data.vertices]) * 1000.0
+        ours = meshes[label].vertices
+        assert len(world) == len(ours)
+        np.testing.assert_allclose(np.sort(world, axis=0), np.sort(ours, axis=0), atol=0.1)
+        base = obj.data.materials[0].node_tree.nodes["Principled BSDF"].inputs["Base Color"]
+        want = [srgb_to_linear(int(c) / 255) for c in row[2:5]]
+        np.testing.assert_allclose(list(base.default_value)[:3], want, atol=1e-3)
