@@ -163,9 +163,18 @@ def _convert_sources(frames: Sequence[Frame], say: Say) -> None:
 # ---------------------------------------------------------------------------- worker processes
 
 
-def worker_command(frames_file: Path, verbose: bool = False) -> list[str]:
+def worker_command(frames_file: Path, verbose: bool = False, threads: int | None = None
+                   ) -> list[str]:  # fmt: skip
     """The command of a worker process rendering the frames pickled in ``frames_file``."""
-    return [sys.executable, "-m", __name__, str(frames_file), *(["--verbose"] if verbose else [])]
+    return [
+        sys.executable, "-m", __name__, str(frames_file), *(["--verbose"] if verbose else []),
+        *([f"--threads={threads}"] if threads else []),
+    ]  # fmt: skip
+
+
+def shared_threads(processes: int) -> int | None:
+    """Cycles threads for each of ``processes`` rendering on this machine (None: one)."""
+    return max(1, (os.cpu_count() or 1) // processes) if processes > 1 else None
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
@@ -189,7 +198,10 @@ def _frames_file(frames: Sequence[Frame]) -> Iterator[Path]:
 
 
 def run_worker(
-    frames: Sequence[Frame], on: Callable[[Frame, str], None], verbose: bool = False
+    frames: Sequence[Frame],
+    on: Callable[[Frame, str], None],
+    verbose: bool = False,
+    threads: int | None = None,
 ) -> str:
     """Render ``frames`` in a new worker process, passing its frame events to ``on`` as they
     come; returns its error message, or '' where it succeeded. Its stderr goes to a temporary
@@ -200,8 +212,8 @@ def run_worker(
         _frames_file(frames) as file,
         tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace") as stderr,
         subprocess.Popen(
-            worker_command(file, verbose), stdout=subprocess.PIPE, stderr=stderr, text=True,
-            preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+            worker_command(file, verbose, threads), stdout=subprocess.PIPE, stderr=stderr,
+            text=True, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         ) as proc,
     ):  # fmt: skip
         assert proc.stdout is not None
@@ -234,7 +246,7 @@ def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Pr
             if what != "start":
                 progress(f, what, f" (worker {n})")
 
-        error = run_worker(chunk, on, verbose)
+        error = run_worker(chunk, on, verbose, shared_threads(len(chunks)))
         if error:
             errors.append(f"worker {n}: {error}")
 
@@ -250,11 +262,13 @@ def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Pr
 # ---------------------------------------------------------------------------- Dask
 
 
-def render_task(frames: Sequence[Frame], verbose: bool = False) -> list[tuple[int, str]]:
+def render_task(
+    frames: Sequence[Frame], verbose: bool = False, threads: int | None = None
+) -> list[tuple[int, str]]:
     """A Dask task: render ``frames`` in a new worker process; returns (index, done|skipped)
     per frame. Raises RuntimeError (Dask then retries the task) where the process fails."""
     events: list[tuple[int, str]] = []
-    error = run_worker(frames, lambda f, what: events.append((f.index, what)), verbose)
+    error = run_worker(frames, lambda f, what: events.append((f.index, what)), verbose, threads)
     if error:
         raise RuntimeError(error)
     return [(i, w) for i, w in events if w != "start"]
@@ -306,9 +320,11 @@ def _run_dask(frames: Sequence[Frame], options: BatchOptions, progress: _Progres
         workers = max(1, len(client.scheduler_info().get("workers", {})))
         size = options.task_frames or math.ceil(len(frames) / (2 * workers))
         chunks = _chunks(frames, size)
+        local = (options.dask or "").startswith("local:")  # workers sharing this machine
         futures = client.map(
-            render_task, chunks, verbose=options.verbose, retries=TASK_RETRIES, pure=False
-        )
+            render_task, chunks, verbose=options.verbose,
+            threads=shared_threads(workers) if local else None, retries=TASK_RETRIES, pure=False,
+        )  # fmt: skip
         by_index = {f.index: f for f in frames}
         try:
             for future in as_completed(futures):
@@ -322,7 +338,8 @@ def _run_dask(frames: Sequence[Frame], options: BatchOptions, progress: _Progres
 
 
 def _worker_main(argv: Sequence[str]) -> int:
-    """``python -m ...addon.farm FRAMES.pickle [--verbose]``: render, one JSON line a frame."""
+    """``python -m ...addon.farm FRAMES.pickle [--verbose] [--threads=N]``: render, one JSON
+    line a frame."""
     from .frame_render import render_frames
     from .render_cli import hidden_output
 
@@ -335,7 +352,8 @@ def _worker_main(argv: Sequence[str]) -> int:
 
     try:
         with hidden_output(hide="--verbose" not in argv):
-            render_frames(frames, on_frame=on)
+            threads = [int(a.split("=", 1)[1]) for a in argv if a.startswith("--threads=")]
+            render_frames(frames, on_frame=on, threads=threads[0] if threads else None)
     except LabelVolumesError as exc:
         sys.stdout.write(json.dumps({"error": str(exc)}) + "\n")
         return exc.exit_code

@@ -15,7 +15,9 @@ of the frame's settings (:func:`settings_hash`); a rerun skips an image whose si
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
+import importlib.metadata
 import json
 import os
 import re
@@ -207,9 +209,18 @@ def _file_identity(path: Path | None) -> Any:
     return [str(path), st.st_size, st.st_mtime_ns]
 
 
+@functools.cache
+def _bpy_version() -> str | None:
+    """The installed bpy wheel's version (without importing bpy), or None inside Blender."""
+    try:
+        return importlib.metadata.version("bpy")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def settings_hash(frame: Frame) -> str:
     """A hash of everything the frame's image depends on: the still job (but where it is
-    written), the orbit angle, the source and colour table files and this version."""
+    written), the orbit angle, the source and colour table files, this version and bpy's."""
     values = dataclasses.asdict(frame.job)
     for name in ("output", "save_blend", "movie"):
         values.pop(name, None)
@@ -219,6 +230,7 @@ def settings_hash(frame: Frame) -> str:
         "source": _file_identity(frame.job.source),
         "colors": _file_identity(frame.job.colors),
         "version": __version__,
+        "bpy": _bpy_version(),
     }
     text = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
