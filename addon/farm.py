@@ -40,7 +40,16 @@ TASK_RETRIES = 3
 
 
 class FarmError(LabelVolumesError):
-    """A worker process or a Dask task failed for good (exit code 1)."""
+    """A worker process or a Dask task failed for good: the worker's own error and exit code
+    (2 for a bad argument found while rendering, 1 otherwise)."""
+
+    def __init__(self, message: str, exit_code: int = 1, reported: bool = False) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.reported = reported  # the worker said why (a bad input: trying again won't help)
+
+    def __reduce__(self) -> tuple[Any, ...]:  # Dask sends it back pickled: keep the code
+        return (type(self), (str(self), self.exit_code, self.reported))
 
 
 @dataclass
@@ -202,12 +211,12 @@ def run_worker(
     on: Callable[[Frame, str], None],
     verbose: bool = False,
     threads: int | None = None,
-) -> str:
+) -> None:
     """Render ``frames`` in a new worker process, passing its frame events to ``on`` as they
-    come; returns its error message, or '' where it succeeded. Its stderr goes to a temporary
-    file (a pipe nobody reads while the events are followed could fill up and stall it)."""
+    come; raises FarmError where it fails. Its stderr goes to a temporary file (a pipe nobody
+    reads while the events are followed could fill up and stall it)."""
     by_index = {f.index: f for f in frames}
-    error = ""
+    error, code, reported = "", 1, False
     with (
         _frames_file(frames) as file,
         tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace") as stderr,
@@ -226,7 +235,7 @@ def run_worker(
             if not isinstance(event, dict):
                 continue
             if "error" in event:
-                error = event["error"]
+                error, code, reported = str(event["error"]), int(event.get("code", 1)), True
             elif event.get("index") in by_index:
                 on(by_index[event["index"]], event["what"])
         proc.wait()
@@ -234,21 +243,23 @@ def run_worker(
         if proc.returncode != 0 and not error:
             tail = stderr.read().strip().splitlines()[-3:]
             error = f"worker exited with code {proc.returncode}: " + " | ".join(tail)
-    return error
+    if error:
+        raise FarmError(error, code, reported)
 
 
 def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Progress) -> None:
     """Each chunk in its own worker process, all at once; combined progress."""
-    errors: list[str] = []
+    errors: list[FarmError] = []
 
     def work(n: int, chunk: Sequence[Frame]) -> None:
         def on(f: Frame, what: str) -> None:
             if what != "start":
                 progress(f, what, f" (worker {n})")
 
-        error = run_worker(chunk, on, verbose, shared_threads(len(chunks)))
-        if error:
-            errors.append(f"worker {n}: {error}")
+        try:
+            run_worker(chunk, on, verbose, shared_threads(len(chunks)))
+        except FarmError as exc:
+            errors.append(FarmError(f"worker {n}: {exc}", exc.exit_code))
 
     threads = [threading.Thread(target=work, args=(n, c)) for n, c in enumerate(chunks, 1)]
     for thread in threads:
@@ -256,7 +267,7 @@ def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Pr
     for thread in threads:
         thread.join()
     if errors:
-        raise FarmError(errors[0])
+        raise errors[0]
 
 
 # ---------------------------------------------------------------------------- Dask
@@ -264,14 +275,18 @@ def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Pr
 
 def render_task(
     frames: Sequence[Frame], verbose: bool = False, threads: int | None = None
-) -> list[tuple[int, str]]:
+) -> tuple[list[tuple[int, str]], FarmError | None]:
     """A Dask task: render ``frames`` in a new worker process; returns (index, done|skipped)
-    per frame. Raises RuntimeError (Dask then retries the task) where the process fails."""
+    per frame, and the error the worker reported (a bad input, the same on every try), if any.
+    Raises FarmError, so that Dask retries the task, where the process crashed."""
     events: list[tuple[int, str]] = []
-    error = run_worker(frames, lambda f, what: events.append((f.index, what)), verbose, threads)
-    if error:
-        raise RuntimeError(error)
-    return [(i, w) for i, w in events if w != "start"]
+    try:
+        run_worker(frames, lambda f, what: events.append((f.index, what)), verbose, threads)
+    except FarmError as exc:
+        if not exc.reported:
+            raise
+        return [], exc
+    return [(i, w) for i, w in events if w != "start"], None
 
 
 @contextlib.contextmanager
@@ -326,12 +341,15 @@ def _run_dask(frames: Sequence[Frame], options: BatchOptions, progress: _Progres
             threads=shared_threads(workers) if local else None, retries=TASK_RETRIES, pure=False,
         )  # fmt: skip
         by_index = {f.index: f for f in frames}
-        try:
-            for future in as_completed(futures):
-                for index, _ in future.result():  # "skipped": done by a lost attempt
-                    progress(by_index[index], "done", " (dask)")
-        except Exception as exc:  # a task failed for good: its error, one line
-            raise FarmError(f"a Dask task failed after {TASK_RETRIES} retries: {exc}") from None
+        for future in as_completed(futures):
+            try:
+                events, error = future.result()
+            except Exception as exc:  # crashed or lost on every try, or Dask's own trouble
+                raise FarmError(f"a Dask task failed {TASK_RETRIES + 1} times: {exc}") from None
+            if error is not None:
+                raise FarmError(f"a Dask task: {error}", error.exit_code)
+            for index, _ in events:  # "skipped": done by a lost attempt
+                progress(by_index[index], "done", " (dask)")
 
 
 # ---------------------------------------------------------------------------- worker main
@@ -355,7 +373,7 @@ def _worker_main(argv: Sequence[str]) -> int:
             threads = [int(a.split("=", 1)[1]) for a in argv if a.startswith("--threads=")]
             render_frames(frames, on_frame=on, threads=threads[0] if threads else None)
     except LabelVolumesError as exc:
-        sys.stdout.write(json.dumps({"error": str(exc)}) + "\n")
+        sys.stdout.write(json.dumps({"error": str(exc), "code": exc.exit_code}) + "\n")
         return exc.exit_code
     return 0
 

@@ -171,3 +171,30 @@ def test_a_dask_local_cluster_renders_the_same_frames_despite_a_killed_worker(se
     assert len(re.findall(r"^\[\d/6\] rendered .* \(dask\)$", err, re.M)) == 6
     assert_same_frames(tmp_path, serial)
     assert (tmp_path / "sweep.mp4").stat().st_size > 0
+
+
+@pytest.mark.render
+@pytest.mark.farm
+def test_an_error_in_a_worker_ends_the_run_with_its_message_and_code(tmp_path):
+    """A structure selector that matches nothing is found while the scene is built: in a
+    worker process or a Dask task as in one process, one line and exit code 2 (the task is
+    not retried: it would fail the same way)."""
+    (tmp_path / "sweep.toml").write_text(SCENE + 'structure = { "nomatch" = "hidden" }\n')
+    base = [
+        sys.executable,
+        "-m",
+        "label_volumes",
+        "render",
+        "--scene",
+        str(tmp_path / "sweep.toml"),
+    ]
+    for options, prefix in (
+        ((), ""), (("--workers", "2"), r"worker \d: "), (("--dask", "local:1"), "a Dask task: "),
+    ):  # fmt: skip
+        proc = subprocess.run([*base, *options], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2, proc.stderr
+        last = proc.stderr.strip().splitlines()[-1]
+        assert re.fullmatch(
+            f"label-volumes: error: {prefix}--structure 'nomatch' matches no structure", last
+        ), proc.stderr
+    assert not list(tmp_path.glob("*.png"))
