@@ -298,12 +298,35 @@ def set_vtk_camera(
     return obj
 
 
-def _framing_distance(radius: float, view_angle_deg: float, aspect: float, margin: float) -> float:
-    """Camera distance at which a sphere of ``radius`` fits both fields of view."""
-    half_v = math.radians(view_angle_deg) / 2.0
-    half_h = math.atan(math.tan(half_v) * aspect)
-    half = min(half_v, half_h)
-    return radius * margin / math.sin(half)
+def _framing_distance(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    towards_camera: np.ndarray,
+    view_up: Sequence[float],
+    view_angle_deg: float,
+    aspect: float,
+    margin: float,
+) -> float:
+    """The distance from the box centre at which all 8 corners of the box ``[lo, hi]`` project
+    inside the image, their extent ``margin`` times smaller than the image's: the box fills
+    the frame along its tighter side (a bounding sphere would leave it small in the frame)."""
+    d = towards_camera / np.linalg.norm(towards_camera)
+    up = np.asarray(view_up, dtype=np.float64)
+    right = np.cross(-d, up)
+    if not np.linalg.norm(right) > 1e-9:
+        raise ValueError("camera view up is zero or parallel to the view direction")
+    right /= np.linalg.norm(right)
+    up = np.cross(right, -d)
+    tan_v = math.tan(math.radians(view_angle_deg) / 2.0) / margin
+    tan_h = tan_v * aspect
+    centre = (lo + hi) / 2.0
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in
+                        (lo[2], hi[2])]) - centre  # fmt: skip
+    toward = corners @ d  # how far each corner sits towards the camera
+    need_h = toward + np.abs(corners @ right) / tan_h
+    need_v = toward + np.abs(corners @ up) / tan_v
+    radius = max(float(np.linalg.norm(hi - lo) / 2.0), 1e-6)
+    return max(float(need_h.max()), float(need_v.max()), 1.05 * radius)
 
 
 def _scene_aspect(scene: Any) -> float:
@@ -328,18 +351,18 @@ def frame_bounds_camera(
     default is the seed notebook's oblique view (its camera position minus its focal point)
     with its view up, so default renders compare directly with the seed's figures. The
     bounding sphere of the box, times ``margin``, fits the vertical field of view and, for a
-    portrait image, the horizontal one (from the scene's resolution). Returns the camera
+    portrait image, the horizontal one (from the scene's resolution): the projected box
+    corners span ``1 / margin`` of the image along its tighter side. Returns the camera
     object (also made ``scene.camera``).
     """
     lo = np.asarray(bbox_min_mm, dtype=np.float64)
     hi = np.asarray(bbox_max_mm, dtype=np.float64)
     centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(hi - lo) / 2.0), 1e-6)
     d = np.asarray(direction, dtype=np.float64)
     if not np.linalg.norm(d) > 0:
         raise ValueError("direction must be non-zero")
     d = d / np.linalg.norm(d)
-    dist = _framing_distance(radius, view_angle_deg, _scene_aspect(scene), margin)
+    dist = _framing_distance(lo, hi, d, view_up, view_angle_deg, _scene_aspect(scene), margin)
     cam = VtkCamera(
         position=tuple(centre + dist * d),
         focal_point=tuple(centre),
@@ -398,7 +421,7 @@ def standard_view(
     ``space`` names the atlas' axes: ``"RAS"`` (+x right, +y anterior, +z superior), ``"LPS"``
     (+x left, +y posterior, +z superior) or ``"unknown"``, which is treated as RAS: the views
     are then only correct if the data really is RAS, so label them as a guess. The box's
-    bounding sphere times ``margin`` fits both fields of view for image ``aspect`` (w / h).
+    projected corners span ``1 / margin`` of image ``aspect`` (w / h) along its tighter side.
     """
     key = name.strip().lower()
     if key not in STANDARD_VIEWS:
@@ -413,9 +436,9 @@ def standard_view(
     lo = np.asarray(bbox_min_mm, dtype=np.float64)
     hi = np.asarray(bbox_max_mm, dtype=np.float64)
     centre = (lo + hi) / 2.0
-    radius = max(float(np.linalg.norm(hi - lo) / 2.0), 1e-6)
-    dist = _framing_distance(radius, view_angle_deg, aspect, margin)
-    position = centre + dist * np.asarray(axes[towards])
+    d = np.asarray(axes[towards], dtype=np.float64)
+    dist = _framing_distance(lo, hi, d, axes[up_name], view_angle_deg, aspect, margin)
+    position = centre + dist * d
     return VtkCamera(
         position=tuple(position),
         focal_point=tuple(centre),
