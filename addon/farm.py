@@ -172,18 +172,9 @@ def _convert_sources(frames: Sequence[Frame], say: Say) -> None:
 # ---------------------------------------------------------------------------- worker processes
 
 
-def worker_command(frames_file: Path, verbose: bool = False, threads: int | None = None
-                   ) -> list[str]:  # fmt: skip
+def worker_command(frames_file: Path, verbose: bool = False) -> list[str]:
     """The command of a worker process rendering the frames pickled in ``frames_file``."""
-    return [
-        sys.executable, "-m", __name__, str(frames_file), *(["--verbose"] if verbose else []),
-        *([f"--threads={threads}"] if threads else []),
-    ]  # fmt: skip
-
-
-def shared_threads(processes: int) -> int | None:
-    """Cycles threads for each of ``processes`` rendering on this machine (None: one)."""
-    return max(1, (os.cpu_count() or 1) // processes) if processes > 1 else None
+    return [sys.executable, "-m", __name__, str(frames_file), *(["--verbose"] if verbose else [])]
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
@@ -210,7 +201,6 @@ def run_worker(
     frames: Sequence[Frame],
     on: Callable[[Frame, str], None],
     verbose: bool = False,
-    threads: int | None = None,
 ) -> None:
     """Render ``frames`` in a new worker process, passing its frame events to ``on`` as they
     come; raises FarmError where it fails. Its stderr goes to a temporary file (a pipe nobody
@@ -221,7 +211,7 @@ def run_worker(
         _frames_file(frames) as file,
         tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace") as stderr,
         subprocess.Popen(
-            worker_command(file, verbose, threads), stdout=subprocess.PIPE, stderr=stderr,
+            worker_command(file, verbose), stdout=subprocess.PIPE, stderr=stderr,
             text=True, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         ) as proc,
     ):  # fmt: skip
@@ -257,7 +247,7 @@ def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Pr
                 progress(f, what, f" (worker {n})")
 
         try:
-            run_worker(chunk, on, verbose, shared_threads(len(chunks)))
+            run_worker(chunk, on, verbose)
         except FarmError as exc:
             errors.append(FarmError(f"worker {n}: {exc}", exc.exit_code))
 
@@ -274,14 +264,14 @@ def _run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: _Pr
 
 
 def render_task(
-    frames: Sequence[Frame], verbose: bool = False, threads: int | None = None
+    frames: Sequence[Frame], verbose: bool = False
 ) -> tuple[list[tuple[int, str]], FarmError | None]:
     """A Dask task: render ``frames`` in a new worker process; returns (index, done|skipped)
     per frame, and the error the worker reported (a bad input, the same on every try), if any.
     Raises FarmError, so that Dask retries the task, where the process crashed."""
     events: list[tuple[int, str]] = []
     try:
-        run_worker(frames, lambda f, what: events.append((f.index, what)), verbose, threads)
+        run_worker(frames, lambda f, what: events.append((f.index, what)), verbose)
     except FarmError as exc:
         if not exc.reported:
             raise
@@ -335,11 +325,9 @@ def _run_dask(frames: Sequence[Frame], options: BatchOptions, progress: _Progres
         workers = max(1, len(client.scheduler_info().get("workers", {})))
         size = options.task_frames or math.ceil(len(frames) / (2 * workers))
         chunks = _chunks(frames, size)
-        local = (options.dask or "").startswith("local:")  # workers sharing this machine
         futures = client.map(
-            render_task, chunks, verbose=options.verbose,
-            threads=shared_threads(workers) if local else None, retries=TASK_RETRIES, pure=False,
-        )  # fmt: skip
+            render_task, chunks, verbose=options.verbose, retries=TASK_RETRIES, pure=False
+        )
         by_index = {f.index: f for f in frames}
         for future in as_completed(futures):
             try:
@@ -356,8 +344,7 @@ def _run_dask(frames: Sequence[Frame], options: BatchOptions, progress: _Progres
 
 
 def _worker_main(argv: Sequence[str]) -> int:
-    """``python -m ...addon.farm FRAMES.pickle [--verbose] [--threads=N]``: render, one JSON
-    line a frame."""
+    """``python -m ...addon.farm FRAMES.pickle [--verbose]``: render, one JSON line a frame."""
     from .frame_render import render_frames
     from .render_cli import hidden_output
 
@@ -370,8 +357,7 @@ def _worker_main(argv: Sequence[str]) -> int:
 
     try:
         with hidden_output(hide="--verbose" not in argv):
-            threads = [int(a.split("=", 1)[1]) for a in argv if a.startswith("--threads=")]
-            render_frames(frames, on_frame=on, threads=threads[0] if threads else None)
+            render_frames(frames, on_frame=on)
     except LabelVolumesError as exc:
         sys.stdout.write(json.dumps({"error": str(exc), "code": exc.exit_code}) + "\n")
         return exc.exit_code

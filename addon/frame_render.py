@@ -47,13 +47,11 @@ def render_frames(
     report: Callable[[str], None] | None = None,
     on_frame: OnFrame = _nothing,
     skip_done: bool = True,
-    threads: int | None = None,
 ) -> list[Path]:
     """Render ``frames`` (skipping those already rendered with the same settings); returns
     the images written. Blender is reset first, unless every frame is already done.
 
     ``report`` gets the lines of the scene build (a label field converted into the cache).
-    ``threads`` fixes Cycles' thread count (processes sharing a machine), else automatic.
     """
     todo = [f for f in frames if not (skip_done and is_done(f))]
     for f in frames:
@@ -82,9 +80,6 @@ def render_frames(
         for frame in todo:
             job = frame.job
             atlas = build_scene(job, scene, loaded, say)
-            if threads is not None:
-                scene.render.threads_mode = "FIXED"
-                scene.render.threads = threads
             cam = job_camera(atlas, job)
             if frame.orbit_deg is not None:
                 if cam is None:
