@@ -40,13 +40,22 @@ def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
     """Yield every non-zero label with its voxels, in increasing label order.
 
     ``labels`` is indexed [i, j, k]; flat indices are ``i + nx * (j + ny * k)``, increasing
-    within each label. The volume is cut into ``workers`` slabs sorted in parallel threads
-    (numpy releases the GIL), whose groups are then joined label by label.
+    within each label (except for a field reversed along i, below). The volume is cut into
+    ``workers`` slabs sorted in parallel threads (numpy releases the GIL), whose groups are then
+    joined label by label.
+
+    A field that :meth:`.LabelField.right_handed` reversed along i (a view with a negative
+    first stride) is read in the file's own order, without the copy that flattening the
+    reversed view would make, and its flat indices are mapped to the reversed frame.
     """
+    flip = labels.strides[0] < 0
+    if flip:
+        labels = labels[::-1]  # the file's own order: a view again
     buf = np.ravel(labels, order="F")  # a view for the Fortran-ordered arrays readers give
     edges = np.linspace(0, buf.size, max(1, workers) + 1).astype(np.int64)
+    nx = labels.shape[0] if flip else 0
     with ThreadPoolExecutor(max(1, workers)) as pool:
-        parts = list(pool.map(_sorted_slab, [buf] * workers, edges[:-1], edges[1:]))
+        parts = list(pool.map(_sorted_slab, [buf] * workers, edges[:-1], edges[1:], [nx] * workers))
     parts = [p for p in parts if p[1].size]
     if not parts:
         return
@@ -61,11 +70,14 @@ def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
         yield LabelVoxels(int(label), pieces[0] if len(pieces) == 1 else np.concatenate(pieces))
 
 
-def _sorted_slab(buf: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, ...]:
-    """Flat indices of the slab's non-zero voxels sorted by label, the labels, group starts."""
+def _sorted_slab(buf: np.ndarray, lo: int, hi: int, flip_nx: int = 0) -> tuple[np.ndarray, ...]:
+    """Flat indices of the slab's non-zero voxels sorted by label, the labels, group starts;
+    with ``flip_nx``, index i of the flat indices is reversed (i -> flip_nx - 1 - i)."""
     flat = np.flatnonzero(buf[lo:hi])
     values = buf[lo:hi][flat]
     flat += lo
+    if flip_nx:
+        flat += flip_nx - 1 - 2 * (flat % flip_nx)
     if values.dtype.itemsize > 2 and values.size and values.min() >= 0 and values.max() < 65536:
         values = values.astype(np.uint16)  # 16-bit keys take numpy's radix sort
     order = np.argsort(values, kind="stable")

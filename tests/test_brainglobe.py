@@ -241,3 +241,21 @@ def test_subtree_opacity_and_visibility_in_one_step(addon_tree, blender) -> None
     addon_tree.active_index = 0  # root: everything, through the active item
     assert ops.subtree_look(action="SHOW") == {"FINISHED"}
     assert all(i.visible for i in addon_tree.structures if not i.is_group)
+
+
+@pytest.mark.render
+def test_render_a_brainglobe_folder_with_a_subtree_hidden(tmp_path, capsys, monkeypatch) -> None:
+    from helpers import read_rgb_levels, run
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    folder = write_brainglobe_classic(tmp_path / "test_mouse_10um_v1.2")
+    common = ["--size", "48", "48", "--unit-distance", "0.01", "--opacity", "0.9",
+              "--preset", "draft", "--view", "superior"]  # fmt: skip
+    shown, hidden = tmp_path / "shown.png", tmp_path / "hidden.png"
+    assert run(capsys, "render", str(folder), "-o", str(shown), *common)[0] == 0
+    code, _, err = run(capsys, "render", str(folder), "-o", str(hidden), *common,
+                       "--structure", "root/**=hidden")  # fmt: skip
+    assert code == 0, err
+    coloured = lambda png: int((np.abs(read_rgb_levels(png) - 255).max(-1) > 8).sum())  # noqa: E731
+    assert coloured(shown) > 20
+    assert coloured(hidden) == 0

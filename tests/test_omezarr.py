@@ -10,7 +10,7 @@ import pytest
 
 from label_volumes.convert.chunked import ChunkedLabels, group_chunked, survey
 from label_volumes.convert.errors import ArgumentError, InputError
-from label_volumes.convert.grids import group_voxels
+from label_volumes.convert.grids import group_voxels, unravel
 from label_volumes.convert.manifest import read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert
 from label_volumes.convert.readers import read_label_field
@@ -164,3 +164,13 @@ def test_chunked_grouping_gives_what_the_in_memory_grouping_gives(reversed_axis)
         np.testing.assert_array_equal(got[label], flat)
     only = {g.label for g in group_chunked(chunked, found, {30, 31})}
     assert only == {30, 31}
+
+
+def test_grouping_a_field_reversed_along_i_reads_it_without_a_copy():
+    rng = np.random.default_rng(7)
+    a = np.asfortranarray(rng.integers(0, 5, size=(7, 6, 5)).astype(np.uint32))
+    view = a[::-1]  # what LabelField.right_handed gives
+    for g in group_voxels(view):
+        i, j, k = unravel(g.flat, view.shape)
+        assert np.all(view[i, j, k] == g.label)
+        assert g.count == int((a == g.label).sum())
