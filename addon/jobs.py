@@ -22,6 +22,7 @@ from .camera import DEFAULT_VIEW_ANGLE_DEG, STANDARD_VIEWS, camera_problem
 from .materials import COMPOSITING_MODES, DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM, SHADING_MODES
 from .output_paths import check_frame_name, check_writable, frame_path, image_format
 from .presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES
+from .surfaces import DEFAULT_DISPLAY, DEFAULT_SURFACE_ALPHA, DISPLAY_MODES, parse_display_item
 
 __all__ = [
     "COMPOSITINGS",
@@ -96,6 +97,9 @@ class StructureSpec:
     visible: bool | None = None
     color: tuple[float, float, float] | None = None
     clipped: bool | None = None
+    #: volume, surface or both (issue 10), and the surface's opacity (``surface:0.4``).
+    display: str | None = None
+    surface_alpha: float | None = None
 
 
 @dataclass
@@ -134,6 +138,9 @@ class RenderJob:
     structure_keys: tuple[Any, ...] = ()
     movie: Path | None = None
     fps: float | None = None
+    # Surfaces (issue 10): what every structure shows and the surfaces' opacity.
+    look: str = DEFAULT_DISPLAY
+    surface_opacity: float = DEFAULT_SURFACE_ALPHA
 
     @property
     def render_settings(self) -> RenderSettings:
@@ -165,10 +172,13 @@ KEYS: dict[str, str] = {
 #: Animation and movie keys (issue 12; see .animation).
 KEYS.update({"frames": "int", "movie": "path", "fps": "float"})
 KEYS.update(dict.fromkeys(ANIMATION_KEYS, "keys"))
+#: Surfaces (issue 10): ``look = "surface"``, ``surface_opacity = 0.5``.
+KEYS.update({"look": "choice", "surface_opacity": "float"})
 
 _CHOICES: dict[str, tuple[str, ...]] = {
     "preset": PRESET_NAMES, "shading": SHADINGS, "compositing": COMPOSITINGS, "view": VIEWS,
 }  # fmt: skip
+_CHOICES["look"] = DISPLAY_MODES
 
 
 def _number(v: Any) -> bool:
@@ -261,7 +271,8 @@ def job_from_values(values: dict[str, Any], base_dir: Path, where: str) -> Rende
 
 def parse_structure_spec(text: str) -> StructureSpec:
     """Parse ``SELECTOR=SPEC``; SPEC is comma-separated: an opacity, ``hidden``/``visible``,
-    a colour ``#rrggbb``, ``not-clipped``/``clipped``."""
+    a colour ``#rrggbb``, ``not-clipped``/``clipped``, ``volume``/``surface``/``both`` (what
+    the structure shows), ``surface:A``/``both:A`` (and the surface's opacity A)."""
     selector, sep, spec = text.rpartition("=")
     if not sep or not selector.strip() or not spec.strip():
         raise ArgumentError(
@@ -277,6 +288,8 @@ def parse_structure_spec(text: str) -> StructureSpec:
             out.clipped = False
         elif item == "clipped":
             out.clipped = True
+        elif item.split(":")[0] in DISPLAY_MODES:
+            out.display, out.surface_alpha = parse_display_item(item, f"--structure {text!r}")
         elif item.startswith("#") and len(item) == 7:
             try:
                 out.color = tuple(int(item[n : n + 2], 16) / 255 for n in (1, 3, 5))
@@ -288,7 +301,7 @@ def parse_structure_spec(text: str) -> StructureSpec:
             except ValueError:
                 raise ArgumentError(
                     f"--structure {text!r}: {item!r} is not an opacity, hidden, visible, "
-                    "#rrggbb, clipped or not-clipped"
+                    "#rrggbb, clipped, not-clipped, volume, surface[:A] or both[:A]"
                 ) from None
             if not 0.0 <= alpha <= 1.0:
                 raise ArgumentError(f"--structure {text!r}: opacity must be in 0..1")
@@ -310,6 +323,8 @@ def check_job(job: RenderJob, where: str) -> None:
         raise ArgumentError(f"{where}: --unit-distance must be > 0 mm")
     if not 0.0 <= job.edge <= 1.0:
         raise ArgumentError(f"{where}: --edge must be in 0..1")
+    if not 0.0 <= job.surface_opacity <= 1.0:
+        raise ArgumentError(f"{where}: --surface-opacity must be in 0..1")
     if job.samples is not None and job.samples < 1:
         raise ArgumentError(f"{where}: --samples must be at least 1")
     if job.turntable < 0:

@@ -259,6 +259,8 @@ def set_structure_look(
     unit_distance_mm: float | None = None,
     visible: bool | None = None,
     clipped: bool | None = None,
+    display: str | None = None,
+    surface_alpha: float | None = None,
 ) -> None:
     """Set a structure's transfer function through its custom properties (no rebuild).
 
@@ -266,9 +268,18 @@ def set_structure_look(
     ``alpha`` is the opacity per ``unit_distance_mm`` (VTK's scalar opacity), stored as
     ``lv_extinction`` = -ln(1 - alpha) / d. Arguments left None keep their current value;
     properties missing on ``obj`` get defaults (white, alpha 0.25 per 1 mm, clipped).
-    ``visible`` drives hide_render and hide_viewport.
+    ``visible`` drives hide_render and hide_viewport (of the volume, the surface or both:
+    ``display`` is volume, surface or both, ``surface_alpha`` the surface's opacity 0..1; see
+    :mod:`.surfaces`, whose surface objects follow every change).
     """
     from ..convert.colors import srgb_to_linear
+    from . import surfaces
+
+    if display is not None:
+        surfaces.check_display(display)
+    if surface_alpha is not None:
+        surfaces.check_surface_alpha(surface_alpha)
+    was_visible = surfaces.structure_visible(obj)
 
     if color_srgb is not None:
         rgb = tuple(float(c) for c in color_srgb)
@@ -294,9 +305,11 @@ def set_structure_look(
     elif CLIPPED_PROP not in obj:
         obj[CLIPPED_PROP] = 1.0
     _describe_properties(obj)
-    if visible is not None:
-        obj.hide_render = not visible
-        obj.hide_viewport = not visible
+    if display is not None or surface_alpha is not None:
+        surfaces.set_surface_look(obj, display=display, surface_alpha=surface_alpha)
+    if visible is not None or display is not None:
+        surfaces.show(obj, was_visible if visible is None else visible)
+    surfaces.follow(obj)
     obj.update_tag()
 
 

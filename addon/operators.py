@@ -7,7 +7,7 @@ message``. Operators that change data have ``UNDO``. They live in one module per
 module lists them all, in registration order, for :func:`label_volumes.addon.register`.
 """
 
-from . import operators_edit, operators_import, operators_render, operators_view
+from . import operators_edit, operators_import, operators_render, operators_surfaces, operators_view
 from .operators_import import ConversionJob, after_load
 
 __all__ = ["ConversionJob", "after_load", "classes"]
@@ -17,4 +17,5 @@ classes = (
     *operators_edit.classes,
     *operators_view.classes,
     *operators_render.classes,
+    *operators_surfaces.classes,
 )

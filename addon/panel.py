@@ -54,6 +54,9 @@ class LABEL_VOLUMES_UL_structures(bpy.types.UIList):
                  emboss=False)  # fmt: skip
         row.prop(item, "clipped", text="", icon="MOD_BOOLEAN" if item.clipped else "CANCEL",
                  emboss=False)  # fmt: skip
+        row.prop(item, "display", text="")  # volume, surface, both
+        if item.display != "volume":
+            row.prop(item, "surface_opacity", text="", slider=True)
         if item.has_children:
             self._subtree_buttons(row, index)
 
@@ -160,6 +163,9 @@ class VIEW3D_PT_label_volumes_look(_AtlasSubPanel, bpy.types.Panel):
         layout.prop(settings, "unit_distance", text="Unit Distance (mm)")
         layout.prop(settings, "shading", expand=True)
         layout.prop(settings, "edge_emphasis", slider=True)
+        layout.prop(settings, "look", expand=True)  # volume, surface, both (issue 10)
+        layout.prop(settings, "surface_opacity", slider=True)
+        layout.operator("label_volumes.load_surfaces", icon="MESH_ICOSPHERE")
 
 
 class VIEW3D_PT_label_volumes_clip(_AtlasSubPanel, bpy.types.Panel):

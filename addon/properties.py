@@ -37,7 +37,7 @@ from bpy.props import (
 
 from ..convert.manifest import Manifest
 from . import atlas as atlas_mod
-from . import materials, sync
+from . import materials, surface_props, surfaces, sync
 from .presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, preset_items
 from .transfer import MAX_ALPHA
 
@@ -141,7 +141,7 @@ def _set_opacity(self: Any, value: float) -> None:
 
 def _get_visible(self: Any) -> bool:
     obj = self.object
-    return obj is not None and not obj.hide_render
+    return obj is not None and surfaces.structure_visible(obj)  # its volume or its surface
 
 
 def _set_visible(self: Any, value: bool) -> None:
@@ -177,6 +177,7 @@ def _update_shading(self: Any, context: Any) -> None:
     material = atlas_mod.atlas_material_of(self.id_data)
     if material is not None:
         materials.set_shading(material, self.shading)
+        surface_props.update_shading(self.id_data)
 
 
 def _update_edge(self: Any, context: Any) -> None:
@@ -261,6 +262,8 @@ class LabelVolumesStructure(bpy.types.PropertyGroup):
     selected: BoolProperty(
         name="Selected", description="Selected for 'apply opacity to selected'", default=False
     )
+    display: surface_props.structure_display()
+    surface_opacity: surface_props.structure_surface_opacity()
 
 
 class LabelVolumesAtlasSettings(bpy.types.PropertyGroup):
@@ -310,6 +313,8 @@ class LabelVolumesAtlasSettings(bpy.types.PropertyGroup):
         subtype="FACTOR",
         update=_update_edge,
     )
+    look: surface_props.atlas_look()
+    surface_opacity: surface_props.atlas_surface_opacity()
 
 
 class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
@@ -369,6 +374,7 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
             settings.unit_distance = float(
                 first.get(materials.UNIT_DISTANCE_PROP, materials.DEFAULT_UNIT_DISTANCE_MM)
             )
+        surface_props.populate(settings, first)
         material = atlas_mod.atlas_material_of(root)
         if material is not None:
             settings.shading = materials.shading(material)

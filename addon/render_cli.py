@@ -27,6 +27,7 @@ from .jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, j
 from .materials import DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM
 from .output_paths import image_suffixes
 from .presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
+from .surfaces import DEFAULT_SURFACE_ALPHA, DISPLAY_MODES
 
 __all__ = ["add_render_parser", "hidden_output", "jobs_from_args", "run_render"]
 
@@ -76,8 +77,18 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         action="append",
         metavar="SELECTOR=SPEC",
         help="per structure: SELECTOR a label, name or glob; SPEC comma-separated: an opacity, "
-        "hidden, visible, #rrggbb, not-clipped, clipped (e.g. 'left_*'=0.05, 17=hidden)",
+        "hidden, visible, #rrggbb, not-clipped, clipped, volume, surface, both, surface:A (a "
+        "surface of opacity A) (e.g. 'left_*'=0.05, 17=hidden, 'cortex*'=surface:0.3)",
     )
+    p.add_argument(
+        "--look", choices=DISPLAY_MODES,
+        help="what every structure shows: volume (default), surface (meshes, made from the "
+        "label field where the atlas has none) or both",
+    )  # fmt: skip
+    p.add_argument(
+        "--surface-opacity", type=float, metavar="A",
+        help=f"every surface's opacity 0..1 (default {DEFAULT_SURFACE_ALPHA:g})",
+    )  # fmt: skip
     p.add_argument(
         "--clip-plane",
         type=float,

@@ -18,7 +18,7 @@ import numpy as np
 from ..convert.errors import ArgumentError
 from ..convert.manifest import is_atlas_folder
 from . import atlas as atlas_mod
-from . import clip, materials
+from . import clip, materials, surfaces
 from .camera import VtkCamera, frame_bounds_camera, set_vtk_camera, standard_view
 from .jobs import RenderJob, RenderSettings, image_paths
 from .presets import RenderPreset
@@ -61,6 +61,8 @@ def apply_looks(atlas: atlas_mod.Atlas, job: RenderJob) -> None:
             unit_distance_mm=job.unit_distance,
             visible=True,
             clipped=True,
+            display=job.look,
+            surface_alpha=job.surface_opacity,
         )
     for spec in job.structures:
         selected = atlas_mod.structures_matching(atlas, spec.selector)
@@ -69,7 +71,7 @@ def apply_looks(atlas: atlas_mod.Atlas, job: RenderJob) -> None:
         for obj in selected:
             materials.set_structure_look(
                 obj, color_srgb=spec.color, alpha=spec.alpha, visible=spec.visible,
-                clipped=spec.clipped,
+                clipped=spec.clipped, display=spec.display, surface_alpha=spec.surface_alpha,
             )  # fmt: skip
 
 
@@ -140,8 +142,10 @@ def build_scene(
     if atlas is None:
         atlas = loaded[key] = _load(job, scene, report)
     apply_looks(atlas, job)
+    surfaces.ensure_surfaces(atlas.root, progress=report)  # where shown as surface or both
     apply_clips(atlas, job)
     prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
+    surfaces.prepare_scene(scene, atlas.root)
     return atlas
 
 

@@ -25,7 +25,7 @@ from bpy.app.handlers import persistent
 
 from ..convert.errors import InputError
 from . import atlas as atlas_mod
-from . import clip
+from . import clip, surfaces
 
 
 def atlas_roots() -> list[Any]:
@@ -78,6 +78,10 @@ def _on_render_pre(*args: Any) -> None:
     # caught up there. Scripted renders (and the add-on's own) run it on the main thread.
     if threading.current_thread() is threading.main_thread():
         sync_all_clips()
+        scene = args[0] if args and isinstance(args[0], bpy.types.Scene) else None
+        for root in atlas_roots():  # surfaces follow the volume look; transparent bounces
+            if scene is not None:
+                surfaces.prepare_scene(scene, root)
 
 
 def make_paths_relative(base_dir: str) -> int:

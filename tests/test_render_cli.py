@@ -64,7 +64,8 @@ def test_structure_specs():
         "17": "expected SELECTOR=SPEC",
         "=0.1": "expected SELECTOR=SPEC",
         "x=2": "opacity must be in 0..1",
-        "x=bogus": "'bogus' is not an opacity, hidden, visible, #rrggbb, clipped or not-clipped",
+        "x=bogus": "'bogus' is not an opacity, hidden, visible, #rrggbb, clipped, not-clipped, "
+        "volume, surface\\[:A\\] or both\\[:A\\]",
         "x=#12": "'#12' is not an opacity",
         "x=#12345g": "bad colour '#12345g'",
     }
@@ -107,7 +108,7 @@ clip_plane = [0, 0, 40, 0, 0, -1]
         (["--size", "0", "10"], "command line: size must be two whole numbers 1..16384"),
         (["--structure", "nothing*=0.1"], "--structure 'nothing*' matches no structure"),
         (["--structure", "x=loud"], "--structure 'x=loud': 'loud' is not an opacity, hidden, "
-         "visible, #rrggbb, clipped or not-clipped"),
+         "visible, #rrggbb, clipped, not-clipped, volume, surface[:A] or both[:A]"),
         (["--clip-box", "1", "0", "0", "1", "0", "1"],
          "command line: --clip-box needs XMIN < XMAX, YMIN < YMAX, ..."),
         (["--camera-view-angle", "200"],

@@ -97,7 +97,7 @@ def test_register_unregister_twice_leaves_nothing_behind(blender):
     for _ in range(2):
         label_volumes.register()
         registered, types, on_object, on_scene, handlers, ops = _registration_state(bpy)
-        assert len(registered) == 23
+        assert len(registered) == 24  # 24: Load Surfaces (issue 10)
         assert set(ADDON_TYPES) <= types
         assert {"import_label_field", "load_atlas", "export_vdb", "render_still"} <= ops
         assert on_object and on_scene and handlers == before[3] + 1
