@@ -13,7 +13,14 @@ from fnmatch import fnmatchcase
 
 from .manifest import Manifest
 
-__all__ = ["TreeRow", "matching_labels", "subtree_structures", "tree_rows"]
+__all__ = [
+    "SUBTREE",
+    "TreeRow",
+    "matching_labels",
+    "structures_selected",
+    "subtree_structures",
+    "tree_rows",
+]
 
 #: The selector suffix meaning "and everything below".
 SUBTREE = "/**"

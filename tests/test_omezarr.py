@@ -109,6 +109,8 @@ def test_level_out_of_range_and_both_choices_are_refused(cells):
 def test_the_image_group_names_its_label_images(cells):
     with pytest.raises(InputError, match=r"image\.ome\.zarr is an OME-Zarr image: give one of"):
         read_label_field(cells.parent.parent)
+    with pytest.raises(InputError, match=r"labels is OME-Zarr labels: give one of .*\(cells\)"):
+        read_label_field(cells.parent)
 
 
 def test_time_and_channel_axes_of_one_entry_are_read(tmp_path):

@@ -157,11 +157,10 @@ def folder_message(path: Path) -> str:
             f"{path} is a folder already converted (it holds atlas.json): render it with "
             f"'label-volumes render {path}', or use Load Atlas in Blender"
         )
-    labels = path / "labels"
-    if labels.is_dir():
-        names = sorted(p.name for p in labels.iterdir() if is_omezarr(p))
+    for labels, what in ((path / "labels", "an OME-Zarr image"), (path, "OME-Zarr labels")):
+        names = sorted(p.name for p in labels.iterdir() if is_omezarr(p)) if labels.is_dir() else []
         if names:
-            return f"{path} is an OME-Zarr image: give one of its label images ({', '.join(names)})"
+            return f"{path} is {what}: give one of its label images ({', '.join(names)})"
     fields = sorted(p.name for p in path.iterdir() if p.is_file() and format_of(p) is not None)
     if fields:
         shown = ", ".join(fields[:3]) + (", ..." if len(fields) > 3 else "")

@@ -113,7 +113,7 @@ def _transform(items: Any, ndim: int) -> tuple[np.ndarray, np.ndarray]:
         if t.get("type") == "scale":
             scale = scale * np.asarray(t["scale"], dtype=float)
         elif t.get("type") == "translation":
-            shift = shift * 1.0 + np.asarray(t["translation"], dtype=float)
+            shift = shift + np.asarray(t["translation"], dtype=float)
     return scale, shift
 
 
