@@ -176,3 +176,34 @@ def test_grouping_a_field_reversed_along_i_reads_it_without_a_copy():
         i, j, k = unravel(g.flat, view.shape)
         assert np.all(view[i, j, k] == g.label)
         assert g.count == int((a == g.label).sum())
+
+
+def test_cli_level_labels_and_the_level_message(cells, tmp_path, capsys):
+    from helpers import run
+
+    out = tmp_path / "out"
+    code, stdout, err = run(capsys, "convert", str(cells), "-o", str(out), "--level", "1",
+                            "--labels", "3,5")  # fmt: skip
+    assert code == 0, err
+    assert "cells: pyramid level 1 of 2 (8x6x4 voxels of 0.001, 0.002, 0.004 mm)" in err
+    assert stdout.startswith("wrote 2 structures")
+    assert [s.label for s in read_manifest(out).structures] == [3, 5]
+    code, _, err = run(capsys, "convert", str(cells), "-o", str(out), "--level", "0",
+                       "--voxel-size", "0.01")  # fmt: skip
+    assert code == 2
+    assert "not allowed with argument --level" in err
+
+
+def test_load_atlas_folder_in_blender_converts_an_ome_zarr(cells, blender, tmp_path, monkeypatch):
+    import label_volumes
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    label_volumes.register()
+    try:
+        assert blender.ops.label_volumes.load_atlas(directory=str(cells)) == {"FINISHED"}
+        items = blender.context.scene.label_volumes.atlas.label_volumes.structures
+        assert [(i.label, i.name) for i in items] == [(3, "label_3"), (5, "label_5"),
+                                                      (7, "nucleus")]  # fmt: skip
+        assert tuple(items[0].color) == pytest.approx((1.0, 0.0, 0.0))
+    finally:
+        label_volumes.unregister()
