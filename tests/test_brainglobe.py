@@ -259,3 +259,12 @@ def test_render_a_brainglobe_folder_with_a_subtree_hidden(tmp_path, capsys, monk
     coloured = lambda png: int((np.abs(read_rgb_levels(png) - 255).max(-1) > 8).sum())  # noqa: E731
     assert coloured(shown) > 20
     assert coloured(hidden) == 0
+
+
+def test_without_tifffile_a_classic_atlas_is_refused_saying_what_to_install(tmp_path, monkeypatch):
+    import sys
+
+    folder = write_brainglobe_classic(tmp_path / "atlas")
+    monkeypatch.setitem(sys.modules, "tifffile", None)
+    with pytest.raises(InputError, match=r"annotation\.tiff needs the 'tifffile' package: pip"):
+        read_label_field(folder)

@@ -207,3 +207,11 @@ def test_load_atlas_folder_in_blender_converts_an_ome_zarr(cells, blender, tmp_p
         assert tuple(items[0].color) == pytest.approx((1.0, 0.0, 0.0))
     finally:
         label_volumes.unregister()
+
+
+def test_without_zarr_an_ome_zarr_is_refused_saying_what_to_install(cells, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "zarr", None)  # import zarr now raises ImportError
+    with pytest.raises(InputError, match=r"reading OME-Zarr needs the 'zarr' package: pip inst"):
+        read_label_field(cells)
