@@ -113,6 +113,9 @@ def test_v3_atlas_folder_one_level_up_reads_the_newest_version(tmp_path: Path) -
     atlas = write_brainglobe_v3(tmp_path / "bg")
     field = read_label_field(atlas.parent)  # atlases/test_mouse_10um
     assert field.dims == SHAPE[::-1]
+    from label_volumes.convert.readers import stem
+
+    assert stem(atlas) == "test_mouse_10um_1_0"  # the name of its cache folder and collection
 
 
 def test_v3_without_its_terminology_is_refused_naming_it(tmp_path: Path) -> None:

@@ -12,6 +12,10 @@ module says how). VTK reads the voxels of MetaImage and VTK XML files only, and 
 
 World coordinates are the file's own physical coordinates in mm (NIfTI units are converted to
 mm); no LPS/RAS conversion is made: ``LabelField.space`` says which one the file uses.
+
+Two formats are folders, recognised by what they hold (``Format.detect``): BrainGlobe atlases
+(:mod:`.brainglobe`, RAS mm from their resolution and orientation) and OME-Zarr label images
+(:mod:`.omezarr`, whose labels the converter reads chunk by chunk).
 """
 
 from __future__ import annotations
@@ -123,10 +127,14 @@ def format_of(path: str | Path) -> Format | None:
 def stem(path: str | Path) -> str:
     """A file's name without its label-field extension (``brain.nii.gz`` -> ``brain``).
 
-    Names with no known suffix lose their last extension, as :attr:`Path.stem`.
+    Names with no known suffix lose their last extension, as :attr:`Path.stem`. A BrainGlobe
+    version 3 folder (``atlases/allen_mouse_25um/1_0``) is named after its atlas as well:
+    ``allen_mouse_25um_1_0``.
     """
     path = Path(path)
     name = path.name
+    if path.is_dir() and (path / "manifest.json").is_file() and name.replace("_", "").isdigit():
+        return f"{path.parent.name}_{name}"
     lowered = name.lower()
     known = [s for s in SUFFIXES if lowered.endswith(s) and len(s) < len(name)]
     if known:
