@@ -76,17 +76,23 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str
         raise ArgumentError(f"--workers must be at least 1, got {options.workers}")
     if options.task_frames is not None and options.task_frames < 1:
         raise ArgumentError(f"--task-frames must be at least 1, got {options.task_frames}")
+    if options.dask is not None and options.workers > 1:
+        raise ArgumentError("--workers and --dask exclude each other (Dask has its own workers)")
     numbers = select_frames(len(everything), options.frames, options.shard)
     selected = [everything[n] for n in numbers]
     progress = _Progress(len(selected), say)
     if options.rerender:  # forget what was rendered: sidecars go, images are replaced
-        for f in selected:
+        chosen = set(numbers)
+        stale = [m.path for m in movies if any(f.index in chosen for f in m.frames)]
+        for path in [f.path for f in selected] + stale:
             with contextlib.suppress(OSError):
-                sidecar_path(f.path).unlink()
-    todo = [f for f in selected if not is_done(f)]
+                sidecar_path(path).unlink()
+    todo = []
     for f in selected:
-        if f not in todo:
+        if is_done(f):
             progress(f, "skipped")
+        else:
+            todo.append(f)
     if todo and (options.dask is not None or options.workers > 1):
         _convert_sources(todo, say)
         if options.dask is not None:

@@ -53,10 +53,12 @@ def render_frames(
 
     ``report`` gets the lines of the scene build (a label field converted into the cache).
     """
-    todo = [f for f in frames if not (skip_done and is_done(f))]
+    todo = []
     for f in frames:
-        if f not in todo:
+        if skip_done and is_done(f):
             on_frame(f, "skipped")
+        else:
+            todo.append(f)
     if not todo:
         return []
     import bpy

@@ -2,7 +2,7 @@
 
 Run from the repository root (a script, not a test)::
 
-    .venv/bin/python benchmarks/farm.py [--frames 24] [--size 256] [--preset final]
+    .venv/bin/python benchmarks/farm.py [--frames 24] [--size 256] [--preset final] [--repeat 2]
 
 Writes ``benchmarks/results/farm.md``. Everything runs as ``label-volumes render`` commands in
 fresh processes, one after the other, each into its own empty folder (nothing is skipped), the
@@ -11,7 +11,9 @@ sample converted into a private cache first so no run pays for the conversion:
 a. the turntable serially (one process, one bpy), with ``--workers 2`` (two processes, half
    the frames each) and with ``--dask local:2`` (a LocalCluster of 2 worker processes, made
    and closed by the command; tasks of ``--task-frames`` frames, default about 2 tasks per
-   worker, each task a new process with its own bpy): wall time of the whole command;
+   worker, each task a new process with its own bpy): wall time of the whole command, the
+   median of `--repeat` runs taken in turn (this machine is shared: a busy spell then hits
+   every way alike);
 b. the fixed cost of one process or task: ``python -c "import bpy"`` (process start and bpy
    import), the whole command for 1 frame and for all frames serially (so the per-frame
    render time is their difference over the frames - 1 and the fixed cost the rest), and one
@@ -89,22 +91,27 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=24)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--preset", default="final")
+    ap.add_argument("--repeat", type=int, default=2, help="runs of each way, interleaved")
     a = ap.parse_args()
+    load_before = os.getloadavg()[0]
     work = Path(tempfile.mkdtemp(prefix="lv-farm-bench."))
     env = {**os.environ, "LABEL_VOLUMES_CACHE": str(work / "cache")}
     text = scene_text(a.frames, a.size, a.preset)
     # the conversion, once, outside every measurement
     timed(render_command(work / "warm", scene_text(1, 32, "draft")), env)
-    rows: list[tuple[str, float]] = []
     runs = {
         "serial (1 process)": (),
         "--workers 2": ("--workers", "2"),
         "--dask local:2": ("--dask", "local:2"),
     }
-    for name, options in runs.items():
-        seconds = timed(render_command(work / name.replace(" ", "_"), text, *options), env)
-        rows.append((name, seconds))
-        print(f"{name}: {seconds:.1f} s", flush=True)
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    for n in range(a.repeat):  # interleaved, so that a busy spell hits every way alike
+        for name, options in runs.items():
+            folder = work / f"{name.replace(' ', '_')}.{n}"
+            seconds = timed(render_command(folder, text, *options), env)
+            times[name].append(seconds)
+            print(f"{name}: {seconds:.1f} s", flush=True)
+    rows = [(name, statistics.median(s)) for name, s in times.items()]
     imports = [
         timed([sys.executable, "-c", "import bpy"], env) for _ in range(3)
     ]  # process start + bpy import
@@ -118,11 +125,18 @@ def main() -> None:
         f"--preset {a.preset}",
         "",
         f"{os.cpu_count()} CPU cores; bpy {_bpy_version(env)}; times are wall times of whole "
-        "commands (process start, bpy import, atlas load, renders, no conversion).",
+        "commands (process start, bpy import, atlas load, renders, no conversion), median of "
+        f"{a.repeat} interleaved runs; 1-minute load average {load_before:.1f} before, "
+        f"{os.getloadavg()[0]:.1f} after (other work on the machine).",
         "",
-        "| run | wall time | per frame | vs serial |",
-        "| --- | ---: | ---: | ---: |",
-        *(f"| {name} | {s:.1f} s | {s / a.frames:.2f} s | {serial / s:.2f}x |" for name, s in rows),
+        "| run | wall time | per frame | vs serial | runs |",
+        "| --- | ---: | ---: | ---: | --- |",
+        *(
+            f"| {name} | {s:.1f} s | {s / a.frames:.2f} s | {serial / s:.2f}x | "
+            + ", ".join(f"{x:.1f}" for x in times[name])
+            + " s |"
+            for name, s in rows
+        ),
         "",
         "| fixed cost | time |",
         "| --- | ---: |",

@@ -110,8 +110,8 @@ def test_a_rerun_renders_nothing_new(serial, tmp_path):
     with av.open(str(folder / "sweep.mp4")) as container:
         assert container.streams.video[0].average_rate == 10
     assert all((folder / n).stat().st_mtime_ns == before[n] for n in NAMES)
-    images, _ = render(folder, "--rerender", "--frames", "4-5")
-    assert images == NAMES[4:]
+    images, err = render(folder, "--rerender", "--frames", "4-5")
+    assert images == NAMES[4:] and "assembling" in err  # the movie holds the new frames
 
 
 @pytest.mark.render
