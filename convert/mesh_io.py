@@ -39,15 +39,19 @@ _TO_GLTF = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]) * MM_TO_M
 
 def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float], Mesh]]) -> None:
     """One .glb holding (label, name, sRGB colour, mesh) entries, a node each."""
-    blob = bytearray()
+    chunks: list[bytes | memoryview] = []  # the binary chunk's pieces, written in turn
+    size = 0
     views, accessors, gl_meshes, nodes, materials = [], [], [], [], []
 
-    def add_view(data: bytes, target: int) -> int:
-        while len(blob) % 4:
-            blob.append(0)
-        views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)})
+    def add_view(data: np.ndarray, target: int) -> int:
+        nonlocal size
+        if size % 4:
+            chunks.append(b"\0" * (-size % 4))
+            size += -size % 4
+        views.append({"buffer": 0, "byteOffset": size, "byteLength": data.nbytes})
         views[-1]["target"] = target
-        blob.extend(data)
+        chunks.append(memoryview(np.ascontiguousarray(data)).cast("B"))
+        size += data.nbytes
         return len(views) - 1
 
     for label, name, color, mesh in meshes:
@@ -56,12 +60,12 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
         idx = np.ascontiguousarray(mesh.triangles, dtype=np.uint32)
         base = len(accessors)
         accessors += [
-            {"bufferView": add_view(pos.tobytes(), 34962), "componentType": 5126,
+            {"bufferView": add_view(pos, 34962), "componentType": 5126,
              "count": len(pos), "type": "VEC3",
              "min": pos.min(0).tolist(), "max": pos.max(0).tolist()},
-            {"bufferView": add_view(nor.tobytes(), 34962), "componentType": 5126,
+            {"bufferView": add_view(nor, 34962), "componentType": 5126,
              "count": len(nor), "type": "VEC3"},
-            {"bufferView": add_view(idx.tobytes(), 34963), "componentType": 5125,
+            {"bufferView": add_view(idx, 34963), "componentType": 5125,
              "count": int(idx.size), "type": "SCALAR"},
         ]  # fmt: skip
         linear = [float(srgb_to_linear(c)) for c in color]
@@ -73,8 +77,9 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
             "attributes": {"POSITION": base, "NORMAL": base + 1}, "indices": base + 2,
             "material": len(materials) - 1, "mode": 4}]})  # fmt: skip
         nodes.append({"name": name, "mesh": len(gl_meshes) - 1, "extras": {"label": label}})
-    while len(blob) % 4:
-        blob.append(0)
+    if size % 4:
+        chunks.append(b"\0" * (-size % 4))
+        size += -size % 4
     doc = {
         "asset": {"version": "2.0", "generator": "Label Volumes"},
         "scene": 0,
@@ -84,15 +89,17 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
         "materials": materials,
         "accessors": accessors,
         "bufferViews": views,
-        "buffers": [{"byteLength": len(blob)}],
+        "buffers": [{"byteLength": size}],
     }
     text = json.dumps(doc, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 4)
-    total = 12 + 8 + len(text) + 8 + len(blob)
+    total = 12 + 8 + len(text) + 8 + size
     with open(path, "wb") as f:
         f.write(struct.pack("<III", _GLB_MAGIC, 2, total))
         f.write(struct.pack("<II", len(text), _JSON) + text)
-        f.write(struct.pack("<II", len(blob), _BIN) + bytes(blob))
+        f.write(struct.pack("<II", size, _BIN))
+        for chunk in chunks:
+            f.write(chunk)
 
 
 def write_ply(path: Path, mesh: Mesh, color: tuple[float, float, float]) -> None:

@@ -42,13 +42,17 @@ class Mesh:
 
     def vertex_normals(self) -> np.ndarray:
         """Area-weighted unit vertex normals (N, 3) float32."""
-        v = self.vertices.astype(np.float64)
-        t = self.triangles
-        face = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
-        normals = np.zeros_like(v)
-        for corner in range(3):
-            for axis in range(3):
-                normals[:, axis] += np.bincount(t[:, corner], face[:, axis], minlength=len(v))
+        columns = np.ascontiguousarray(self.vertices.T, dtype=np.float64)  # x, y, z rows
+        corners = [np.ascontiguousarray(self.triangles[:, k], dtype=np.intp) for k in range(3)]
+        # 1-D gathers per coordinate: several times faster than gathering (M, 3) rows
+        x0, y0, z0 = (c[corners[0]] for c in columns)
+        x1, y1, z1 = (c[corners[1]] - c0 for c, c0 in zip(columns, (x0, y0, z0), strict=True))
+        x2, y2, z2 = (c[corners[2]] - c0 for c, c0 in zip(columns, (x0, y0, z0), strict=True))
+        face = (y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2)  # twice the areas
+        normals = np.zeros((len(self.vertices), 3))
+        for axis, weights in enumerate(face):
+            for index in corners:
+                normals[:, axis] += np.bincount(index, weights, minlength=len(normals))
         length = np.linalg.norm(normals, axis=1, keepdims=True)
         return (normals / np.where(length > 0, length, 1.0)).astype(np.float32)
 
@@ -57,13 +61,12 @@ def present_labels(labels: np.ndarray) -> np.ndarray:
     """The non-zero values of a label array, sorted (a bincount for 8- and 16-bit types)."""
     flat = np.ravel(labels, order="K")
     if flat.dtype.itemsize <= 2:
-        offset = -int(np.iinfo(flat.dtype).min)
+        unsigned = flat.view(np.uint8 if flat.dtype.itemsize == 1 else np.uint16)
         counts = np.zeros(1 << (8 * flat.dtype.itemsize), np.int64)
-        for start in range(0, flat.size, 1 << 22):  # chunks keep bincount's copy small
-            counts += np.bincount(
-                flat[start : start + (1 << 22)].astype(np.int64) + offset, minlength=counts.size
-            )
-        values = np.flatnonzero(counts) - offset
+        for start in range(0, unsigned.size, 1 << 20):  # small chunks: bincount's copy in cache
+            counts += np.bincount(unsigned[start : start + (1 << 20)], minlength=counts.size)
+        values = np.flatnonzero(counts).astype(unsigned.dtype).view(flat.dtype).astype(np.int64)
+        values = np.sort(values)
     else:
         values = np.unique(flat)
     return values[values != 0]
@@ -116,13 +119,21 @@ def split_quads(
     points: np.ndarray, quads: np.ndarray, pairs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Triangulate quads along their shorter diagonal; each triangle keeps its label pair."""
-    p = points.astype(np.float64)
-    d02 = np.einsum("ij,ij->i", p[quads[:, 0]] - p[quads[:, 2]], p[quads[:, 0]] - p[quads[:, 2]])
-    d13 = np.einsum("ij,ij->i", p[quads[:, 1]] - p[quads[:, 3]], p[quads[:, 1]] - p[quads[:, 3]])
-    use02 = d02 <= d13
-    a = np.where(use02[:, None], quads[:, [0, 1, 2]], quads[:, [0, 1, 3]])
-    b = np.where(use02[:, None], quads[:, [0, 2, 3]], quads[:, [1, 2, 3]])
-    return np.concatenate([a, b]).astype(np.uint32), np.concatenate([pairs, pairs])
+    q = np.ascontiguousarray(quads, dtype=np.uint32)
+    corner = [np.ascontiguousarray(q[:, k], dtype=np.intp) for k in range(4)]
+    d02, d13 = np.zeros(len(q)), np.zeros(len(q))
+    for column in np.ascontiguousarray(np.asarray(points, np.float64).T):  # 1-D gathers: fast
+        d02 += (column[corner[0]] - column[corner[2]]) ** 2
+        d13 += (column[corner[1]] - column[corner[3]]) ** 2
+    alt = d02 > d13
+    out = np.empty((2 * len(q), 3), np.uint32)
+    a, b = out[: len(q)], out[len(q) :]
+    a[:] = q[:, :3]  # (0, 1, 2) and (0, 2, 3) ...
+    b[:, 0], b[:, 1:] = q[:, 0], q[:, 2:]
+    alt_quads = q[alt]  # ... or (0, 1, 3) and (1, 2, 3)
+    a[alt, 2] = alt_quads[:, 3]
+    b[alt] = alt_quads[:, 1:]
+    return out, np.concatenate([pairs, pairs])
 
 
 def split_by_label(
@@ -130,19 +141,52 @@ def split_by_label(
 ) -> dict[int, Mesh]:
     """Each label's faces (flipped where it is the second label of the pair), re-indexed."""
     wanted = np.array(sorted(set(labels)), dtype=np.int64)
-    side = np.concatenate([pairs[:, 0], pairs[:, 1]]).astype(np.int64)
-    faces = np.concatenate([triangles, triangles[:, ::-1]])
-    keep = np.isin(side, wanted)
-    side, faces = side[keep], faces[keep]
-    order = np.argsort(side, kind="stable")
-    side, faces = side[order], faces[order]
-    starts = np.searchsorted(side, wanted)
-    ends = np.searchsorted(side, wanted, side="right")
+    m = len(triangles)
+    sides = np.ascontiguousarray(pairs.T).ravel()  # first labels, then second labels
+    slot = _slots(sides, wanted)  # index among wanted, len(wanted) for the others
+    order = np.argsort(slot, kind="stable")  # a radix sort for 16-bit slots: linear
+    bounds = np.searchsorted(slot[order], np.arange(len(wanted) + 1))
+    mark = np.zeros(len(vertices), bool)  # the vertices one label's faces use
+    remap = np.zeros(len(vertices), np.uint32)  # vertex -> its index in that label's mesh
+    corners_of = np.ascontiguousarray(triangles.T)  # 1-D gathers per corner: fast
+    coords = np.ascontiguousarray(vertices.T)
     meshes: dict[int, Mesh] = {}
-    for label, lo, hi in zip(wanted, starts, ends, strict=True):
+    for n, label in enumerate(wanted):
+        lo, hi = bounds[n], bounds[n + 1]
         if hi <= lo:
             continue
-        used, inverse = np.unique(faces[lo:hi], return_inverse=True)
-        tris = inverse.reshape(-1, 3).astype(np.uint32)
-        meshes[int(label)] = Mesh(np.ascontiguousarray(vertices[used]), tris)
+        index = order[lo:hi]
+        second = index >= m  # the label is the pair's second: its face turned around
+        face = np.where(second, index - m, index)
+        c0, c1, c2 = (c[face] for c in corners_of)
+        corners = (np.where(second, c2, c0), c1, np.where(second, c0, c2))
+        first = min(int(c.min()) for c in corners)
+        last = max(int(c.max()) for c in corners) + 1
+        for c in corners:
+            mark[c] = True
+        used = np.flatnonzero(mark[first:last]) + first  # sorted, as np.unique gives them
+        mark[used] = False
+        remap[used] = np.arange(len(used), dtype=np.uint32)
+        tris = np.empty((len(face), 3), np.uint32)
+        for k, c in enumerate(corners):
+            tris[:, k] = remap[c]
+        verts = np.empty((len(used), 3), vertices.dtype)
+        for axis in range(3):
+            verts[:, axis] = coords[axis][used]
+        meshes[int(label)] = Mesh(verts, tris)
     return meshes
+
+
+def _slots(sides: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Each side's index among ``wanted`` (sorted), ``len(wanted)`` where not wanted; 16-bit
+    where few labels are wanted (a lookup table where the labels are small)."""
+    dtype = np.uint16 if len(wanted) < 65535 else np.int64
+    lo, hi = (int(sides.min()), int(sides.max())) if len(sides) else (0, 0)
+    if lo >= 0 and hi < (1 << 24):
+        table = np.full(hi + 1, len(wanted), dtype)
+        inside = wanted[(wanted >= 0) & (wanted <= hi)]
+        table[inside] = np.searchsorted(wanted, inside)
+        return table[sides]
+    slot = np.searchsorted(wanted, sides)
+    slot[slot >= len(wanted)] = 0
+    return np.where(wanted[slot] == sides, slot, len(wanted)).astype(dtype)

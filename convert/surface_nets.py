@@ -61,10 +61,11 @@ def label_surfaces(
         mesh = smoothed
     if not mesh.GetNumberOfCells():
         return np.zeros((0, 3), np.float32), np.zeros((0, 4), np.int64), np.zeros((0, 2), np.int64)
-    points = nps.vtk_to_numpy(mesh.GetPoints().GetData()).astype(np.float32)
+    # views where VTK's types are already ours (no copies of millions of rows)
+    points = np.asarray(nps.vtk_to_numpy(mesh.GetPoints().GetData()), dtype=np.float32)
     quads = nps.vtk_to_numpy(mesh.GetPolys().GetConnectivityArray()).reshape(-1, 4)
     pairs = nps.vtk_to_numpy(mesh.GetCellData().GetArray("BoundaryLabels"))
-    return points, quads.astype(np.int64), pairs.astype(np.int64).reshape(-1, 2)
+    return points, np.asarray(quads, np.int64), np.asarray(pairs, np.int64).reshape(-1, 2)
 
 
 def decimate(
