@@ -3,9 +3,9 @@ in a wheel, so no ``ffmpeg`` program is needed). No bpy.
 
 :func:`movies_of` groups a batch's frames by the movie their jobs name (jobs naming the same
 file add their frames to it in job order); :func:`write_movie` encodes the PNG frames as
-yuv420p H.264 at a chosen frame rate, atomically. The PNG frames stay where they are. A small
-sidecar (``OUT.mp4.json``) records the frames' settings hashes, so a rerun that rendered
-nothing new leaves the movie alone.
+yuv420p H.264 at a chosen frame rate, atomically (a transparent film over black: H.264 keeps
+no alpha). The PNG frames stay where they are. A small sidecar (``OUT.mp4.json``) records the
+frames' settings hashes, so a rerun that rendered nothing new leaves the movie alone.
 """
 
 from __future__ import annotations
@@ -96,19 +96,29 @@ def check_movies(jobs: Sequence[RenderJob], movies: Sequence[Movie]) -> None:
             ) from None
 
 
+def _over_black(image: np.ndarray) -> np.ndarray:
+    """RGB in 8-bit levels; a transparent film's pixels over black (H.264 keeps no alpha)."""
+    from .png import to_levels
+
+    rgb = to_levels(image)
+    if image.shape[-1] == 4:
+        rgb = rgb * (to_levels(image[..., 3:].repeat(3, -1)) / 255.0)
+    return rgb
+
+
 def write_movie(movie: Movie, crf: int = 18) -> Path:
     """Encode the movie's PNG frames as H.264 (yuv420p, constant quality ``crf``) and record
     their hashes beside it; the file appears only once complete."""
     import av
 
-    from .png import read_png, to_levels
+    from .png import read_png
 
     movie.path.parent.mkdir(parents=True, exist_ok=True)
     tmp = movie.path.with_name(f".{movie.path.stem}.partial{movie.path.suffix}")
     with av.open(str(tmp), mode="w", format="mp4") as container:
         stream = None
         for f in movie.frames:
-            rgb = np.clip(np.rint(to_levels(read_png(f.path))), 0, 255).astype(np.uint8)
+            rgb = np.clip(np.rint(_over_black(read_png(f.path))), 0, 255).astype(np.uint8)
             if stream is None:
                 stream = container.add_stream("libx264", rate=movie.rate)
                 stream.height, stream.width = rgb.shape[:2]

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import COLORS, SAMPLE, read_png
+from helpers import COLORS, SAMPLE, read_png, run
 
 SCENE = f"""
 source = "{SAMPLE}"
@@ -198,3 +198,24 @@ def test_an_error_in_a_worker_ends_the_run_with_its_message_and_code(tmp_path):
             f"label-volumes: error: {prefix}--structure 'nomatch' matches no structure", last
         ), proc.stderr
     assert not list(tmp_path.glob("*.png"))
+
+
+@pytest.mark.render
+def test_a_transparent_film_makes_a_movie_over_black(tmp_path, capsys):
+    import av
+
+    code, out, err = run(
+        capsys, "render", SAMPLE, "--colors", COLORS, "-o", str(tmp_path / "t.png"),
+        "--size", "32", "32", "--preset", "draft", "--transparent", "--turntable", "2",
+        "--movie", str(tmp_path / "t.mp4"), "--fps", "5",
+    )  # fmt: skip
+    assert code == 0, err
+    assert out.startswith("rendered 2 images in ") and out.rstrip().endswith(
+        f"movie {tmp_path}/t.mp4"
+    )
+    with av.open(str(tmp_path / "t.mp4")) as container:
+        stream = container.streams.video[0]
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(stream)]
+        assert stream.average_rate == 5
+    assert len(frames) == 2
+    assert frames[0][0, 0].max() <= 4 and frames[0].max() > 100  # black film, coloured atlas
