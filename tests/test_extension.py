@@ -8,14 +8,17 @@ The install test runs Blender (the bpy module) in a subprocess that can see noth
 standard library and bpy with its declared requirements (numpy, and since 5.2 ``cattrs``, which
 the extension manager imports): ``python -I -S`` (no site-packages, no PYTHON* variables, no
 script or working folder on ``sys.path``) plus one temporary folder holding symlinks to just
-those distributions, as real Blender bundles them in its Python. So ``vtk`` and
-``label_volumes`` can only come from the zip, which the subprocess checks before and after
-installing it. Deselect the two slow tests with ``-m "not extension"``.
+those distributions, as real Blender bundles them in its Python. So ``vtk``, ``tifffile``,
+``zarr`` (with ``numcodecs``) and ``label_volumes`` can only come from the zip, which the
+subprocess checks before and after installing it; there it imports the sample through the
+operator and loads BrainGlobe folders and OME-Zarr label images through Load Atlas Folder.
+Deselect the two slow tests with ``-m "not extension"``.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+import importlib.util
 import json
 import os
 import re
@@ -24,11 +27,23 @@ import sys
 import tomllib
 import zipfile
 from pathlib import Path
+from types import ModuleType
 
+import numpy as np
 import pytest
 
 import label_volumes
 from label_volumes.addon import compat
+
+from zarr_fixtures import (
+    STRUCTURES,
+    bg_annotation,
+    multiscales,
+    write_brainglobe_classic,
+    write_brainglobe_v3,
+    write_ome_zarr2,
+    write_ome_zarr3,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 MANIFEST = ROOT / "blender_manifest.toml"
@@ -83,12 +98,20 @@ def test_manifest_matches_the_package():
         assert len(reason) <= 64 and not reason.endswith(".")
 
 
-def test_manifest_bundles_only_the_installed_vtk_for_every_platform_and_python():
+def _build_module() -> ModuleType:
+    """.ci/build_extension.py as a module (its wheel-selection and metadata checks)."""
+    spec = importlib.util.spec_from_file_location("build_extension", BUILD_SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_manifest_bundles_the_installed_vtk_for_every_platform_and_python():
     m = _manifest()
     vtk_version = importlib.metadata.version("vtk")
-    names = [Path(w).name for w in m["wheels"]]
+    names = [Path(w).name for w in m["wheels"] if Path(w).name.startswith("vtk-")]
     assert all(w.startswith("./wheels/") for w in m["wheels"])
-    assert {n.split("-")[0] for n in names} == {"vtk"}, "only vtk: Blender has numpy, openvdb"
     assert {n.split("-")[1] for n in names} == {vtk_version}, "bundle the vtk that was tested"
     # One wheel per platform and Python: cp311 (Blender 5.0) and cp313 (5.1, 5.2).
     tags = [compat.cpython_tag(p) for p in compat.supported_pythons()]
@@ -101,6 +124,87 @@ def test_manifest_bundles_only_the_installed_vtk_for_every_platform_and_python()
             matching = [n for n in names if f"-{tag}-{tag}-" in n and n.endswith(end)]
             assert len(matching) == 1, (platform, tag, names)
     assert len(names) == len(m["platforms"]) * len(tags)
+
+
+def test_manifest_bundles_the_atlas_readers_pure_wheels_once_and_compiled_ones_per_python():
+    """tifffile and zarr with their dependencies, never numpy (Blender's own): pure-Python
+    wheels once (Blender keeps one version of a name for every Python), numcodecs per platform
+    and Python; every Python's set works on that Python's numpy (the build checks it)."""
+    b = _build_module()
+    m = _manifest()
+    names = [Path(w).name for w in m["wheels"]]
+    dists = {b.canonical(n.split("-")[0]) for n in names}
+    assert dists == {
+        "vtk", "tifffile", "zarr", "numcodecs", "asciitree", "fasteners", "deprecated", "wrapt"
+    }  # fmt: skip
+    assert "numpy" not in dists
+    pure = [n for n in names if b.is_pure(n)]
+    assert len({b.canonical(n.split("-")[0]) for n in pure}) == len(pure), "pure wheels once"
+    compiled = [n for n in names if n.startswith("numcodecs-")]
+    assert len({n.split("-")[1] for n in compiled}) == 1
+    for platform in m["platforms"]:
+        for python in compat.supported_pythons():
+            chosen = [Path(w).name for w in b.blender_selection(m["wheels"], platform, python)]
+            assert {b.canonical(n.split("-")[0]) for n in chosen} == dists, (platform, chosen)
+            tag = compat.cpython_tag(python)
+            for n in chosen:
+                assert b.is_pure(n) or (f"-{tag}-{tag}-" in n and b.serves_platform(n, platform)), (
+                    platform,
+                    python,
+                    n,
+                )
+    # The versions: zarr 2.18 (zarr 3 needs numpy 2), a tifffile without a numpy 2 requirement.
+    zarr = [n for n in names if n.startswith("zarr-")]
+    assert len(zarr) == 1 and zarr[0].startswith("zarr-2.18."), zarr
+
+
+def _fake_wheel(folder: Path, filename: str, requires: list[str], python: str = ">=3.11") -> str:
+    """A wheel file holding only its METADATA (name, version, Requires-Python, Requires-Dist)."""
+    dist, version = filename.split("-")[:2]
+    meta = f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n"
+    meta += f"Requires-Python: {python}\n" + "".join(f"Requires-Dist: {r}\n" for r in requires)
+    with zipfile.ZipFile(folder / filename, "w") as zf:
+        zf.writestr(f"{dist}-{version}.dist-info/METADATA", meta)
+    return f"./wheels/{filename}"
+
+
+def test_the_build_refuses_a_wheel_set_that_would_break_one_blender(tmp_path):
+    """Blender keeps the highest version of each name among the wheels whose tags fit: adding
+    a pure-Python zarr 3 (numpy>=2) for Python 3.13 would replace zarr 2 in Blender 5.0 too."""
+    b = _build_module()
+    zarr2 = _fake_wheel(tmp_path, "zarr-2.18.7-py3-none-any.whl", ["numpy>=1.24", "numcodecs<0.16"])
+    zarr3 = _fake_wheel(tmp_path, "zarr-3.4.2-py3-none-any.whl", ["numpy>=2", "numcodecs>=0.16"])
+    codecs = {
+        py: _fake_wheel(tmp_path, f"numcodecs-0.15.2-cp{py}-cp{py}-win_amd64.whl", ["numpy>=1.24"])
+        for py in ("311", "313")
+    }
+    new_codecs = _fake_wheel(tmp_path, "numcodecs-0.17.1-cp313-cp313-win_amd64.whl", ["numpy>=2"])
+    files = {w: tmp_path / Path(w).name for w in (zarr2, zarr3, *codecs.values(), new_codecs)}
+
+    def problems(wheels: list[str], python: tuple[int, int]) -> list[str]:
+        chosen = b.blender_selection(wheels, "windows-x64", python)
+        return b.selection_problems(chosen, files, "windows-x64", python)
+
+    fine = [zarr2, *codecs.values()]
+    assert problems(fine, (3, 11)) == [] and problems(fine, (3, 13)) == []
+    assert b.blender_selection(fine, "linux-x64", (3, 11)) == [zarr2]  # no linux numcodecs
+    assert problems(fine[:1], (3, 11)) == [
+        "zarr-2.18.7-py3-none-any.whl requires numcodecs<0.16: add its wheel for Python 3.11 "
+        "on windows-x64"
+    ]
+    both = [zarr2, zarr3, *codecs.values(), new_codecs]
+    assert b.blender_selection(both, "windows-x64", (3, 11)) == [codecs["311"], zarr3]
+    said = problems(both, (3, 11))
+    assert any("zarr-3.4.2" in p and "numpy 1.26.4" in p for p in said), said
+    assert any("numcodecs>=0.16" in p and "numcodecs 0.15.2" in p for p in said), said
+    assert problems(both, (3, 13)) == []
+    old_python = _fake_wheel(tmp_path, "tifffile-2020.1.1-py3-none-any.whl", [], ">=3.6,<3.12")
+    files[old_python] = tmp_path / Path(old_python).name
+    assert problems([old_python], (3, 11)) == []
+    assert problems([old_python], (3, 13)) == [
+        "tifffile-2020.1.1-py3-none-any.whl requires Python >=3.6,<3.12, not Python 3.13 on "
+        "windows-x64"
+    ]
 
 
 def test_compat_table_matches_this_blender_and_the_pins():
@@ -203,11 +307,13 @@ RUNTIME_DIRS = {"convert", "addon", "wheels"}
 @extension
 def test_zips_hold_only_runtime_files_and_their_own_wheels(built):
     wheel_suffix = {
-        "linux-x64": "manylinux_2_17_x86_64.whl",
+        "linux-x64": "_x86_64.whl",
         "windows-x64": "win_amd64.whl",
         "macos-arm64": "macosx_11_0_arm64.whl",
     }
     tags = [compat.cpython_tag(p) for p in compat.supported_pythons()]
+    pure_wheels = [w for w in _manifest()["wheels"] if w.endswith("-none-any.whl")]
+    assert len(pure_wheels) == 6, pure_wheels
     sources = {
         p.relative_to(ROOT).as_posix()
         for d in ("convert", "addon")
@@ -229,9 +335,18 @@ def test_zips_hold_only_runtime_files_and_their_own_wheels(built):
         assert not stray, f"{path.name} holds files not needed at run time: {sorted(stray)}"
         assert sources <= names, f"{path.name} misses {sorted(sources - names)}"
         wheels = sorted(n for n in names if n.startswith("wheels/"))
-        assert len(wheels) == len(tags), wheels
-        for wheel, tag in zip(wheels, tags, strict=True):
-            assert f"-{tag}-{tag}-" in wheel and wheel.endswith(wheel_suffix[platform]), wheels
+        # The pure-Python wheels (tifffile, zarr and theirs) once, in every zip; vtk and
+        # numcodecs once per Python, for this platform only.
+        pure = [w for w in wheels if w.endswith("-none-any.whl")]
+        assert pure == [w.removeprefix("./") for w in sorted(pure_wheels)], wheels
+        compiled = sorted(set(wheels) - set(pure))
+        for dist in ("numcodecs", "vtk"):
+            ours = [w for w in compiled if w.startswith(f"wheels/{dist}-")]
+            assert len(ours) == len(tags), wheels
+            for wheel, tag in zip(ours, tags, strict=True):
+                assert f"-{tag}-{tag}-" in wheel and wheel.endswith(wheel_suffix[platform]), ours
+        assert len(compiled) == 2 * len(tags), compiled
+        assert not any(w.startswith("wheels/numpy-") for w in wheels), wheels
         assert manifest["build"]["generated"]["platforms"] == [platform]
         assert sorted(manifest["build"]["generated"]["wheels"]) == [f"./{w}" for w in wheels]
         result = _run_ext("validate", "--valid-tags", str(_valid_tags()), str(path))
@@ -240,11 +355,12 @@ def test_zips_hold_only_runtime_files_and_their_own_wheels(built):
 
 # --- installing into a clean Blender ------------------------------------------------------------
 
-# Runs under `python -I -S` with argv: site_dir zip foreign_zip user_resources repo out_dir.
+# Runs under `python -I -S` with argv: site_dir zip foreign_zip user_resources repo out_dir
+# atlases (JSON: name -> a BrainGlobe or OME-Zarr folder for Load Atlas Folder).
 INSTALL_SCRIPT = r"""
 import json, os, sys, time
 
-site_dir, zip_path, foreign_zip, user_resources, repo, out_dir = sys.argv[1:7]
+site_dir, zip_path, foreign_zip, user_resources, repo, out_dir, atlases = sys.argv[1:8]
 sys.path.insert(0, site_dir)
 report = {"sys_path": list(sys.path), "python": list(sys.version_info[:2])}
 
@@ -258,7 +374,10 @@ def missing(name):
 
 
 # Nothing of the project or of the .venv is reachable before the install.
-report["before"] = {n: missing(n) for n in ("vtk", "vtkmodules", "label_volumes", "nibabel")}
+report["before"] = {
+    n: missing(n)
+    for n in ("vtk", "vtkmodules", "label_volumes", "nibabel", "tifffile", "zarr", "numcodecs")
+}
 
 t = time.perf_counter()
 import bpy
@@ -304,6 +423,16 @@ report["vtk_dists"] = sorted(
     n for n in os.listdir(os.path.dirname(report["vtk_dist"])) if n.startswith("vtk-")
 )
 
+# The atlas readers' modules, from the zip's wheels: where they load from and which version.
+report["readers"] = {}
+for dist, module_name in (("tifffile", "tifffile"), ("zarr", "zarr"), ("numcodecs", "numcodecs")):
+    mod = __import__(module_name)
+    report["readers"][dist] = {
+        "file": mod.__file__,
+        "version": importlib.metadata.version(dist),
+        "dist": str(importlib.metadata.distribution(dist)._path),
+    }
+
 # The add-on's own converter, as installed, reads the sample with the zip's vtk and writes VDBs.
 convert = __import__(name + ".convert.pipeline", fromlist=["convert"])
 t = time.perf_counter()
@@ -329,6 +458,26 @@ if report["operator"]:
     for o in volumes:
         o.data.grids.load()
     report["volumes_loaded"] = sum(1 for o in volumes if o.data.grids.is_loaded)
+
+# Load Atlas Folder, as from the panel: BrainGlobe folders (tifffile; zarr for version 3) and
+# OME-Zarr label images (zarr), converted into the cache by the installed add-on.
+item_label = __import__(name + ".addon.tree", fromlist=["item_label"]).item_label
+report["atlases"] = {}
+for key, folder in json.loads(atlases).items():
+    entry = report["atlases"][key] = {}
+    try:
+        entry["result"] = sorted(bpy.ops.label_volumes.load_atlas(directory=folder))
+    except RuntimeError as exc:
+        entry["result"] = [str(exc)]
+        continue
+    items = bpy.context.scene.label_volumes.atlas.label_volumes.structures
+    entry["rows"] = [[item_label(i), i.name, i.is_group] for i in items]
+    loaded = 0
+    for i in items:
+        if i.object is not None and i.object.type == "VOLUME":
+            i.object.data.grids.load()
+            loaded += i.object.data.grids.is_loaded
+    entry["volumes_loaded"] = loaded
 
 # Every loaded module whose file is inside the repository (bpy and its requirements are, via
 # the virtual environment the suite runs in).
@@ -402,11 +551,13 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     out_dir.mkdir()
     script = tmp_path / "install_and_import.py"
     script.write_text(INSTALL_SCRIPT, "utf-8")
+    atlases = _atlas_folders(tmp_path / "atlases")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
     env["BLENDER_USER_RESOURCES"] = str(user_resources)
     env["LABEL_VOLUMES_CACHE"] = str(out_dir / "cache")  # where the import operator converts
     cmd = [sys.executable, "-I", "-S", str(script), str(site), str(built["linux-x64"])]
     cmd += [str(foreign), str(user_resources), str(ROOT), str(out_dir)]
+    cmd.append(json.dumps({k: str(v) for k, v in atlases.items()}))
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env)
     lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
     log = result.stdout[-3000:] + result.stderr[-3000:]
@@ -457,3 +608,56 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     assert report["import"] == ["FINISHED"], log
     assert report["volumes"] == EXPECTED_STRUCTURES, report
     assert report["volumes_loaded"] == EXPECTED_STRUCTURES, report
+
+    # tifffile, zarr and numcodecs came from the zip's wheels (the ones for this Python), not
+    # from this environment, and read a BrainGlobe folder of each layout and an OME-Zarr label
+    # image of each Zarr format through Load Atlas Folder.
+    bundled = {
+        Path(w).name.split("-")[0]: Path(w).name.split("-")[1] for w in _manifest()["wheels"]
+    }
+    for dist, found in report["readers"].items():
+        assert Path(found["file"]).is_relative_to(user_resources), found
+        assert f"/python{this}/site-packages/" in found["file"], found
+        assert Path(found["dist"]).is_relative_to(user_resources), found
+        assert found["version"] == bundled[dist], (dist, found)
+    present = {int(v) for v in bg_annotation().flat} - {0}
+    bg_rows = sorted([i, n, i not in present] for i, _, n, _, _ in STRUCTURES)
+    cells_rows = [[3, "label_3", False], [5, "label_5", False], [7, "nucleus", False]]
+    assert set(report["atlases"]) == set(atlases)
+    for key, entry in report["atlases"].items():
+        assert entry["result"] == ["FINISHED"], (key, entry, log)
+        want = bg_rows if key.startswith("brainglobe") else cells_rows
+        assert sorted(entry["rows"]) == want, (key, entry["rows"])
+        assert entry["volumes_loaded"] == sum(1 for row in want if not row[2]), (key, entry)
+
+
+#: A small OME-Zarr label image, (z, y, x) = (4, 6, 8): a box of label 3, one voxel of 7, two
+#: of 5; the image-label metadata colours 3 and names 7.
+CELLS_COLORS = {
+    "image-label": {
+        "version": "0.4",
+        "colors": [{"label-value": 3, "rgba": [255, 0, 0, 255]}],
+        "properties": [{"label-value": 7, "class": "nucleus"}],
+    }
+}
+
+
+def _atlas_folders(folder: Path) -> dict[str, Path]:
+    """Folders for Load Atlas Folder, written here with this environment's tifffile and zarr
+    (tests/zarr_fixtures.py): a BrainGlobe classic folder (annotation.tiff) and a version 3 one
+    (a Zarr format 3 annotation), an OME-Zarr label image in NGFF 0.4 (Zarr format 2, written by
+    zarr) and 0.5 (format 3, written byte by byte)."""
+    cells = np.zeros((4, 6, 8), np.uint32)
+    cells[1:3, 2:4, 3:6] = 3
+    cells[3, 5, 7] = 7
+    cells[0, 0, 0:2] = 5
+    axes = [{"name": n, "type": "space", "unit": "micrometer"} for n in "zyx"]
+    ms = multiscales(axes, [[2.0, 1.0, 0.5]], [[0.0, 0.0, 0.0]])
+    return {
+        "brainglobe_classic": write_brainglobe_classic(folder / "test_mouse_10um_v1.2"),
+        "brainglobe_v3": write_brainglobe_v3(folder / "brainglobe"),
+        "ngff04": write_ome_zarr2(folder / "a.ome.zarr" / "labels" / "cells", [cells], ms,
+                                  CELLS_COLORS),
+        "ngff05": write_ome_zarr3(folder / "b.ome.zarr" / "labels" / "cells", [cells], ms,
+                                  CELLS_COLORS),
+    }  # fmt: skip
