@@ -119,20 +119,16 @@ def split_quads(
     points: np.ndarray, quads: np.ndarray, pairs: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Triangulate quads along their shorter diagonal; each triangle keeps its label pair."""
-    q = np.ascontiguousarray(quads, dtype=np.uint32)
-    corner = [np.ascontiguousarray(q[:, k], dtype=np.intp) for k in range(4)]
-    d02, d13 = np.zeros(len(q)), np.zeros(len(q))
+    q = [np.ascontiguousarray(quads[:, k]) for k in range(4)]
+    d02, d13 = np.zeros(len(quads)), np.zeros(len(quads))
     for column in np.ascontiguousarray(np.asarray(points, np.float64).T):  # 1-D gathers: fast
-        d02 += (column[corner[0]] - column[corner[2]]) ** 2
-        d13 += (column[corner[1]] - column[corner[3]]) ** 2
-    alt = d02 > d13
-    out = np.empty((2 * len(q), 3), np.uint32)
-    a, b = out[: len(q)], out[len(q) :]
-    a[:] = q[:, :3]  # (0, 1, 2) and (0, 2, 3) ...
-    b[:, 0], b[:, 1:] = q[:, 0], q[:, 2:]
-    alt_quads = q[alt]  # ... or (0, 1, 3) and (1, 2, 3)
-    a[alt, 2] = alt_quads[:, 3]
-    b[alt] = alt_quads[:, 1:]
+        d02 += (column[q[0]] - column[q[2]]) ** 2
+        d13 += (column[q[1]] - column[q[3]]) ** 2
+    alt = d02 > d13  # (0, 1, 2) and (0, 2, 3), or else (0, 1, 3) and (1, 2, 3)
+    m = len(quads)
+    out = np.empty((2 * m, 3), np.uint32)
+    out[:m, 0], out[:m, 1], out[:m, 2] = q[0], q[1], np.where(alt, q[3], q[2])
+    out[m:, 0], out[m:, 1], out[m:, 2] = np.where(alt, q[1], q[0]), q[2], q[3]
     return out, np.concatenate([pairs, pairs])
 
 
