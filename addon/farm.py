@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..convert.errors import ArgumentError, LabelVolumesError
+from ..convert.errors import ArgumentError, FarmError, LabelVolumesError
 from .frames import Frame, batch_frames, is_done, select_frames, sidecar_path
 from .jobs import RenderJob
 from .movie import check_movies, movies_of, ready, write_movie
@@ -37,19 +37,6 @@ __all__ = ["BatchOptions", "FarmError", "render_task", "run_batch", "run_worker"
 Say = Callable[[str], None]
 #: Attempts of a Dask task beyond the first (a failed task or a lost worker).
 TASK_RETRIES = 3
-
-
-class FarmError(LabelVolumesError):
-    """A worker process or a Dask task failed for good: the worker's own error and exit code
-    (2 for a bad argument found while rendering, 1 otherwise)."""
-
-    def __init__(self, message: str, exit_code: int = 1, reported: bool = False) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
-        self.reported = reported  # the worker said why (a bad input: trying again won't help)
-
-    def __reduce__(self) -> tuple[Any, ...]:  # Dask sends it back pickled: keep the code
-        return (type(self), (str(self), self.exit_code, self.reported))
 
 
 @dataclass

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ..convert.errors import ArgumentError, InputError
+from ..convert.manifest import is_atlas_folder
 from .animation import ANIMATION_KEYS, check_animation, frame_count, is_animated, parse_keys
 from .camera import DEFAULT_VIEW_ANGLE_DEG, STANDARD_VIEWS, camera_problem
 from .materials import COMPOSITING_MODES, DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM, SHADING_MODES
@@ -364,7 +365,7 @@ def check_job(job: RenderJob, where: str) -> None:
     if not job.source.exists():
         raise InputError(f"source not found: {job.source}")
     if job.colors is not None:
-        if job.source.is_dir():
+        if is_atlas_folder(job.source):  # a BrainGlobe or OME-Zarr folder takes a table
             raise ArgumentError(
                 f"{where}: --colors applies to a label field; {job.source} is a converted "
                 "folder, whose colours were fixed when it was converted"

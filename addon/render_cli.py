@@ -76,9 +76,11 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         "--structure",
         action="append",
         metavar="SELECTOR=SPEC",
-        help="per structure: SELECTOR a label, name or glob; SPEC comma-separated: an opacity, "
+        help="per structure: SELECTOR a label, a name, acronym or glob, or NAME/** (a structure "
+        "and everything below it in the atlas's hierarchy); SPEC comma-separated: an opacity, "
         "hidden, visible, #rrggbb, not-clipped, clipped, volume, surface, both, surface:A (a "
-        "surface of opacity A) (e.g. 'left_*'=0.05, 17=hidden, 'cortex*'=surface:0.3)",
+        "surface of opacity A) (e.g. 'left_*'=0.05, 17=hidden, 'cortex*'=surface:0.3, "
+        "'Isocortex/**'=0.05)",
     )
     p.add_argument(
         "--look", choices=DISPLAY_MODES,

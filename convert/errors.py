@@ -31,3 +31,16 @@ class OutputError(LabelVolumesError):
 
 class RenderError(LabelVolumesError, RuntimeError):
     """A render could not be written (no camera, an unwritable folder, Blender failed)."""
+
+
+class FarmError(LabelVolumesError):
+    """A worker process or a Dask task failed for good: the worker's own error and exit code
+    (2 for a bad argument found while rendering, 1 otherwise)."""
+
+    def __init__(self, message: str, exit_code: int = 1, reported: bool = False) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.reported = reported  # the worker said why (a bad input: trying again won't help)
+
+    def __reduce__(self) -> tuple:  # Dask sends it back pickled: keep the code
+        return (type(self), (str(self), self.exit_code, self.reported))

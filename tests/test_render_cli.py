@@ -159,14 +159,30 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, args, message):
 
 def test_colors_with_a_converted_folder_exit_2(tmp_path, capsys):
     """--colors was ignored where SOURCE is a converted folder."""
+    from label_volumes.convert.pipeline import convert
+
+    atlas = tmp_path / "atlas"
+    convert(SAMPLE, atlas)
     out = str(tmp_path / "x.png")
-    code, _, err = run(capsys, "render", str(tmp_path), "--colors", COLORS, "-o", out)
+    code, _, err = run(capsys, "render", str(atlas), "--colors", COLORS, "-o", out)
     assert code == 2
     assert err.strip().splitlines() == [
-        f"label-volumes: error: command line: --colors applies to a label field; {tmp_path} "
+        f"label-volumes: error: command line: --colors applies to a label field; {atlas} "
         "is a converted folder, whose colours were fixed when it was converted"
     ]
-    assert list(tmp_path.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["atlas"]
+
+
+def test_colors_with_a_brainglobe_folder_are_accepted(tmp_path):
+    """A BrainGlobe (or OME-Zarr) folder is a label field: a table may rename and recolour."""
+    from label_volumes.addon.jobs import check_job
+
+    from zarr_fixtures import write_brainglobe_classic
+
+    folder = write_brainglobe_classic(tmp_path / "bg")
+    (job,) = jobs_from_args(parse(str(folder), "--colors", COLORS, "-o", str(tmp_path / "x.png")))
+    check_job(job, "command line")  # no ArgumentError: the table is used when converting
+    assert job.colors == Path(COLORS)
 
 
 @pytest.mark.parametrize(
