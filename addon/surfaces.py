@@ -257,8 +257,14 @@ def surface_objects(root: Any) -> dict[int, Any]:
 
 def prepare_scene(scene: Any, root: Any) -> None:
     """Before a render: the surface material follows the volume look, and Cycles gets enough
-    transparent bounces for translucent surfaces (each culled back face takes one)."""
+    transparent bounces for translucent surfaces (each culled back face takes one), none of
+    them ended by Russian roulette."""
     follow_volume_look(root)
     shown = [o for o in surface_objects(root).values() if not o.hide_render]
-    if shown and scene.cycles.transparent_max_bounces < MIN_TRANSPARENT_BOUNCES:
-        scene.cycles.transparent_max_bounces = MIN_TRANSPARENT_BOUNCES
+    cycles = scene.cycles
+    if shown and cycles.transparent_max_bounces < MIN_TRANSPARENT_BOUNCES:
+        cycles.transparent_max_bounces = MIN_TRANSPARENT_BOUNCES
+    if shown and cycles.min_transparent_bounces < cycles.transparent_max_bounces:
+        # no Russian roulette on transparent bounces: it speckles layered translucent
+        # surfaces (cortex parcels: a ray crosses tens of faces) and a crossing costs little
+        cycles.min_transparent_bounces = cycles.transparent_max_bounces

@@ -136,6 +136,8 @@ def test_opaque_flat_surface_is_its_table_colour_and_half_alpha_blends_over_whit
     assert made[1].parent == view.atlas.root and view.atlas.collection in made[1].users_collection
     assert view.left.hide_render and not made[1].hide_render  # surface only
     px = view.render()
+    cycles = view.scene.cycles  # layered translucent surfaces: no roulette on their bounces
+    assert cycles.min_transparent_bounces == cycles.transparent_max_bounces >= 64
     assert at_mm(px, -20.0) == pytest.approx(srgb(LEFT), abs=TOL)
     assert at_mm(px, 20.0) == pytest.approx(srgb(RIGHT), abs=TOL)
     assert at_mm(px, 0.0) == pytest.approx((0.0, 0.0, 0.0), abs=TOL)
