@@ -172,7 +172,10 @@ def test_surface_edits_are_live_and_need_no_rebuild(blender, cubes, tmp_path):
     view = View(blender, cubes, tmp_path, background=(0.0, 0.0, 0.0))
     view.look(display="both", surface_alpha=1.0)
     material = surface_material(view.atlas.root)
-    check_snapshot("surface_material", tree_snapshot(material.node_tree))
+    snap = tree_snapshot(material.node_tree)
+    bsdf = snap["nodes"]["Lit BSDF"]  # only what we set: Blender 5.2 adds inputs and defaults
+    bsdf["inputs"] = {"Roughness": bsdf["inputs"]["Roughness"]}
+    check_snapshot("surface_material", snap)
     before = tree_snapshot(material.node_tree)
     volume_before = tree_snapshot(view.atlas.material.node_tree)
     assert not view.left.hide_render  # both: the volume stays
