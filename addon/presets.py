@@ -92,12 +92,14 @@ class RenderPreset:
 
     samples: int
     volume_step_rate: float
-    volume_max_steps: int
     use_denoising: bool
-    pixel_filter_type: str
-    filter_width: float
-    use_adaptive_sampling: bool
-    adaptive_threshold: float
+    #: Settings both presets share: Cycles' step cap, a 1-pixel box filter (crisp label
+    #: edges) and no adaptive sampling (1 spp leaves nothing to adapt).
+    volume_max_steps: int = 1024
+    pixel_filter_type: str = "BOX"
+    filter_width: float = 1.0
+    use_adaptive_sampling: bool = False
+    adaptive_threshold: float = 0.0
     #: Samples for ``lit`` shading, always denoised: scattering is noisy where emission is not
     #: (the sample cut open, 256 px: 1 spp is speckled, 8 spp denoised is clean, 7.6 s).
     lit_samples: int = 8
@@ -110,24 +112,14 @@ PRESETS: dict[str, RenderPreset] = {
     "draft": RenderPreset(
         samples=1,
         volume_step_rate=4.0,
-        volume_max_steps=1024,
         use_denoising=False,
-        pixel_filter_type="BOX",
-        filter_width=1.0,
-        use_adaptive_sampling=False,
-        adaptive_threshold=0.0,
         lit_samples=2,
         purpose="quick previews",
     ),
     "final": RenderPreset(
         samples=1,
         volume_step_rate=2.0,
-        volume_max_steps=1024,
         use_denoising=True,
-        pixel_filter_type="BOX",
-        filter_width=1.0,
-        use_adaptive_sampling=False,
-        adaptive_threshold=0.0,
         lit_samples=8,
         purpose="finished pictures",
     ),

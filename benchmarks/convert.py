@@ -13,7 +13,6 @@ Prints medians and ratios; exits 0 with a message where ../shared is absent.
 
 from __future__ import annotations
 
-import argparse
 import json
 import resource
 import statistics
@@ -24,13 +23,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import RESULTS, SEED_ATLAS, SEED_COLORS, SEED_SOURCE, missing, repeat_args
 
-ROOT = Path(__file__).resolve().parents[1]
-ATLAS = ROOT.parent / "shared" / "seed" / "nac_brain_atlas"
-SOURCE = ATLAS / "brain_segmentation.mha"
-COLORS = ATLAS / "colorfile.txt"
+ATLAS, SOURCE, COLORS = SEED_ATLAS, SEED_SOURCE, SEED_COLORS
 BIN = Path(sys.executable).parent
-RESULTS = ROOT / "benchmarks" / "results"
 
 FLOOR = """
 import sys, numpy as np, vtk
@@ -89,11 +85,8 @@ def ours_convert(labels: np.ndarray, m: np.ndarray, out: Path) -> None:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
-    if not SOURCE.is_file():
-        print(f"benchmark skipped: the seed atlas is not at {SOURCE}")
+    args = repeat_args(__doc__)
+    if missing(SOURCE):
         return 0
     tmp = Path(tempfile.mkdtemp(prefix="lv-bench-"))
     floor, ours, ours_mem = [], [], []

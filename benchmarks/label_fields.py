@@ -15,7 +15,6 @@ benchmarks/results/label_fields.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import subprocess
@@ -25,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import repeat_args, write_report
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))  # the generated fields the tests use too
@@ -32,7 +32,6 @@ sys.path.insert(0, str(ROOT / "tests"))  # the generated fields the tests use to
 import fields  # noqa: E402
 
 BIN = Path(sys.executable).parent
-RESULTS = ROOT / "benchmarks" / "results"
 
 READ_ONLY = (
     "import sys; from label_volumes.convert.readers import read_label_field; "
@@ -60,9 +59,7 @@ def write_nifti(path: Path, a: np.ndarray) -> Path:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
+    args = repeat_args(__doc__)
     tmp = Path(tempfile.mkdtemp(prefix="lv-fields-"))
     med = statistics.median
     cli = [str(BIN / "label-volumes"), "convert"]
@@ -139,13 +136,8 @@ def main() -> int:
         f"{rows['cells_convert_over_read']:.1f}x the read |",
         f"| the same: peak memory (max RSS) | {peak_mb:.0f} MB |",
         f"| the same: output | {size_mb:.0f} MB in {rows['cells_structures']} VDB files |",
-        "",
-        "```json",
-        json.dumps(rows, indent=1),
-        "```",
     ]
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "label_fields.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_report("label_fields.md", lines, rows)
     return 0
 
 

@@ -13,7 +13,6 @@ benchmarks/results/meshes.md; exits 0 with a message where ../shared is absent.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import statistics
 import subprocess
@@ -22,12 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-ATLAS = ROOT.parent / "shared" / "seed" / "nac_brain_atlas"
-SOURCE = ATLAS / "brain_segmentation.mha"
-COLORS = ATLAS / "colorfile.txt"
+from common import RESULTS, SEED_ATLAS, SEED_COLORS, SEED_SOURCE, missing, repeat_args
+
+ATLAS, SOURCE, COLORS = SEED_ATLAS, SEED_SOURCE, SEED_COLORS
 BIN = Path(sys.executable).parent
-RESULTS = ROOT / "benchmarks" / "results"
 TARGET_RATIO = 3.0
 
 FLOOR = """
@@ -110,11 +107,8 @@ def stages() -> list[tuple[str, float]]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
-    if not SOURCE.is_file():
-        print(f"seed atlas not found ({SOURCE}): nothing to measure")
+    args = repeat_args(__doc__)
+    if missing(SOURCE):
         return 0
     floor_cmd = [sys.executable, "-c", FLOOR, str(SOURCE)]
     floor_times, command_times, info = [], [], ""

@@ -25,9 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from common import write_report
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-RESULTS = ROOT / "benchmarks" / "results"
 
 #: Runs a command and prints its wall time and max RSS (MB), measured from a fresh parent.
 MEASURE = """
@@ -127,13 +128,8 @@ def main() -> int:
         f"| its `convert` | {allen_s:.2f} s = {allen_s / floor_s:.2f}x the floor, "
         f"{allen_mb:.0f} MB | <= 2.5x |",
         f"| scene build (`load_atlas`, {scene_n:,} volume objects) | {scene_s:.2f} s | < 1 s |",
-        "",
-        "```json",
-        json.dumps(result, indent=1),
-        "```",
     ]
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "omezarr.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_report("omezarr.md", lines, result)
     print("\n".join(lines[4:11]))
     return 0
 
