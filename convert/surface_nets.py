@@ -46,26 +46,89 @@ def label_surfaces(
     nets.SetOutputMeshTypeToQuads()
     nets.Update()
     mesh = nets.GetOutput()
-    if smoothing and mesh.GetNumberOfCells():
-        sinc = vtkWindowedSincPolyDataFilter()
-        sinc.SetInputData(mesh)
-        sinc.SetNumberOfIterations(int(smoothing))
-        sinc.SetPassBand(pass_band)
-        sinc.NonManifoldSmoothingOn()  # junctions of three structures move along their line
-        sinc.NormalizeCoordinatesOn()
-        sinc.BoundarySmoothingOff()  # where the field's border cuts a structure
-        sinc.FeatureEdgeSmoothingOff()
-        sinc.Update()
-        smoothed = sinc.GetOutput()
-        smoothed.GetCellData().ShallowCopy(mesh.GetCellData())
-        mesh = smoothed
     if not mesh.GetNumberOfCells():
         return np.zeros((0, 3), np.float32), np.zeros((0, 4), np.int64), np.zeros((0, 2), np.int64)
     # views where VTK's types are already ours (no copies of millions of rows)
     points = np.asarray(nps.vtk_to_numpy(mesh.GetPoints().GetData()), dtype=np.float32)
-    quads = nps.vtk_to_numpy(mesh.GetPolys().GetConnectivityArray()).reshape(-1, 4)
+    quads = np.asarray(nps.vtk_to_numpy(mesh.GetPolys().GetConnectivityArray()), np.int64)
+    quads = quads.reshape(-1, 4)
     pairs = nps.vtk_to_numpy(mesh.GetCellData().GetArray("BoundaryLabels"))
-    return points, np.asarray(quads, np.int64), np.asarray(pairs, np.int64).reshape(-1, 2)
+    if smoothing:
+        points = smooth(points, quads, int(smoothing), pass_band)
+    return points, quads, np.asarray(pairs, np.int64).reshape(-1, 2)
+
+
+#: Below this many points the mesh is smoothed in one piece (threads would not pay).
+PARALLEL_POINTS = 200_000
+
+
+def smooth(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: float) -> np.ndarray:
+    """Windowed-sinc smoothing of the whole quad mesh, as two halves in parallel threads.
+
+    VTK releases the GIL while it filters, so each half runs on its own core. The filter is a
+    polynomial of degree ``iterations`` in the mesh's Laplacian: a vertex moves with its
+    neighbours up to ``iterations`` edges away, and an edge of a surface-nets mesh spans at
+    most one voxel along each axis. Each half therefore takes a margin of ``iterations + 3``
+    voxels across the cut, and each vertex keeps the position its own half computed: the same
+    result as one filter over the whole mesh.
+    """
+    # VTK's own normalisation (NormalizeCoordinates), done once for the whole mesh: the filter
+    # is then the same arithmetic in both halves, and its gain, a hair under 1, does not pull
+    # the mesh towards the index origin.
+    lo, hi = points.min(axis=0).astype(np.float64), points.max(axis=0).astype(np.float64)
+    centre, scale = (lo + hi) / 2.0, float(np.max(hi - lo)) or 1.0
+    unit = ((points - centre) / scale).astype(np.float32)
+    if len(points) < PARALLEL_POINTS:
+        return (_sinc(unit, quads, iterations, pass_band) * scale + centre).astype(np.float32)
+    from concurrent.futures import ThreadPoolExecutor
+
+    x = points[:, int(np.argmax(hi - lo))]
+    mid = float(np.median(x))
+    margin = iterations + 3.0
+    halves = [(x <= mid + margin, x <= mid), (x >= mid - margin, x > mid)]
+    parts = []
+    for region, _ in halves:
+        sub = quads[region[quads].all(axis=1)]
+        present = np.zeros(len(points), bool)
+        present[sub.ravel()] = True
+        used = np.flatnonzero(present)
+        lookup = np.cumsum(present) - 1  # old index -> index among the used points
+        parts.append((used, lookup[sub]))
+    with ThreadPoolExecutor(2) as pool:
+        futures = [
+            pool.submit(_sinc, unit[used], local, iterations, pass_band) for used, local in parts
+        ]
+        smoothed = [f.result() for f in futures]
+    out = unit.copy()  # points no face uses (surface nets leaves a few) stay where they are
+    for (used, _), (_, core), result in zip(parts, halves, smoothed, strict=True):
+        mine = core[used]
+        out[used[mine]] = result[mine]
+    return (out * scale + centre).astype(np.float32)
+
+
+def _sinc(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: float) -> np.ndarray:
+    """``vtkWindowedSincPolyDataFilter`` on a quad mesh given as arrays; the new points."""
+    poly = vtkPolyData()
+    vp = vtkPoints()
+    vp.SetData(nps.numpy_to_vtk(np.ascontiguousarray(points, np.float32), deep=True))
+    poly.SetPoints(vp)
+    cells = vtkCellArray()
+    offsets = np.arange(0, 4 * len(quads) + 1, 4, dtype=np.int64)
+    cells.SetData(
+        nps.numpy_to_vtkIdTypeArray(offsets, deep=True),
+        nps.numpy_to_vtkIdTypeArray(np.ascontiguousarray(quads.ravel(), np.int64), deep=True),
+    )
+    poly.SetPolys(cells)
+    sinc = vtkWindowedSincPolyDataFilter()
+    sinc.SetInputData(poly)
+    sinc.SetNumberOfIterations(iterations)
+    sinc.SetPassBand(pass_band)
+    sinc.NonManifoldSmoothingOn()  # junctions of three structures move along their line
+    sinc.NormalizeCoordinatesOff()  # smooth() normalised the whole mesh once
+    sinc.BoundarySmoothingOff()  # where the field's border (or a half's cut) ends the mesh
+    sinc.FeatureEdgeSmoothingOff()
+    sinc.Update()
+    return np.array(nps.vtk_to_numpy(sinc.GetOutput().GetPoints().GetData()), dtype=np.float32)
 
 
 def decimate(

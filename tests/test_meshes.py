@@ -283,3 +283,19 @@ def test_glb_imports_in_blender_where_the_volumes_are(tmp_path, blender, meshes)
         base = obj.data.materials[0].node_tree.nodes["Principled BSDF"].inputs["Base Color"]
         want = [srgb_to_linear(int(c) / 255) for c in row[2:5]]
         np.testing.assert_allclose(list(base.default_value)[:3], want, atol=1e-3)
+
+
+def test_smoothing_in_two_parallel_halves_equals_one_filter(monkeypatch):
+    """Big meshes are smoothed as two halves in threads: every vertex a face uses ends where
+    one filter over the whole mesh puts it."""
+    from label_volumes.convert import surface_nets
+
+    field = read_label_field(SAMPLE).right_handed()
+    points, quads, _ = surface_nets.label_surfaces(field.labels, list(present_labels(field.labels)))
+    used = np.unique(quads)
+    monkeypatch.setattr(surface_nets, "PARALLEL_POINTS", 10**9)
+    whole = surface_nets.smooth(points, quads, 25, 0.001)
+    monkeypatch.setattr(surface_nets, "PARALLEL_POINTS", 1)
+    halves = surface_nets.smooth(points, quads, 25, 0.001)
+    assert np.abs(whole - points)[used].max() > 0.1  # the filter did move the vertices
+    np.testing.assert_allclose(halves[used], whole[used], atol=1e-5)
