@@ -7,10 +7,12 @@ through the bpy module. Domain errors print one line and exit 1; bad arguments e
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from . import __version__
 from .addon.render_cli import add_render_parser
@@ -119,6 +121,11 @@ def _mesh_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--format", choices=MESH_FORMATS, default=DEFAULT_FORMAT, help="(default glb)")
     p.add_argument("--labels", metavar="LIST", help="only these, e.g. 1,4,10-20")
     p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.add_argument(
+        INSIST_FLAG,
+        action="store_true",
+        help="mesh even a field that looks like an intensity image (MRI/CT)",
+    )
     _mesh_options(p)
     p.set_defaults(run=_run_mesh)
 
@@ -135,6 +142,7 @@ def _run_mesh(args: argparse.Namespace) -> int:
         labels=parse_label_list(args.labels) if args.labels is not None else None,
         options=options,
         force=args.force,
+        treat_as_labels=args.treat_as_labels,
         progress=lambda step: print(f"meshes: {step}", file=sys.stderr),
         warn=lambda message: print(f"warning: {message}", file=sys.stderr),
     )
@@ -189,7 +197,12 @@ def _cache_parser(sub: argparse._SubParsersAction) -> None:
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
     actions.add_parser("list", help="folder, source, size and last use of each atlas")
     clear = actions.add_parser("clear", help="remove every atlas, or those unused for DAYS")
-    clear.add_argument("--older-than", type=float, metavar="DAYS", help="only those unused for")
+    clear.add_argument(
+        "--older-than",
+        type=float,
+        metavar="DAYS",
+        help="only the atlases unused for more than DAYS days",
+    )
     p.set_defaults(run=_run_cache)
 
 
@@ -222,9 +235,20 @@ def _atlases(n: int) -> str:
     return f"{n} atlas" if n == 1 else f"{n} atlases"
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors naming the sub-command (exit 2), not its whole usage."""
+
+    def error(self, message: str) -> NoReturn:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of every sub-command."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    """The argument parser of every sub-command (sub-parsers share the parser class)."""
+    parser = _Parser(
+        prog=PROG,
+        description="The label-volumes command line (also python -m label_volumes): convert "
+        "label fields, make meshes, render them with Blender, manage the cache.",
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -242,7 +266,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # name the sub-command whose options these are not
+        _subparser(parser, args.command).error(f"unrecognized arguments: {' '.join(extra)}")
+    previous = signal.signal(signal.SIGTERM, _terminated)  # a batch system's cancel
     try:
         return args.run(args)
     except LabelVolumesError as exc:
@@ -259,6 +286,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f": {exc.filename}" if exc.filename else ""
         print(f"{PROG}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _terminated(signum: int, frame: object) -> None:
+    """SIGTERM (SLURM's cancel or time-out, kill) unwinds like Ctrl-C: partial output goes."""
+    raise KeyboardInterrupt
+
+
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    """The parser of one sub-command."""
+    for action in parser._subparsers._group_actions:  # type: ignore[union-attr]
+        if command in getattr(action, "choices", {}):
+            return action.choices[command]
+    return parser
 
 
 if __name__ == "__main__":

@@ -82,7 +82,8 @@ def check_label_field(labels: np.ndarray, path: Path | str) -> LabelStatistics:
             f"{path}: this looks like an intensity image (MRI/CT), not a label field: "
             f"{stats.distinct_values} distinct values, and only {100 * stats.repeat_fraction:.1f} "
             f"% of labelled voxels repeat their neighbour's value (label fields: over "
-            f"{100 * MIN_REPEAT_FRACTION:.0f} %). Choose the values to convert with --labels, "
-            f"or insist with {INSIST_FLAG}"
+            f"{100 * MIN_REPEAT_FRACTION:.0f} %). Choose the values with --labels, or insist "
+            f"with {INSIST_FLAG} (label-volumes convert or mesh; then render the converted "
+            "folder)"
         )
     return stats

@@ -120,6 +120,7 @@ def make_meshes(
     labels: set[int] | None = None,
     options: MeshOptions | None = None,
     force: bool = False,
+    treat_as_labels: bool = False,
     progress: Callable[[str], None] = lambda step: None,
     warn: Callable[[str], None] = lambda message: None,
 ) -> MeshResult:
@@ -128,6 +129,7 @@ def make_meshes(
     import tempfile
 
     from .colortables import read_color_table
+    from .labelcheck import check_label_field
     from .output import atomic_folder, check_output
     from .readers import read_label_field
     from .structures import resolve_structures
@@ -136,6 +138,11 @@ def make_meshes(
     options = options or MeshOptions()
     out = Path(out)
     single = out.suffix.lower() == ".glb"
+    if out.suffix.lower() in (".ply", ".stl", ".obj"):
+        raise ArgumentError(
+            f"-o {out}: {out.suffix} meshes are one file per structure: give a folder (with "
+            f"--format {out.suffix[1:].lower()}), or a .glb file for all of them in one"
+        )
     if single:
         options.format = "glb"
     options.check()
@@ -149,7 +156,10 @@ def make_meshes(
     else:
         check_output(out, force)
     table = read_color_table(colors) if colors is not None else None
-    field = read_label_field(source).right_handed()
+    field = read_label_field(source)
+    if labels is None and not treat_as_labels:
+        check_label_field(field.labels, source)  # an MRI given by mistake: refuse it quickly
+    field = field.right_handed()
     present = [int(v) for v in present_labels(field.labels)]
     if labels is not None:
         present = [v for v in present if v in labels]

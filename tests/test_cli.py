@@ -6,6 +6,7 @@ import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from label_volumes.cli import main
@@ -91,9 +92,10 @@ def test_empty_path_is_refused_not_read_as_the_current_folder(tmp_path, capsys, 
         args = ["", "-o", str(tmp_path / "out")]
     code, _, err = run(capsys, "convert", *source, *args)
     assert code == 2
-    assert err.strip().splitlines()[-1] == (
-        f"label-volumes convert: error: argument {name}: an empty path"
-    )
+    assert err.strip().splitlines() == [
+        f"label-volumes convert: error: argument {name}: an empty path "
+        "(see label-volumes convert --help)"
+    ]
     assert list(tmp_path.iterdir()) == []
 
 
@@ -201,9 +203,10 @@ def test_debug_shows_the_traceback(tmp_path, capsys):
 def test_bad_arguments_exit_2(capsys):
     code, _, err = run(capsys, "convert", SAMPLE)
     assert code == 2
-    assert err.strip().splitlines()[-1] == (
-        "label-volumes convert: error: the following arguments are required: -o/--output"
-    )
+    assert err.strip().splitlines() == [
+        "label-volumes convert: error: the following arguments are required: -o/--output "
+        "(see label-volumes convert --help)"
+    ]
 
 
 @pytest.mark.parametrize("which", ["input", "colors"])
@@ -227,3 +230,48 @@ def test_force_never_replaces_a_folder_holding_the_inputs(tmp_path, capsys, whic
     )
     assert sorted(p.name for p in folder.iterdir()) == ["colors.txt", "labels.mha", "notes.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]
+
+
+def test_argument_errors_are_one_line_naming_the_sub_command(capsys, tmp_path):
+    """argparse printed the whole 20-line usage, and the top-level one for unknown options."""
+    out = str(tmp_path / "x.png")
+    for args, message in (
+        (["render", str(SAMPLE_LABELS), "-o", out, "--size", "128"], "argument --size"),
+        (["render", str(SAMPLE_LABELS), "-o", out, "--smooth", "nan"], "unrecognized arguments"),
+        (["mesh", str(SAMPLE_LABELS), "-o", out, "--format", "fbx"], "argument --format"),
+    ):
+        code, _, err = run(capsys, *args)
+        assert code == 2
+        lines = err.strip().splitlines()
+        assert len(lines) == 1, err
+        assert lines[0].startswith(f"label-volumes {args[0]}: error: {message}")
+        assert lines[0].endswith(f"(see label-volumes {args[0]} --help)")
+
+
+def test_sigterm_mid_conversion_leaves_nothing(tmp_path):
+    """A batch system's cancel (SIGTERM) left a hidden .partial folder of hundreds of MB."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import nibabel as nib
+
+    import fields
+
+    field = tmp_path / "cells.nii.gz"
+    nib.save(nib.Nifti1Image(fields.cells(n=160, count=4000), np.eye(4)), str(field))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "label_volumes", "convert", str(field), "-o", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    # once grids are being written (a signal during the import of OpenVDB's module is lost
+    # in the import machinery: the conversion then completes, atomically)
+    while not list(tmp_path.glob(".out.partial*/structures/*.vdb")):
+        assert time.monotonic() < deadline, "the conversion never started writing"
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    stdout, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (stdout, err)
+    assert err.strip().splitlines()[-1] == "label-volumes: interrupted"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cells.nii.gz"]

@@ -299,3 +299,27 @@ def test_smoothing_in_two_parallel_halves_equals_one_filter(monkeypatch):
     halves = surface_nets.smooth(points, quads, 25, 0.001)
     assert np.abs(whole - points)[used].max() > 0.1  # the filter did move the vertices
     np.testing.assert_allclose(halves[used], whole[used], atol=1e-5)
+
+
+def test_mesh_refuses_an_intensity_image_and_a_single_ply(tmp_path, capsys):
+    """mesh ran 46 s on a T1 given by mistake and wrote 1.5 GB; -o x.ply made a folder."""
+    import nibabel as nib
+
+    import fields
+
+    t1 = tmp_path / "t1.nii.gz"
+    nib.save(nib.Nifti1Image(fields.intensity_image(n=48), np.eye(4)), str(t1))
+    code, _, err = run(capsys, "mesh", str(t1), "-o", str(tmp_path / "t1.glb"))
+    assert code == 1
+    assert f"{t1}: this looks like an intensity image" in err
+    assert list(tmp_path.iterdir()) == [t1]
+    small = tmp_path / "ct.nii"
+    nib.save(nib.Nifti1Image(fields.intensity_image(n=16, dtype=np.uint8), np.eye(4)), str(small))
+    code, out, err = run(capsys, "mesh", str(small), "-o", str(tmp_path / "ct.glb"),
+                         "--treat-as-labels", "--mesh-smoothing", "0")  # fmt: skip
+    assert code == 0, err
+    assert out.startswith("wrote ") and (tmp_path / "ct.glb").is_file()
+    code, _, err = run(capsys, "mesh", str(SAMPLE), "-o", str(tmp_path / "x.ply"))
+    assert code == 2
+    assert "-o " in err and ".ply meshes are one file per structure: give a folder" in err
+    assert not (tmp_path / "x.ply").exists()
