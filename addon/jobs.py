@@ -192,7 +192,8 @@ def _whole(v: Any) -> bool:
 
 def _vector(key: str, v: Any, n: int, where: str) -> tuple[float, ...]:
     if not isinstance(v, list | tuple) or len(v) != n or not all(_number(x) for x in v):
-        raise ArgumentError(f"{where}: {key} needs {n} numbers, got {v!r}")
+        name = f"--{key.replace('_', '-')}" if where == "command line" else key
+        raise ArgumentError(f"{where}: {name} needs {n} finite numbers, got {v!r}")
     return tuple(float(x) for x in v)
 
 

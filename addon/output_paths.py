@@ -61,6 +61,8 @@ def image_format(path: str | os.PathLike[str]) -> ImageFormat:
     """The format an image file's extension names; ArgumentError for any other extension."""
     suffix = Path(path).suffix.lower()
     found = IMAGE_FORMATS.get(suffix)
+    if found is None and Path(path).is_dir():
+        raise ArgumentError(f"{path} is a folder: name the image file, e.g. {Path(path) / 'x.png'}")
     if found is None:
         named = f"extension {suffix!r}" if suffix else "no extension"
         raise ArgumentError(

@@ -135,6 +135,10 @@ clip_plane = [0, 0, 40, 0, 0, -1]
          "must end in .blend"),
         (["-o", "{tmp}/garbage.mha/x.png"], "command line: cannot write the image "
          "{tmp}/garbage.mha/x.png: {tmp}/garbage.mha is a file, not a folder"),
+        (["-o", "{tmp}"], "command line: {tmp} is a folder: name the image file, e.g. "
+         "{tmp}/x.png"),
+        (["--camera-position", "1", "2", "nan"], "command line: --camera-position needs 3 "
+         "finite numbers, got [1.0, 2.0, nan]"),
         (["-o", "{tmp}/x.bmp"], "command line: cannot write the image {tmp}/x.bmp: extension "
          "'.bmp'; use one of .png, .jpg, .jpeg, .exr, .tif, .tiff"),
         (["-o", "{tmp}/x.jpg", "--transparent"], "command line: x.jpg: JPEG has no alpha "
@@ -194,7 +198,7 @@ def test_colors_with_a_brainglobe_folder_are_accepted(tmp_path):
          "inferior, got 'front'"),
         ("size = [32.5, 32]", "size must be two whole numbers, got [32.5, 32]"),
         ('opacity = "0.1"', "opacity must be a number, got '0.1'"),
-        ("camera_position = [1, 2]", "camera_position needs 3 numbers, got [1, 2]"),
+        ("camera_position = [1, 2]", "camera_position needs 3 finite numbers, got [1, 2]"),
     ],
 )  # fmt: skip
 def test_scene_file_values_of_the_wrong_kind_exit_2(tmp_path, capsys, line, message):
