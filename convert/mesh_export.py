@@ -125,14 +125,17 @@ def make_meshes(
     warn: Callable[[str], None] = lambda message: None,
 ) -> MeshResult:
     """``label-volumes mesh``: meshes alone, into OUT (a folder, or a .glb file), atomically."""
-    import os
-    import tempfile
-
     from .colortables import read_color_table
     from .labelcheck import check_label_field
-    from .output import atomic_folder, check_output
+    from .output import (
+        atomic_file,
+        atomic_folder,
+        check_output,
+        check_output_file,
+        check_output_keeps_inputs,
+    )
     from .readers import read_label_field
-    from .structures import resolve_structures
+    from .structures import resolve_structures, select_labels
 
     start = time.perf_counter()
     options = options or MeshOptions()
@@ -147,45 +150,25 @@ def make_meshes(
         options.format = "glb"
     options.check()
     if single:
-        if out.exists() and not force:
-            from .errors import OutputError
-
-            raise OutputError(f"{out} exists (use --force to replace it)")
-        if not out.parent.is_dir():
-            raise ArgumentError(f"-o {out}: the folder {out.parent} does not exist")
+        check_output_file(out, force)  # before the long read: fail fast
     else:
+        check_output_keeps_inputs(out, Path(source), colors)
         check_output(out, force)
     table = read_color_table(colors) if colors is not None else None
     field = read_label_field(source)
     if labels is None and not treat_as_labels:
         check_label_field(field.labels, source)  # an MRI given by mistake: refuse it quickly
     field = field.right_handed()
-    present = [int(v) for v in present_labels(field.labels)]
-    if labels is not None:
-        present = [v for v in present if v in labels]
-        if not present:
-            from .errors import InputError
-
-            raise InputError("none of the labels asked for with --labels occur in the volume")
+    present = select_labels([int(v) for v in present_labels(field.labels)], labels, warn)
     named, warnings = resolve_structures(present, table, field.segments or None)
     for message in warnings:
         warn(message)
     rows = [(label, *named[label]) for label in present]
     if single:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
-        os.close(fd)
-        try:
+        with atomic_file(out, force) as tmp:
             written = write_meshes(
-                field, rows, Path(tmp_name).parent, options, subdir="",
-                glb_name=Path(tmp_name).name, progress=progress,
-            )  # fmt: skip
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp_name, 0o666 & ~umask)  # mkstemp makes it private
-            os.replace(tmp_name, out)
-        finally:
-            if os.path.exists(tmp_name):
-                os.unlink(tmp_name)
+                field, rows, tmp.parent, options, subdir="", glb_name=tmp.name, progress=progress
+            )
     else:
         with atomic_folder(out, force) as tmp:
             written = write_meshes(field, rows, tmp, options, subdir="", progress=progress)

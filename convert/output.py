@@ -1,4 +1,4 @@
-"""Atomic output folders: build in a temporary sibling, rename into place only on success."""
+"""Atomic output folders and files: build a temporary sibling, rename it into place on success."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import OutputError
+from .errors import ArgumentError, OutputError
 
 
 def check_output(out: Path, force: bool, what: str = "output folder") -> None:
@@ -18,6 +18,46 @@ def check_output(out: Path, force: bool, what: str = "output folder") -> None:
         raise OutputError(f"{what} exists and is not a folder: {out}")
     if out.is_dir() and any(out.iterdir()) and not force:
         raise OutputError(f"{what} is not empty: {out} (use --force to replace it)")
+
+
+def check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> None:
+    """Refuse an output folder that is or holds the label field or the colour table: replacing
+    it (``--force``) would delete them."""
+    target = out.resolve()
+    for what, path in (("label field", source), ("colour table", colors)):
+        if path is not None and Path(path).resolve().is_relative_to(target):
+            raise ArgumentError(
+                f"-o {out}: the output folder holds the {what} {path}, which replacing it would "
+                "delete; choose another output folder"
+            )
+
+
+def check_output_file(out: Path, force: bool) -> None:
+    """Refuse an output file that exists (unless forced) or whose folder does not."""
+    if out.exists() and not force:
+        raise OutputError(f"{out} exists (use --force to replace it)")
+    if not out.parent.is_dir():
+        raise ArgumentError(f"-o {out}: the folder {out.parent} does not exist")
+
+
+@contextmanager
+def atomic_file(out: Path, force: bool = False) -> Iterator[Path]:
+    """Yield a temporary sibling path of the file ``out`` to write; on success it replaces
+    ``out`` (an ordinary file, the umask's mode). On any exception it is removed and ``out``
+    is left as it was. An existing ``out`` is refused unless ``force``."""
+    out = Path(out)
+    check_output_file(out, force)
+    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o666 & ~umask)  # mkstemp makes it private
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 @contextmanager

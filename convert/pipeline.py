@@ -19,7 +19,7 @@ from pathlib import Path
 from .. import __version__
 from .chunked import ChunkedLabels, group_chunked, survey
 from .colortables import read_color_table
-from .errors import ArgumentError, InputError
+from .errors import ArgumentError
 from .export import write_combined
 from .grids import LabelVoxels, density_block, density_grid, group_voxels
 from .labelcheck import check_label_field
@@ -33,11 +33,11 @@ from .manifest import (
     write_manifest,
 )
 from .mesh_export import MeshOptions, write_meshes
-from .output import atomic_folder, check_output
+from .output import atomic_folder, check_output, check_output_keeps_inputs
 from .progress import Progress, no_progress
 from .readers import read_label_field
 from .smoothing import DEFAULT_SMOOTH, check_smooth
-from .structures import resolve_structures, safe_name
+from .structures import resolve_structures, safe_name, select_labels
 from .vdb import openvdb
 
 WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)
@@ -163,7 +163,7 @@ def iter_convert(
     check_smooth(options.smooth)
     if options.meshes is not None:
         options.meshes.check()
-    _check_output_keeps_inputs(out, source, options.colors)
+    check_output_keeps_inputs(out, source, options.colors)
     check_output(out, options.force)  # before the long read: fail fast
     table = read_color_table(options.colors) if options.colors is not None else None
     field_ = read_label_field(source, level=options.level, voxel_size=options.voxel_size)
@@ -176,7 +176,7 @@ def iter_convert(
     field_ = field_.right_handed()
     if chunked:
         found = survey(field_.labels)
-        present = _select_labels(found.labels.tolist(), options.labels, warn)
+        present = select_labels(found.labels.tolist(), options.labels, warn)
         stream = group_chunked(field_.labels, found, set(present))
     else:
         groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
@@ -215,42 +215,11 @@ def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: M
     manifest.mesh_format, manifest.mesh_smoothing = options.format, options.smoothing
 
 
-def _check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> None:
-    """Refuse an output folder that is or holds the label field or the colour table: replacing
-    it (``--force``) would delete them."""
-    target = out.resolve()
-    for what, path in (("label field", source), ("colour table", colors)):
-        if path is not None and Path(path).resolve().is_relative_to(target):
-            raise ArgumentError(
-                f"-o {out}: the output folder holds the {what} {path}, which replacing it would "
-                "delete; choose another output folder"
-            )
-
-
 def _select(
     groups: list[LabelVoxels], wanted: set[int] | None, warn: Callable[[str], None]
 ) -> list[LabelVoxels]:
-    chosen = set(_select_labels([g.label for g in groups], wanted, warn))
+    chosen = set(select_labels([g.label for g in groups], wanted, warn))
     return [g for g in groups if g.label in chosen]
-
-
-def _select_labels(
-    present: list[int], wanted: set[int] | None, warn: Callable[[str], None]
-) -> list[int]:
-    """The labels to convert: those present, or those of ``--labels`` present (warning about
-    the rest)."""
-    if not present:
-        raise InputError("the label field holds only background (every voxel is 0)")
-    if wanted is None:
-        return present
-    chosen = [label for label in present if label in wanted]
-    missing = sorted(wanted - set(chosen))
-    if not chosen:
-        raise InputError("none of the labels asked for with --labels occur in the volume")
-    if missing:
-        shown = ", ".join(map(str, missing[:10])) + (" ..." if len(missing) > 10 else "")
-        warn(f"{len(missing)} labels asked for do not occur in the volume: {shown}")
-    return chosen
 
 
 def _hierarchy(entries: list[Structure], field_: LabelField) -> list[Group]:

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import re
 import unicodedata
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 from .colors import distinct_colors
 from .colortables import ColorTable
+from .errors import InputError
 
 __all__ = ["resolve_structures", "safe_name"]
 
@@ -143,3 +144,22 @@ def safe_name(name: str) -> str:
     cleaned = re.sub(r"_+", "_", cleaned).strip("_-")
     cleaned = cleaned[:60].rstrip("_-")
     return cleaned or "unnamed"
+
+
+def select_labels(
+    present: list[int], wanted: set[int] | None, warn: Callable[[str], None]
+) -> list[int]:
+    """The labels to convert: those present, or those of ``--labels`` present (warning about
+    the rest)."""
+    if not present:
+        raise InputError("the label field holds only background (every voxel is 0)")
+    if wanted is None:
+        return present
+    chosen = [label for label in present if label in wanted]
+    missing = sorted(wanted - set(chosen))
+    if not chosen:
+        raise InputError("none of the labels asked for with --labels occur in the volume")
+    if missing:
+        shown = ", ".join(map(str, missing[:10])) + (" ..." if len(missing) > 10 else "")
+        warn(f"{len(missing)} labels asked for do not occur in the volume: {shown}")
+    return chosen

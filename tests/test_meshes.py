@@ -323,3 +323,22 @@ def test_mesh_refuses_an_intensity_image_and_a_single_ply(tmp_path, capsys):
     assert code == 2
     assert "-o " in err and ".ply meshes are one file per structure: give a folder" in err
     assert not (tmp_path / "x.ply").exists()
+
+
+def test_mesh_never_replaces_a_folder_holding_its_input_and_warns_of_absent_labels(
+    tmp_path, capsys
+):
+    """mesh shares convert's checks: `-o . --force` beside the label field would delete it."""
+    work = tmp_path / "work"
+    work.mkdir()
+    field = work / "labels.mha"
+    field.write_bytes(SAMPLE.read_bytes())
+    code, _, err = run(capsys, "mesh", str(field), "-o", str(work), "--force")
+    assert code == 2
+    assert "the output folder holds the label field" in err
+    assert sorted(p.name for p in work.iterdir()) == ["labels.mha"]
+    code, out, err = run(capsys, "mesh", str(SAMPLE), "-o", str(tmp_path / "m.glb"),
+                         "--labels", "40,41,999")  # fmt: skip
+    assert code == 0, err
+    assert out.startswith("wrote 2 meshes, ")
+    assert "warning: 1 labels asked for do not occur in the volume: 999" in err
