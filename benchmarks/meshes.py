@@ -74,8 +74,9 @@ def stages() -> list[tuple[str, float]]:
     import numpy as np
 
     from label_volumes.convert import surface_nets
+    from label_volumes.convert.labelfield import present_labels
     from label_volumes.convert.mesh_io import write_glb
-    from label_volumes.convert.meshes import PASS_BAND, present_labels, split_by_label, split_quads
+    from label_volumes.convert.meshes import PASS_BAND, split_by_label, split_quads
     from label_volumes.convert.readers import read_label_field
 
     out, t = [], time.perf_counter()

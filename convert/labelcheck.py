@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .labelfield import present_labels
 
 #: Fields with at most this many distinct non-zero values are always accepted (cheap anyway).
 MAX_VALUES_UNCHECKED = 64
@@ -61,12 +62,7 @@ def label_statistics(labels: np.ndarray, sample_voxels: int = SAMPLE_VOXELS) -> 
     touching = labelled[1:] | labelled[:-1]
     pairs = int(np.count_nonzero(touching))
     repeated = int(np.count_nonzero(same & touching))
-    values = sample[labelled]
-    if values.dtype.itemsize <= 2:
-        offset = -int(np.iinfo(values.dtype).min)
-        distinct = int(np.count_nonzero(np.bincount(values.astype(np.int64) + offset)))
-    else:
-        distinct = int(np.unique(values).size)
+    distinct = int(present_labels(sample[labelled]).size)
     return LabelStatistics(distinct, repeated / pairs if pairs else 1.0, int(sample.size))
 
 

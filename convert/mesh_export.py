@@ -13,14 +13,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ArgumentError
-from .labelfield import LabelField
+from .labelfield import LabelField, present_labels
 from .mesh_io import COMBINED_GLB, FORMATS, MESHES_DIR, write_glb, write_obj, write_ply, write_stl
 from .meshes import (
     DEFAULT_MESH_SMOOTHING,
     Mesh,
     check_mesh_options,
     extract_meshes,
-    present_labels,
 )
 from .structures import safe_name
 

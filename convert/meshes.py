@@ -57,21 +57,6 @@ class Mesh:
         return (normals / np.where(length > 0, length, 1.0)).astype(np.float32)
 
 
-def present_labels(labels: np.ndarray) -> np.ndarray:
-    """The non-zero values of a label array, sorted (a bincount for 8- and 16-bit types)."""
-    flat = np.ravel(labels, order="K")
-    if flat.dtype.itemsize <= 2:
-        unsigned = flat.view(np.uint8 if flat.dtype.itemsize == 1 else np.uint16)
-        counts = np.zeros(1 << (8 * flat.dtype.itemsize), np.int64)
-        for start in range(0, unsigned.size, 1 << 20):  # small chunks: bincount's copy in cache
-            counts += np.bincount(unsigned[start : start + (1 << 20)], minlength=counts.size)
-        values = np.flatnonzero(counts).astype(unsigned.dtype).view(flat.dtype).astype(np.int64)
-        values = np.sort(values)
-    else:
-        values = np.unique(flat)
-    return values[values != 0]
-
-
 def check_mesh_options(smoothing: int, decimate: float | None) -> None:
     """Refuse unusable smoothing or decimation values (ArgumentError, exit code 2)."""
     if not isinstance(smoothing, int) or not 0 <= smoothing <= MAX_MESH_SMOOTHING:
