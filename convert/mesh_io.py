@@ -135,21 +135,11 @@ def write_obj(path: Path, mesh: Mesh, name: str, color: tuple[float, float, floa
     """Text OBJ in world mm beside a .mtl of the same stem holding the colour."""
     mtl = path.with_suffix(".mtl")
     mtl.write_text(f"newmtl {name}\nKd {color[0]:.6f} {color[1]:.6f} {color[2]:.6f}\n")
-    lines = np.char.add("v ", _rows(mesh.vertices, "%.5f"))
-    faces = np.char.add("f ", _rows(mesh.triangles.astype(np.int64) + 1, "%d"))
     with open(path, "w", encoding="ascii") as f:
         f.write(f"# Label Volumes, world mm\nmtllib {mtl.name}\no {name}\n")
-        f.write("\n".join(lines.tolist()) + f"\nusemtl {name}\n")
-        f.write("\n".join(faces.tolist()) + "\n")
-
-
-def _rows(a: np.ndarray, fmt: str) -> np.ndarray:
-    """Each row of a 2D array as space-separated text."""
-    cols = [np.char.mod(fmt, a[:, c]) for c in range(a.shape[1])]
-    out = cols[0]
-    for c in cols[1:]:
-        out = np.char.add(np.char.add(out, " "), c)
-    return out
+        np.savetxt(f, mesh.vertices, fmt="v %.5f %.5f %.5f")
+        f.write(f"usemtl {name}\n")
+        np.savetxt(f, mesh.triangles.astype(np.int64) + 1, fmt="f %d %d %d")
 
 
 def read_mesh_file(path: Path) -> dict[str, Mesh]:
@@ -180,7 +170,7 @@ def _read_glb(path: Path) -> dict[str, Mesh]:
     def array(index: int) -> np.ndarray:
         acc = doc["accessors"][index]
         view = doc["bufferViews"][acc["bufferView"]]
-        dtype, width = {5126: np.float32, 5125: np.uint32}[acc["componentType"]], 1
+        dtype = {5126: np.float32, 5125: np.uint32}[acc["componentType"]]
         width = 3 if acc["type"] == "VEC3" else 1
         start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
         a = np.frombuffer(blob, dtype, acc["count"] * width, start)

@@ -106,21 +106,27 @@ def smooth(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: fl
     return (out * scale + centre).astype(np.float32)
 
 
-def _sinc(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: float) -> np.ndarray:
-    """``vtkWindowedSincPolyDataFilter`` on a quad mesh given as arrays; the new points."""
+def _polydata(points: np.ndarray, faces: np.ndarray) -> vtkPolyData:
+    """A VTK mesh (deep copies) of points (N, 3) and faces (M, k) of k corners each."""
     poly = vtkPolyData()
     vp = vtkPoints()
     vp.SetData(nps.numpy_to_vtk(np.ascontiguousarray(points, np.float32), deep=True))
     poly.SetPoints(vp)
+    corners = faces.shape[1]
+    offsets = np.arange(0, corners * len(faces) + 1, corners, dtype=np.int64)
     cells = vtkCellArray()
-    offsets = np.arange(0, 4 * len(quads) + 1, 4, dtype=np.int64)
     cells.SetData(
         nps.numpy_to_vtkIdTypeArray(offsets, deep=True),
-        nps.numpy_to_vtkIdTypeArray(np.ascontiguousarray(quads.ravel(), np.int64), deep=True),
+        nps.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces.ravel(), np.int64), deep=True),
     )
     poly.SetPolys(cells)
+    return poly
+
+
+def _sinc(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: float) -> np.ndarray:
+    """``vtkWindowedSincPolyDataFilter`` on a quad mesh given as arrays; the new points."""
     sinc = vtkWindowedSincPolyDataFilter()
-    sinc.SetInputData(poly)
+    sinc.SetInputData(_polydata(points, quads))
     sinc.SetNumberOfIterations(iterations)
     sinc.SetPassBand(pass_band)
     sinc.NonManifoldSmoothingOn()  # junctions of three structures move along their line
@@ -149,19 +155,8 @@ def decimate(
         local = inverse.reshape(-1, 3)
         pts, faces = points[used], local
         if len(local) >= 8:
-            poly = vtkPolyData()
-            vp = vtkPoints()
-            vp.SetData(nps.numpy_to_vtk(points[used].astype(np.float32), deep=True))
-            poly.SetPoints(vp)
-            cells = vtkCellArray()
-            offsets = np.arange(0, 3 * len(local) + 1, 3, dtype=np.int64)
-            cells.SetData(
-                nps.numpy_to_vtkIdTypeArray(offsets, deep=True),
-                nps.numpy_to_vtkIdTypeArray(local.ravel().astype(np.int64), deep=True),
-            )
-            poly.SetPolys(cells)
             pro = vtkDecimatePro()
-            pro.SetInputData(poly)
+            pro.SetInputData(_polydata(pts, local))
             pro.SetTargetReduction(1.0 - keep)
             pro.PreserveTopologyOn()
             pro.BoundaryVertexDeletionOff()
