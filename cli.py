@@ -34,6 +34,22 @@ def _path(text: str) -> Path:
     return Path(text)
 
 
+def _label_field_arguments(
+    p: argparse.ArgumentParser, verb: str, *, input_help: str, output_help: str, force_help: str
+) -> None:
+    """The options of the sub-commands that read a label field (``convert``, ``mesh``)."""
+    p.add_argument("input", type=_path, help=input_help)
+    p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
+    p.add_argument("-o", "--output", type=_path, required=True, metavar="OUT", help=output_help)
+    p.add_argument("--labels", metavar="LIST", help=f"{verb} only these, e.g. 1,4,10-20")
+    p.add_argument("--force", action="store_true", help=force_help)
+    p.add_argument(
+        INSIST_FLAG,
+        action="store_true",
+        help=f"{verb} even a field that looks like an intensity image (MRI/CT)",
+    )
+
+
 def _convert_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
@@ -45,11 +61,13 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         epilog="formats:\n" + formats_help(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument(
-        "input", type=_path, help="the label field (a file, a BrainGlobe or OME-Zarr folder)"
+    _label_field_arguments(
+        p,
+        "convert",
+        input_help="the label field (a file, a BrainGlobe or OME-Zarr folder)",
+        output_help="folder",
+        force_help="replace a non-empty output folder",
     )
-    p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
-    p.add_argument("-o", "--output", type=_path, required=True, metavar="OUT", help="folder")
     p.add_argument(
         "--smooth",
         type=float,
@@ -59,13 +77,6 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--combined", action="store_true", help="also write atlas.vdb, all grids")
     p.add_argument("--half", action="store_true", help="store 16-bit floats (half the size)")
-    p.add_argument("--labels", metavar="LIST", help="convert only these, e.g. 1,4,10-20")
-    p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
-    p.add_argument(
-        INSIST_FLAG,
-        action="store_true",
-        help="convert even a field that looks like an intensity image (MRI/CT)",
-    )
     level = p.add_mutually_exclusive_group()
     level.add_argument("--level", type=int, metavar="N", help="OME-Zarr: read pyramid level N")
     level.add_argument(
@@ -113,19 +124,14 @@ def _mesh_parser(sub: argparse._SubParsersAction) -> None:
         "exactly, in world mm (glb: metres and glTF's axes, so importers put them where the "
         "volumes are). OUT is a folder, or a .glb file.",
     )
-    p.add_argument("input", type=_path, help="the label field")
-    p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
-    p.add_argument(
-        "-o", "--output", type=_path, required=True, metavar="OUT", help="folder or .glb"
+    _label_field_arguments(
+        p,
+        "mesh",
+        input_help="the label field",
+        output_help="folder or .glb",
+        force_help="replace an existing output",
     )
     p.add_argument("--format", choices=MESH_FORMATS, default=DEFAULT_FORMAT, help="(default glb)")
-    p.add_argument("--labels", metavar="LIST", help="only these, e.g. 1,4,10-20")
-    p.add_argument("--force", action="store_true", help="replace an existing output")
-    p.add_argument(
-        INSIST_FLAG,
-        action="store_true",
-        help="mesh even a field that looks like an intensity image (MRI/CT)",
-    )
     _mesh_options(p)
     p.set_defaults(run=_run_mesh)
 
@@ -238,11 +244,14 @@ def _atlases(n: int) -> str:
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors naming the sub-command (exit 2), not its whole usage."""
 
+    #: The sub-commands' parsers by name (set by :func:`build_parser`).
+    commands: dict[str, argparse.ArgumentParser]
+
     def error(self, message: str) -> NoReturn:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> _Parser:
     """The argument parser of every sub-command (sub-parsers share the parser class)."""
     parser = _Parser(
         prog=PROG,
@@ -252,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser.commands = sub.choices
     _convert_parser(sub)
     _mesh_parser(sub)
     _cache_parser(sub)
@@ -268,7 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # name the sub-command whose options these are not
-        _subparser(parser, args.command).error(f"unrecognized arguments: {' '.join(extra)}")
+        parser.commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     previous = signal.signal(signal.SIGTERM, _terminated)  # a batch system's cancel
     try:
         return args.run(args)
@@ -293,14 +303,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _terminated(signum: int, frame: object) -> None:
     """SIGTERM (SLURM's cancel or time-out, kill) unwinds like Ctrl-C: partial output goes."""
     raise KeyboardInterrupt
-
-
-def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
-    """The parser of one sub-command."""
-    for action in parser._subparsers._group_actions:  # type: ignore[union-attr]
-        if command in getattr(action, "choices", {}):
-            return action.choices[command]
-    return parser
 
 
 if __name__ == "__main__":
