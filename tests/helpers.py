@@ -65,6 +65,30 @@ SAMPLE = str(SAMPLE_LABELS)
 COLORS = str(SAMPLE_COLORS)
 
 
+def rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
+    """The 3x3 rotation by ``angle`` radians about ``axis`` (Rodrigues' formula)."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def load_sample_truth() -> tuple[np.ndarray, dict]:
+    """The sample's label array as stored and its geometry, straight from its generator."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_sample", DATA / "make_sample.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.make_labels()
+
+
+def truth_world(geometry: dict, ijk: np.ndarray) -> np.ndarray:
+    """World mm of voxel indices (N, 3) from a generator's geometry dict, independently of
+    the readers: ``origin + direction @ (spacing * ijk)``."""
+    d, sp, o = (np.asarray(geometry[k], float) for k in ("direction", "spacing", "origin"))
+    return np.asarray(ijk, float) * sp @ d.T + o
+
+
 def run(capsys, *args: str) -> tuple[int, str, str]:
     """Run ``label-volumes ARGS`` in this process: (exit code, stdout, stderr).
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import re
@@ -18,20 +17,13 @@ from label_volumes.convert.readers import read_label_field
 from label_volumes.convert.smoothing import MAX_SMOOTH
 from label_volumes.convert.vdb import openvdb
 
-from helpers import DATA, SAMPLE_COLORS, SAMPLE_LABELS, dense, read_grids
-
-
-def _make_sample_module():
-    spec = importlib.util.spec_from_file_location("make_sample", DATA / "make_sample.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from helpers import SAMPLE_COLORS, SAMPLE_LABELS, dense, load_sample_truth, read_grids, truth_world
 
 
 @pytest.fixture(scope="module")
 def sample_truth():
     """The sample's label array and geometry straight from its generator."""
-    return _make_sample_module().make_labels()
+    return load_sample_truth()
 
 
 @pytest.fixture(scope="module")
@@ -102,12 +94,6 @@ def test_grids_are_sparse_fog_volumes_with_metadata(converted):
     assert grid.background == 0
 
 
-def _truth_world(geometry: dict, ijk: np.ndarray) -> np.ndarray:
-    """World mm of file voxel indices (N, 3), from the generator's geometry alone."""
-    d, sp, o = (np.asarray(geometry[k], float) for k in ("direction", "spacing", "origin"))
-    return np.asarray(ijk, float) * sp @ d.T + o
-
-
 def test_transform_puts_voxels_where_the_file_says(converted, sample_truth):
     """Every voxel of a structure maps, through the grid's transform, onto a dense grid voxel."""
     labels, geometry = sample_truth
@@ -116,7 +102,7 @@ def test_transform_puts_voxels_where_the_file_says(converted, sample_truth):
     acc = grid.getConstAccessor()
     ijk = np.argwhere(labels == 1024)
     assert len(ijk) == 50
-    for world in _truth_world(geometry, ijk):
+    for world in truth_world(geometry, ijk):
         index = np.array(grid.transform.worldToIndex(tuple(world)))
         assert index == pytest.approx(np.rint(index), abs=1e-4)
         assert acc.getValue(tuple(int(v) for v in np.rint(index))) > 0.3
@@ -125,7 +111,7 @@ def test_transform_puts_voxels_where_the_file_says(converted, sample_truth):
 def test_bbox_world_bounds_the_voxel_centres_tightly(converted, sample_truth):
     labels, geometry = sample_truth
     for s in converted.manifest.structures:
-        world = _truth_world(geometry, np.argwhere(labels == s.label))
+        world = truth_world(geometry, np.argwhere(labels == s.label))
         assert np.allclose(s.bbox_world, [world.min(0), world.max(0)], atol=1e-6), s.name
 
 
@@ -146,7 +132,7 @@ def test_manifest_records_geometry_and_provenance(converted, sample_truth):
     m = np.asarray(data["index_to_world"])
     assert np.linalg.det(m[:3, :3]) == pytest.approx(0.8 * 0.8 * 1.2)
     # grid voxel 0 along i is the file's last voxel along i; the other axes are the file's
-    last = _truth_world(geometry, np.array([[95, 0, 0]]))[0]
+    last = truth_world(geometry, np.array([[95, 0, 0]]))[0]
     assert m[:3, 3] == pytest.approx(last)
     assert data["origin"] == pytest.approx(last)
     assert m[:3, 1:3] == pytest.approx(file_m[:3, 1:3])

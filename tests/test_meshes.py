@@ -20,29 +20,19 @@ from label_volumes.convert.readers import read_label_field
 
 from helpers import SAMPLE_COLORS as COLORS
 from helpers import SAMPLE_LABELS as SAMPLE
-from helpers import run
+from helpers import load_sample_truth, run, truth_world
 
 
 @pytest.fixture(scope="module")
 def truth():
     """The sample's labels as stored and its geometry, from the generator."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("make_sample", SAMPLE.parent / "make_sample.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.make_labels()
+    return load_sample_truth()
 
 
 @pytest.fixture(scope="module")
 def meshes():
     field = read_label_field(SAMPLE).right_handed()
     return extract_meshes(field, present_labels(field.labels))
-
-
-def _world(geometry: dict, ijk: np.ndarray) -> np.ndarray:
-    d, sp, o = (np.asarray(geometry[k], float) for k in ("direction", "spacing", "origin"))
-    return np.asarray(ijk, float) * sp @ d.T + o
 
 
 def _enclosed_volume(mesh) -> float:
@@ -128,7 +118,8 @@ def test_vertices_lie_within_a_voxel_diagonal_of_their_boundary_voxels(meshes, t
         safe = np.clip(cand + 1, 0, shape + 1)
         hit = boundary[safe[..., 0], safe[..., 1], safe[..., 2]] & ok
         dist = np.linalg.norm(
-            _world(geometry, cand.reshape(-1, 3)).reshape(cand.shape) - mesh.vertices[:, None, :],
+            truth_world(geometry, cand.reshape(-1, 3)).reshape(cand.shape)
+            - mesh.vertices[:, None, :],
             axis=-1,
         )
         nearest = np.where(hit, dist, np.inf).min(axis=1)

@@ -18,6 +18,8 @@ import pytest
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.readers import read_label_field
 
+from helpers import rotation
+
 nib = pytest.importorskip("nibabel")
 
 DIMS = (7, 5, 4)
@@ -28,14 +30,8 @@ TOL = 1e-4
 LIA = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
-def _rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
-
-
 # Rotation (0.4 rad about (1, -2, 3)) x the LIA permutation-and-flip: det = -1.
-DIRECTION = _rotation((1, -2, 3), 0.4) @ LIA
+DIRECTION = rotation((1, -2, 3), 0.4) @ LIA
 
 
 def _affine(direction: np.ndarray = DIRECTION, origin=(10.0, -20.0, 30.0)) -> np.ndarray:

@@ -20,7 +20,7 @@ from label_volumes.convert.manifest import read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert
 from label_volumes.convert.readers import SUFFIXES
 
-from helpers import SAMPLE_LABELS, dense, read_grids, read_png
+from helpers import SAMPLE_LABELS, dense, read_grids, read_png, rotation
 
 sitk = pytest.importorskip("SimpleITK")
 nib = pytest.importorskip("nibabel")
@@ -30,15 +30,9 @@ SPACING = np.array([0.6, 0.9, 1.3])
 ORIGIN = np.array([12.0, -7.0, 30.0])
 
 
-def _rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
-
-
 #: Rotated, axis-permuted and flipped along j: det = -1.
 MIRRORED = (
-    _rotation((1, 2, 3), 0.5)
+    rotation((1, 2, 3), 0.5)
     @ np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]])
     @ np.diag([1.0, -1.0, 1.0])
 )
@@ -246,7 +240,7 @@ def _twins(folder: Path) -> tuple[Path, Path]:
     a[8:30, 6:28, 6:26] = 1
     a[12:20, 18:26, 10:18] = 2  # off-centre core: a mirrored placement would show
     a[22:34, 4:10, 20:28] = 3
-    proper = _rotation((0.3, -1, 0.2), 0.7)
+    proper = rotation((0.3, -1, 0.2), 0.7)
     m = np.eye(4)
     m[:3, :3] = proper
     m[:3, 3] = -proper @ ((np.array(a.shape) - 1) / 2)  # the array's centre at world 0

@@ -19,6 +19,8 @@ import pytest
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.readers import read_label_field
 
+from helpers import rotation
+
 sitk = pytest.importorskip("SimpleITK")
 nib = pytest.importorskip("nibabel")
 nrrd = pytest.importorskip("nrrd")
@@ -30,18 +32,12 @@ VOXELS = [(0, 0, 0), (6, 0, 0), (0, 4, 0), (0, 0, 3), (6, 4, 3), (3, 2, 1), (5, 
 TOL = 1e-4
 
 
-def _rotation(axis: tuple[float, float, float], angle: float) -> np.ndarray:
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
-
-
 # Rotation (0.5 rad about (1, 2, 3)) x axis permutation x flip of j: det = -1.
 PERMUTE = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], float)
 FLIP = np.diag([1.0, -1.0, 1.0])
-DIRECTION = _rotation((1, 2, 3), 0.5) @ PERMUTE @ FLIP
+DIRECTION = rotation((1, 2, 3), 0.5) @ PERMUTE @ FLIP
 # A proper rotation with a permutation (det = +1), for the qfac = +1 NIfTI path.
-DIRECTION_PROPER = _rotation((-2, 1, 0.5), 1.1) @ PERMUTE
+DIRECTION_PROPER = rotation((-2, 1, 0.5), 1.1) @ PERMUTE
 
 
 def _labels(dtype=np.int16) -> np.ndarray:
