@@ -62,7 +62,7 @@ def recorded_files(folder: Path, manifest: Manifest) -> dict[int, Path]:
 def make_mesh_files(folder: Path, progress: Progress = _quiet) -> dict[int, Path]:
     """Make the meshes of every structure of the atlas in ``folder`` from its label field;
     returns each label's mesh file. InputError where the label field is gone."""
-    from ..convert.mesh_export import MeshOptions, write_meshes
+    from ..convert.mesh_export import MeshOptions, record_meshes, structure_rows, write_meshes
     from ..convert.readers import read_label_field
 
     folder = Path(folder)
@@ -81,15 +81,11 @@ def make_mesh_files(folder: Path, progress: Progress = _quiet) -> dict[int, Path
     )
     start = time.perf_counter()
     field = read_label_field(source).right_handed()
-    rows = [(s.label, s.name, tuple(s.color)) for s in manifest.structures]
+    rows = structure_rows(manifest)
     options = MeshOptions()
     if writable:
         written = write_meshes(field, rows, folder, options)
-        for s in manifest.structures:
-            if s.label in written:
-                s.mesh_file = written[s.label].file
-                s.triangle_count = written[s.label].triangle_count
-        manifest.mesh_format, manifest.mesh_smoothing = options.format, options.smoothing
+        record_meshes(manifest, written, options)
         write_manifest(manifest, folder)
         files = {label: folder / w.file for label, w in written.items()}
     else:

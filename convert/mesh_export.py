@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .errors import ArgumentError
 from .labelfield import LabelField, present_labels
+from .manifest import Manifest
 from .mesh_io import COMBINED_GLB, FORMATS, MESHES_DIR, write_glb, write_obj, write_ply, write_stl
 from .meshes import (
     DEFAULT_MESH_SMOOTHING,
@@ -83,6 +84,20 @@ def write_meshes(
         _write_one(path, mesh, name, color, options.format)
         written[label] = WrittenMesh(prefix + path.name, mesh.triangle_count)
     return written
+
+
+def structure_rows(manifest: Manifest) -> list[tuple[int, str, tuple[float, float, float]]]:
+    """(label, name, sRGB colour) of every structure of a manifest, as write_meshes takes them."""
+    return [(s.label, s.name, (s.color[0], s.color[1], s.color[2])) for s in manifest.structures]
+
+
+def record_meshes(manifest: Manifest, written: dict[int, WrittenMesh], options: MeshOptions):
+    """Record each structure's mesh file and triangle count, and the options, in the manifest
+    (paths as ``written`` gives them: relative to the atlas folder)."""
+    for s in manifest.structures:
+        if s.label in written:
+            s.mesh_file, s.triangle_count = written[s.label].file, written[s.label].triangle_count
+    manifest.mesh_format, manifest.mesh_smoothing = options.format, options.smoothing
 
 
 def _write_one(path: Path, mesh: Mesh, name: str, color, fmt: str) -> None:

@@ -32,7 +32,7 @@ from .manifest import (
     Structure,
     write_manifest,
 )
-from .mesh_export import MeshOptions, write_meshes
+from .mesh_export import MeshOptions, record_meshes, structure_rows, write_meshes
 from .output import atomic_folder, check_output, check_output_keeps_inputs
 from .progress import Progress, no_progress
 from .readers import read_label_field
@@ -207,12 +207,8 @@ def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: M
         raise ArgumentError(
             "--meshes needs the label field in memory: choose a coarser --level or --voxel-size"
         )
-    rows = [(s.label, s.name, (s.color[0], s.color[1], s.color[2])) for s in manifest.structures]
-    written = write_meshes(field_, rows, folder, options)
-    for s in manifest.structures:
-        if s.label in written:
-            s.mesh_file, s.triangle_count = written[s.label].file, written[s.label].triangle_count
-    manifest.mesh_format, manifest.mesh_smoothing = options.format, options.smoothing
+    written = write_meshes(field_, structure_rows(manifest), folder, options)
+    record_meshes(manifest, written, options)
 
 
 def _select(
