@@ -19,11 +19,12 @@ from typing import Any
 from ..convert.errors import ArgumentError, InputError
 from ..convert.manifest import is_atlas_folder
 from .animation import ANIMATION_KEYS, check_animation, frame_count, is_animated, parse_keys
-from .camera import DEFAULT_VIEW_ANGLE_DEG, STANDARD_VIEWS, camera_problem
+from .camera import DEFAULT_VIEW_ANGLE_DEG, camera_problem
 from .materials import COMPOSITING_MODES, DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM, SHADING_MODES
 from .output_paths import check_frame_name, check_writable, frame_path, image_format
 from .presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES
 from .surfaces import DEFAULT_DISPLAY, DEFAULT_SURFACE_ALPHA, DISPLAY_MODES, parse_display_item
+from .views import STANDARD_VIEWS
 
 __all__ = [
     "COMPOSITINGS",

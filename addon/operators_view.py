@@ -6,11 +6,11 @@ import bpy
 from bpy.props import EnumProperty
 
 from . import atlas as atlas_mod
-from . import camera
+from . import camera, views
 from .operators_common import UNDOABLE, Guarded, NeedsAtlas, bounds, root_or_error, show_camera
 
 VIEW_ITEMS = [
-    (k, k.capitalize(), f"Look at the atlas from the {k} side") for k in camera.STANDARD_VIEWS
+    (k, k.capitalize(), f"Look at the atlas from the {k} side") for k in views.STANDARD_VIEWS
 ]
 
 
@@ -49,7 +49,7 @@ class LABEL_VOLUMES_OT_standard_view(Guarded, NeedsAtlas, bpy.types.Operator):
         r = scene.render
         aspect = (r.resolution_x * r.pixel_aspect_x) / (r.resolution_y * r.pixel_aspect_y)
         space = atlas.manifest.space
-        cam = camera.standard_view(self.view, lo, hi, space, aspect=aspect)
+        cam = views.standard_view(self.view, lo, hi, space, aspect=aspect)
         camera.set_vtk_camera(scene, cam, atlas_mod.world_matrix(root), bounds_mm=(lo, hi))
         if space.strip().upper() not in ("RAS", "LPS"):
             self.report({"WARNING"}, "the atlas's orientation is unknown: views assume RAS")

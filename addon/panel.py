@@ -10,8 +10,8 @@ import bpy
 
 from . import clip
 from . import properties as props
-from .camera import STANDARD_VIEWS
 from .tree import item_label
+from .views import STANDARD_VIEWS
 
 CATEGORY = "Label Volumes"
 

@@ -19,10 +19,11 @@ from ..convert.errors import ArgumentError
 from ..convert.manifest import is_atlas_folder
 from . import atlas as atlas_mod
 from . import clip, materials, surfaces
-from .camera import VtkCamera, frame_bounds_camera, set_vtk_camera, standard_view
+from .camera import VtkCamera, frame_bounds_camera, set_vtk_camera
 from .jobs import RenderJob, RenderSettings, image_paths
 from .presets import RenderPreset
 from .render_settings import configure_render
+from .views import standard_view
 
 __all__ = [
     "apply_clips",

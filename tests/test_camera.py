@@ -15,9 +15,9 @@ from label_volumes.addon.camera import (
     frame_bounds_camera,
     project_vtk,
     set_vtk_camera,
-    standard_view,
     vtk_view_basis,
 )
+from label_volumes.addon.views import standard_view
 
 vtk = pytest.importorskip("vtk")
 
