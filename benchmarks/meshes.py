@@ -71,12 +71,10 @@ def peak_of(cmd: list[str]) -> float:
 
 def stages() -> list[tuple[str, float]]:
     """Seconds of each stage of the command's work, in this process (one run)."""
-    import numpy as np
-
-    from label_volumes.convert import surface_nets
+    from label_volumes.convert import mesh_split, surface_nets
     from label_volumes.convert.labelfield import present_labels
     from label_volumes.convert.mesh_io import write_glb
-    from label_volumes.convert.meshes import PASS_BAND, split_by_label, split_quads
+    from label_volumes.convert.meshes import PASS_BAND, Mesh
     from label_volumes.convert.readers import read_label_field
 
     out, t = [], time.perf_counter()
@@ -90,20 +88,17 @@ def stages() -> list[tuple[str, float]]:
     field = read_label_field(SOURCE).right_handed()
     lap("read the label field")
     wanted = [int(v) for v in present_labels(field.labels)]
-    lap("labels present (bincount)")
-    surface_nets.label_surfaces(field.labels, wanted, 0)
-    lap("vtkSurfaceNets3D, unsmoothed (for scale)")
-    points, quads, pairs = surface_nets.label_surfaces(field.labels, wanted, 25, PASS_BAND)
-    lap("vtkSurfaceNets3D + windowed sinc, 25 iterations")
-    triangles, tri_pairs = split_quads(points, quads, pairs)
-    lap("quads to triangles")
-    m = field.index_to_world()
-    world = (points.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
-    meshes = split_by_label(world, triangles, tri_pairs, wanted)
-    lap("world mm, split into structures")
+    lap("labels present")
+    points, quads, pairs = surface_nets.label_surfaces(field.labels, wanted)
+    lap("vtkSurfaceNets3D, unsmoothed, all cores")
+    points = surface_nets.smooth(points, quads, 25, PASS_BAND)
+    lap("windowed sinc, 25 iterations, all cores")
+    placed = mesh_split.structure_meshes(points, quads, pairs, wanted, field.index_to_world())
+    meshes = {k: Mesh(*v) for k, v in placed.items()}
+    lap("each structure's faces, world mm vertices, triangles and normals")
     with tempfile.TemporaryDirectory() as tmp:
         write_glb(Path(tmp) / "x.glb", [(k, str(k), (0.5, 0.5, 0.5), v) for k, v in meshes.items()])
-        lap("write the .glb (normals included)")
+        lap("write the .glb")
     return out
 
 

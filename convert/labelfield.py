@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -9,14 +10,22 @@ import numpy as np
 
 
 def present_labels(labels: np.ndarray) -> np.ndarray:
-    """The non-zero values of a label array, sorted (a bincount for 8- and 16-bit types)."""
+    """The non-zero values of a label array, sorted (a table of seen values for 8- and 16-bit
+    types, filled by two threads: numpy's scatter releases the GIL)."""
     flat = np.ravel(labels, order="K")
     if flat.dtype.itemsize <= 2:
         unsigned = flat.view(np.uint8 if flat.dtype.itemsize == 1 else np.uint16)
-        counts = np.zeros(1 << (8 * flat.dtype.itemsize), np.int64)
-        for start in range(0, unsigned.size, 1 << 20):  # small chunks: bincount's copy in cache
-            counts += np.bincount(unsigned[start : start + (1 << 20)], minlength=counts.size)
-        values = np.flatnonzero(counts).astype(unsigned.dtype).view(flat.dtype).astype(np.int64)
+        step = 1 << 22
+
+        def seen(start: int) -> np.ndarray:
+            table = np.zeros(1 << (8 * flat.dtype.itemsize), bool)
+            table[unsigned[start : start + step]] = True
+            return table
+
+        with ThreadPoolExecutor(2) as pool:
+            tables = list(pool.map(seen, range(0, unsigned.size, step)))
+        found = np.logical_or.reduce(tables) if tables else np.zeros(1, bool)
+        values = np.flatnonzero(found).astype(unsigned.dtype).view(flat.dtype).astype(np.int64)
         values = np.sort(values)
     else:
         values = np.unique(flat)

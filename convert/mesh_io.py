@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import struct
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -38,35 +39,31 @@ _TO_GLTF = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]) * MM_TO_M
 
 
 def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float], Mesh]]) -> None:
-    """One .glb holding (label, name, sRGB colour, mesh) entries, a node each."""
-    chunks: list[bytes | memoryview] = []  # the binary chunk's pieces, written in turn
+    """One .glb holding (label, name, sRGB colour, mesh) entries, a node each.
+
+    The layout (sizes and bounds) is known before any array is turned, so each structure's
+    positions and normals go onto glTF's axes in one reused buffer as they are written.
+    """
     size = 0
     views, accessors, gl_meshes, nodes, materials = [], [], [], [], []
 
-    def add_view(data: np.ndarray, target: int) -> int:
+    def add_view(nbytes: int, target: int) -> int:
         nonlocal size
-        if size % 4:
-            chunks.append(b"\0" * (-size % 4))
-            size += -size % 4
-        views.append({"buffer": 0, "byteOffset": size, "byteLength": data.nbytes})
-        views[-1]["target"] = target
-        chunks.append(memoryview(np.ascontiguousarray(data)).cast("B"))
-        size += data.nbytes
+        views.append({"buffer": 0, "byteOffset": size, "byteLength": nbytes, "target": target})
+        size += nbytes  # every array here holds 4-byte numbers: the next stays aligned
         return len(views) - 1
 
-    for label, name, color, mesh in meshes:
-        pos = (mesh.vertices.astype(np.float64) @ _TO_GLTF.T).astype(np.float32)
-        nor = (mesh.vertex_normals() @ (_TO_GLTF.T / MM_TO_M)).astype(np.float32)
-        idx = np.ascontiguousarray(mesh.triangles, dtype=np.uint32)
-        base = len(accessors)
+    with ThreadPoolExecutor(2) as pool:  # numpy's reductions release the GIL
+        bounds = list(pool.map(_gltf_bounds, [mesh.vertices for _, _, _, mesh in meshes]))
+    for (label, name, color, mesh), (lo, hi) in zip(meshes, bounds, strict=True):
+        count, base = len(mesh.vertices), len(accessors)
         accessors += [
-            {"bufferView": add_view(pos, 34962), "componentType": 5126,
-             "count": len(pos), "type": "VEC3",
-             "min": pos.min(0).tolist(), "max": pos.max(0).tolist()},
-            {"bufferView": add_view(nor, 34962), "componentType": 5126,
-             "count": len(nor), "type": "VEC3"},
-            {"bufferView": add_view(idx, 34963), "componentType": 5125,
-             "count": int(idx.size), "type": "SCALAR"},
+            {"bufferView": add_view(12 * count, 34962), "componentType": 5126,
+             "count": count, "type": "VEC3", "min": lo, "max": hi},
+            {"bufferView": add_view(12 * count, 34962), "componentType": 5126,
+             "count": count, "type": "VEC3"},
+            {"bufferView": add_view(4 * mesh.triangles.size, 34963), "componentType": 5125,
+             "count": int(mesh.triangles.size), "type": "SCALAR"},
         ]  # fmt: skip
         linear = [float(srgb_to_linear(c)) for c in color]
         materials.append(
@@ -77,9 +74,6 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
             "attributes": {"POSITION": base, "NORMAL": base + 1}, "indices": base + 2,
             "material": len(materials) - 1, "mode": 4}]})  # fmt: skip
         nodes.append({"name": name, "mesh": len(gl_meshes) - 1, "extras": {"label": label}})
-    if size % 4:
-        chunks.append(b"\0" * (-size % 4))
-        size += -size % 4
     doc = {
         "asset": {"version": "2.0", "generator": "Label Volumes"},
         "scene": 0,
@@ -94,12 +88,44 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
     text = json.dumps(doc, separators=(",", ":")).encode()
     text += b" " * (-len(text) % 4)
     total = 12 + 8 + len(text) + 8 + size
+    longest = max((len(mesh.vertices) for _, _, _, mesh in meshes), default=0)
+    scratch = np.empty((longest, 3), np.float32)
     with open(path, "wb") as f:
         f.write(struct.pack("<III", _GLB_MAGIC, 2, total))
         f.write(struct.pack("<II", len(text), _JSON) + text)
         f.write(struct.pack("<II", size, _BIN))
-        for chunk in chunks:
-            f.write(chunk)
+        for _, _, _, mesh in meshes:
+            f.write(_on_gltf_axes(mesh.vertices, scratch, positions=True))
+            f.write(_on_gltf_axes(mesh.vertex_normals(), scratch, positions=False))
+            f.write(memoryview(np.ascontiguousarray(mesh.triangles, np.uint32)).cast("B"))
+
+
+#: For each glTF axis, the atlas axis it comes from and the factor (mm to m, and the sign).
+_GLTF_AXES = [(int(np.flatnonzero(row)[0]), float(row[np.flatnonzero(row)[0]])) for row in _TO_GLTF]
+
+
+def _on_gltf_axes(values: np.ndarray, out: np.ndarray, positions: bool) -> memoryview:
+    """Positions (mm to metres) or normals (turned only) on glTF's axes, as bytes of ``out``."""
+    view = out[: len(values)]
+    for k, (source, factor) in enumerate(_GLTF_AXES):
+        if positions:  # in float64, as the bounds are: the same float32 values
+            view[:, k] = values[:, source].astype(np.float64) * factor
+        else:
+            view[:, k] = values[:, source] * np.float32(np.sign(factor))
+    return memoryview(view).cast("B")
+
+
+def _gltf_bounds(vertices: np.ndarray) -> tuple[list[float], list[float]]:
+    """The POSITION accessor's min and max: those of the values :func:`_on_gltf_axes` writes
+    (each glTF axis is a monotonic map of one atlas axis, so its extremes come from that one)."""
+    if not len(vertices):
+        return [0.0] * 3, [0.0] * 3
+    lo, hi = vertices.min(axis=0).astype(np.float64), vertices.max(axis=0).astype(np.float64)
+    ends = [
+        sorted((np.float32(lo[source] * factor), np.float32(hi[source] * factor)))
+        for source, factor in _GLTF_AXES
+    ]
+    return [float(a) for a, _ in ends], [float(b) for _, b in ends]
 
 
 def write_ply(path: Path, mesh: Mesh, color: tuple[float, float, float]) -> None:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import mesh_split
 from .errors import ArgumentError
 from .labelfield import LabelField
 
@@ -34,6 +35,7 @@ class Mesh:
 
     vertices: np.ndarray  # (N, 3) float32
     triangles: np.ndarray  # (M, 3) uint32
+    normals: np.ndarray | None = None  # (N, 3) float32 unit vertex normals, where known
 
     @property
     def triangle_count(self) -> int:
@@ -41,7 +43,9 @@ class Mesh:
         return len(self.triangles)
 
     def vertex_normals(self) -> np.ndarray:
-        """Area-weighted unit vertex normals (N, 3) float32."""
+        """Area-weighted unit vertex normals (N, 3) float32 (the ones given, if any)."""
+        if self.normals is not None:
+            return self.normals
         columns = np.ascontiguousarray(self.vertices.T, dtype=np.float64)  # x, y, z rows
         corners = [np.ascontiguousarray(self.triangles[:, k], dtype=np.intp) for k in range(3)]
         # 1-D gathers per coordinate: several times faster than gathering (M, 3) rows
@@ -88,86 +92,17 @@ def extract_meshes(
 
     check_mesh_options(smoothing, decimate)
     wanted = sorted({int(v) for v in labels})
-    progress("surface nets and smoothing")
-    points, quads, pairs = surface_nets.label_surfaces(field.labels, wanted, smoothing, PASS_BAND)
-    triangles, tri_pairs = split_quads(points, quads, pairs)
+    progress("surface nets")
+    points, quads, pairs = surface_nets.label_surfaces(field.labels, wanted)
+    if smoothing:
+        progress("smoothing")
+    points = surface_nets.smooth(points, quads, smoothing, PASS_BAND)
+    faces, face_pairs = quads, pairs
     if decimate is not None and decimate < 1.0:
         progress("decimating")
-        points, triangles, tri_pairs = surface_nets.decimate(points, triangles, tri_pairs, decimate)
-    m = field.index_to_world()
-    world = (points.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
-    progress("splitting")
-    return split_by_label(world, triangles, tri_pairs, wanted)
-
-
-def split_quads(
-    points: np.ndarray, quads: np.ndarray, pairs: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Triangulate quads along their shorter diagonal; each triangle keeps its label pair."""
-    q = [np.ascontiguousarray(quads[:, k]) for k in range(4)]
-    d02, d13 = np.zeros(len(quads)), np.zeros(len(quads))
-    for column in np.ascontiguousarray(np.asarray(points, np.float64).T):  # 1-D gathers: fast
-        d02 += (column[q[0]] - column[q[2]]) ** 2
-        d13 += (column[q[1]] - column[q[3]]) ** 2
-    alt = d02 > d13  # (0, 1, 2) and (0, 2, 3), or else (0, 1, 3) and (1, 2, 3)
-    m = len(quads)
-    out = np.empty((2 * m, 3), np.uint32)
-    out[:m, 0], out[:m, 1], out[:m, 2] = q[0], q[1], np.where(alt, q[3], q[2])
-    out[m:, 0], out[m:, 1], out[m:, 2] = np.where(alt, q[1], q[0]), q[2], q[3]
-    return out, np.concatenate([pairs, pairs])
-
-
-def split_by_label(
-    vertices: np.ndarray, triangles: np.ndarray, pairs: np.ndarray, labels: Iterable[int]
-) -> dict[int, Mesh]:
-    """Each label's faces (flipped where it is the second label of the pair), re-indexed."""
-    wanted = np.array(sorted(set(labels)), dtype=np.int64)
-    m = len(triangles)
-    sides = np.ascontiguousarray(pairs.T).ravel()  # first labels, then second labels
-    slot = _slots(sides, wanted)  # index among wanted, len(wanted) for the others
-    order = np.argsort(slot, kind="stable")  # a radix sort for 16-bit slots: linear
-    bounds = np.searchsorted(slot[order], np.arange(len(wanted) + 1))
-    mark = np.zeros(len(vertices), bool)  # the vertices one label's faces use
-    remap = np.zeros(len(vertices), np.uint32)  # vertex -> its index in that label's mesh
-    corners_of = np.ascontiguousarray(triangles.T)  # 1-D gathers per corner: fast
-    coords = np.ascontiguousarray(vertices.T)
-    meshes: dict[int, Mesh] = {}
-    for n, label in enumerate(wanted):
-        lo, hi = bounds[n], bounds[n + 1]
-        if hi <= lo:
-            continue
-        index = order[lo:hi]
-        second = index >= m  # the label is the pair's second: its face turned around
-        face = np.where(second, index - m, index)
-        c0, c1, c2 = (c[face] for c in corners_of)
-        corners = (np.where(second, c2, c0), c1, np.where(second, c0, c2))
-        first = min(int(c.min()) for c in corners)
-        last = max(int(c.max()) for c in corners) + 1
-        for c in corners:
-            mark[c] = True
-        used = np.flatnonzero(mark[first:last]) + first  # sorted, as np.unique gives them
-        mark[used] = False
-        remap[used] = np.arange(len(used), dtype=np.uint32)
-        tris = np.empty((len(face), 3), np.uint32)
-        for k, c in enumerate(corners):
-            tris[:, k] = remap[c]
-        verts = np.empty((len(used), 3), vertices.dtype)
-        for axis in range(3):
-            verts[:, axis] = coords[axis][used]
-        meshes[int(label)] = Mesh(verts, tris)
-    return meshes
-
-
-def _slots(sides: np.ndarray, wanted: np.ndarray) -> np.ndarray:
-    """Each side's index among ``wanted`` (sorted), ``len(wanted)`` where not wanted; 16-bit
-    where few labels are wanted (a lookup table where the labels are small)."""
-    dtype = np.uint16 if len(wanted) < 65535 else np.int64
-    lo, hi = (int(sides.min()), int(sides.max())) if len(sides) else (0, 0)
-    if lo >= 0 and hi < (1 << 24):
-        table = np.full(hi + 1, len(wanted), dtype)
-        inside = wanted[(wanted >= 0) & (wanted <= hi)]
-        table[inside] = np.searchsorted(wanted, inside)
-        return table[sides]
-    slot = np.searchsorted(wanted, sides)
-    slot[slot >= len(wanted)] = 0
-    return np.where(wanted[slot] == sides, slot, len(wanted)).astype(dtype)
+        points, faces, face_pairs = surface_nets.decimate(
+            points, mesh_split.split_quads(points, quads), np.concatenate([pairs, pairs]), decimate
+        )
+    progress("placing")
+    placed = mesh_split.structure_meshes(points, faces, face_pairs, wanted, field.index_to_world())
+    return {label: Mesh(*arrays) for label, arrays in placed.items()}

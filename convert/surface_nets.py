@@ -9,11 +9,12 @@ Imported only when meshes are made (the converter's grids need no VTK filters).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
 from vtkmodules.util import numpy_support as nps
-from vtkmodules.vtkCommonCore import vtkPoints
+from vtkmodules.vtkCommonCore import vtkPoints, vtkSMPTools
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkImageData, vtkPolyData
 from vtkmodules.vtkFiltersCore import (
     vtkDecimatePro,
@@ -22,14 +23,23 @@ from vtkmodules.vtkFiltersCore import (
 )
 
 
-def label_surfaces(
-    labels: np.ndarray, wanted: Sequence[int], smoothing: int = 0, pass_band: float = 0.001
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Interfaces of ``wanted`` labels: points (N, 3) float32 in index space, quads (M, 4)
-    int64 and label pairs (M, 2) int64 (the first label is on the side the normal leaves).
+def use_all_cores() -> None:
+    """Let VTK's threaded filters (surface nets, windowed sinc) use every core.
 
-    ``smoothing`` windowed-sinc iterations run on the whole quad mesh (0: none).
+    The VTK wheels start on the ``Sequential`` backend; ``STDThread`` is built in. A backend the
+    user chose (``VTK_SMP_BACKEND_IN_USE``) is kept, and so is ``VTK_SMP_MAX_THREADS``.
     """
+    if not os.environ.get("VTK_SMP_BACKEND_IN_USE") and vtkSMPTools.GetBackend() == "Sequential":
+        vtkSMPTools.SetBackend("STDThread")
+
+
+def label_surfaces(
+    labels: np.ndarray, wanted: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unsmoothed interfaces of ``wanted`` labels: points (N, 3) float32 in index space, quads
+    (M, 4) int64 and label pairs (M, 2) int64 (the first label is on the side the normal
+    leaves)."""
+    use_all_cores()
     image = vtkImageData()
     image.SetDimensions(*labels.shape)
     flat = np.ravel(labels, order="F")
@@ -51,73 +61,36 @@ def label_surfaces(
     # views where VTK's types are already ours (no copies of millions of rows)
     points = np.asarray(nps.vtk_to_numpy(mesh.GetPoints().GetData()), dtype=np.float32)
     quads = np.asarray(nps.vtk_to_numpy(mesh.GetPolys().GetConnectivityArray()), np.int64)
-    quads = quads.reshape(-1, 4)
     pairs = nps.vtk_to_numpy(mesh.GetCellData().GetArray("BoundaryLabels"))
-    if smoothing:
-        points = smooth(points, quads, int(smoothing), pass_band)
-    return points, quads, np.asarray(pairs, np.int64).reshape(-1, 2)
-
-
-#: Below this many points the mesh is smoothed in one piece (threads would not pay).
-PARALLEL_POINTS = 200_000
+    return points, quads.reshape(-1, 4), np.asarray(pairs, np.int64).reshape(-1, 2)
 
 
 def smooth(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: float) -> np.ndarray:
-    """Windowed-sinc smoothing of the whole quad mesh, as two halves in parallel threads.
+    """Windowed-sinc smoothing of the whole quad mesh: new points (N, 3) float32.
 
-    VTK releases the GIL while it filters, so each half runs on its own core. The filter is a
-    polynomial of degree ``iterations`` in the mesh's Laplacian: a vertex moves with its
-    neighbours up to ``iterations`` edges away, and an edge of a surface-nets mesh spans at
-    most one voxel along each axis. Each half therefore takes a margin of ``iterations + 3``
-    voxels across the cut, and each vertex keeps the position its own half computed: the same
-    result as one filter over the whole mesh.
+    Junctions of three structures move along their line (non-manifold smoothing), the field's
+    border stays put. VTK runs the iterations on every core (:func:`use_all_cores`) and releases
+    the GIL meanwhile, so Python threads can work beside it.
     """
-    # VTK's own normalisation (NormalizeCoordinates), done once for the whole mesh: the filter
-    # is then the same arithmetic in both halves, and its gain, a hair under 1, does not pull
-    # the mesh towards the index origin.
-    lo, hi = points.min(axis=0).astype(np.float64), points.max(axis=0).astype(np.float64)
-    centre, scale = (lo + hi) / 2.0, float(np.max(hi - lo)) or 1.0
-    unit = ((points - centre) / scale).astype(np.float32)
-    if len(points) < PARALLEL_POINTS:
-        return (_sinc(unit, quads, iterations, pass_band) * scale + centre).astype(np.float32)
-    from concurrent.futures import ThreadPoolExecutor
-
-    x = points[:, int(np.argmax(hi - lo))]
-    mid = float(np.median(x))
-    margin = iterations + 3.0
-    halves = [(x <= mid + margin, x <= mid), (x >= mid - margin, x > mid)]
-    parts = []
-    for region, _ in halves:
-        sub = quads[region[quads].all(axis=1)]
-        present = np.zeros(len(points), bool)
-        present[sub.ravel()] = True
-        used = np.flatnonzero(present)
-        lookup = np.cumsum(present) - 1  # old index -> index among the used points
-        parts.append((used, lookup[sub]))
-    with ThreadPoolExecutor(2) as pool:
-        futures = [
-            pool.submit(_sinc, unit[used], local, iterations, pass_band) for used, local in parts
-        ]
-        smoothed = [f.result() for f in futures]
-    out = unit.copy()  # points no face uses (surface nets leaves a few) stay where they are
-    for (used, _), (_, core), result in zip(parts, halves, smoothed, strict=True):
-        mine = core[used]
-        out[used[mine]] = result[mine]
-    return (out * scale + centre).astype(np.float32)
+    if not iterations or not len(quads):
+        return points
+    use_all_cores()
+    return _sinc(points, quads, iterations, pass_band)
 
 
-def _polydata(points: np.ndarray, faces: np.ndarray) -> vtkPolyData:
-    """A VTK mesh (deep copies) of points (N, 3) and faces (M, k) of k corners each."""
+def _polydata(points: np.ndarray, faces: np.ndarray, deep: bool = True) -> vtkPolyData:
+    """A VTK mesh of points (N, 3) and faces (M, k) of k corners each: deep copies, or with
+    ``deep=False`` views of the arrays (which must then outlive the mesh's use)."""
     poly = vtkPolyData()
     vp = vtkPoints()
-    vp.SetData(nps.numpy_to_vtk(np.ascontiguousarray(points, np.float32), deep=True))
+    vp.SetData(nps.numpy_to_vtk(np.ascontiguousarray(points, np.float32), deep=deep))
     poly.SetPoints(vp)
     corners = faces.shape[1]
     offsets = np.arange(0, corners * len(faces) + 1, corners, dtype=np.int64)
     cells = vtkCellArray()
     cells.SetData(
         nps.numpy_to_vtkIdTypeArray(offsets, deep=True),
-        nps.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces.ravel(), np.int64), deep=True),
+        nps.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces.ravel(), np.int64), deep=deep),
     )
     poly.SetPolys(cells)
     return poly
@@ -125,13 +98,15 @@ def _polydata(points: np.ndarray, faces: np.ndarray) -> vtkPolyData:
 
 def _sinc(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: float) -> np.ndarray:
     """``vtkWindowedSincPolyDataFilter`` on a quad mesh given as arrays; the new points."""
+    points = np.ascontiguousarray(points, np.float32)  # VTK reads these two arrays in place
+    quads = np.ascontiguousarray(quads, np.int64)
     sinc = vtkWindowedSincPolyDataFilter()
-    sinc.SetInputData(_polydata(points, quads))
+    sinc.SetInputData(_polydata(points, quads, deep=False))
     sinc.SetNumberOfIterations(iterations)
     sinc.SetPassBand(pass_band)
     sinc.NonManifoldSmoothingOn()  # junctions of three structures move along their line
-    sinc.NormalizeCoordinatesOff()  # smooth() normalised the whole mesh once
-    sinc.BoundarySmoothingOff()  # where the field's border (or a half's cut) ends the mesh
+    sinc.NormalizeCoordinatesOn()  # its gain, a hair under 1, then keeps the mesh's centre
+    sinc.BoundarySmoothingOff()  # where the field's border ends the mesh
     sinc.FeatureEdgeSmoothingOff()
     sinc.Update()
     return np.array(nps.vtk_to_numpy(sinc.GetOutput().GetPoints().GetData()), dtype=np.float32)

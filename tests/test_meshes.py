@@ -197,6 +197,48 @@ def test_every_format_reads_back_as_written(tmp_path, fmt):
         assert b"property uchar red" in header and b"format binary_little_endian" in header
 
 
+def test_glb_normals_point_outward_along_the_triangles(tmp_path):
+    """The .glb's NORMAL accessor, read from the file itself, against normals computed here
+    from its own positions and triangles (area-weighted sums): the same direction, outward.
+    The POSITION bounds it declares are exactly those of its data."""
+    import struct
+
+    out = tmp_path / "atlas.glb"
+    make_meshes(SAMPLE, out, colors=COLORS)
+    data = out.read_bytes()
+    (jlen,) = struct.unpack_from("<I", data, 12)
+    doc = json.loads(data[20 : 20 + jlen])
+    blob = data[28 + jlen :]
+
+    def accessor(index: int, dtype, width: int) -> np.ndarray:
+        acc = doc["accessors"][index]
+        view = doc["bufferViews"][acc["bufferView"]]
+        size = acc["count"] * {"VEC3": 3, "SCALAR": 1}[acc["type"]]
+        flat = np.frombuffer(blob, dtype, size, view["byteOffset"])
+        return flat.reshape(-1, width).astype(np.float64 if dtype == np.float32 else np.int64)
+
+    assert len(doc["meshes"]) == 12
+    for gl_mesh in doc["meshes"]:
+        prim = gl_mesh["primitives"][0]
+        pos = accessor(prim["attributes"]["POSITION"], np.float32, 3)
+        nor = accessor(prim["attributes"]["NORMAL"], np.float32, 3)
+        tri = accessor(prim["indices"], np.uint32, 3)
+        declared = doc["accessors"][prim["attributes"]["POSITION"]]
+        assert declared["min"] == pos.min(axis=0).tolist()  # exact, as validators demand
+        assert declared["max"] == pos.max(axis=0).tolist()
+        face = np.cross(pos[tri[:, 1]] - pos[tri[:, 0]], pos[tri[:, 2]] - pos[tri[:, 0]])
+        expect = np.zeros_like(pos)
+        for k in range(3):
+            np.add.at(expect, tri[:, k], face)
+        expect /= np.linalg.norm(expect, axis=1, keepdims=True)
+        np.testing.assert_allclose(np.linalg.norm(nor, axis=1), 1.0, atol=1e-5)
+        cos = (nor * expect).sum(axis=1)
+        assert cos.min() > 0.5, gl_mesh["name"]  # never pointing inward
+        # quads weigh their corners a little differently from triangles: small structures
+        # differ most (measured: 96 % of the pineal gland's vertices within 18 degrees)
+        assert np.mean(cos > 0.9) > 0.98 and cos.mean() > 0.99, gl_mesh["name"]
+
+
 def test_decimation_keeps_meshes_closed_and_welded():
     field = read_label_field(SAMPLE).right_handed()
     labels = present_labels(field.labels)
@@ -275,22 +317,6 @@ def test_glb_imports_in_blender_where_the_volumes_are(tmp_path, blender, meshes)
         base = obj.data.materials[0].node_tree.nodes["Principled BSDF"].inputs["Base Color"]
         want = [srgb_to_linear(int(c) / 255) for c in row[2:5]]
         np.testing.assert_allclose(list(base.default_value)[:3], want, atol=1e-3)
-
-
-def test_smoothing_in_two_parallel_halves_equals_one_filter(monkeypatch):
-    """Big meshes are smoothed as two halves in threads: every vertex a face uses ends where
-    one filter over the whole mesh puts it."""
-    from label_volumes.convert import surface_nets
-
-    field = read_label_field(SAMPLE).right_handed()
-    points, quads, _ = surface_nets.label_surfaces(field.labels, list(present_labels(field.labels)))
-    used = np.unique(quads)
-    monkeypatch.setattr(surface_nets, "PARALLEL_POINTS", 10**9)
-    whole = surface_nets.smooth(points, quads, 25, 0.001)
-    monkeypatch.setattr(surface_nets, "PARALLEL_POINTS", 1)
-    halves = surface_nets.smooth(points, quads, 25, 0.001)
-    assert np.abs(whole - points)[used].max() > 0.1  # the filter did move the vertices
-    np.testing.assert_allclose(halves[used], whole[used], atol=1e-5)
 
 
 def test_mesh_refuses_an_intensity_image_and_a_single_ply(tmp_path, capsys):
