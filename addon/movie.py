@@ -121,9 +121,10 @@ def write_movie(movie: Movie, crf: int = 18) -> Path:
             rgb = np.clip(np.rint(_over_black(read_png(f.path))), 0, 255).astype(np.uint8)
             if stream is None:
                 stream = container.add_stream("libx264", rate=movie.rate)
-                stream.height, stream.width = rgb.shape[:2]
-                stream.pix_fmt = "yuv420p"
-                stream.options = {"crf": str(crf)}
+                codec = stream.codec_context  # PyAV 19 deprecates these on the stream itself
+                codec.height, codec.width = rgb.shape[:2]
+                codec.pix_fmt = "yuv420p"
+                codec.options = {"crf": str(crf)}
             frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
             container.mux(stream.encode(frame))
         if stream is not None:

@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/meshes.py [--repeat 3]
 
 1. The floor: one process that reads the label field with VTK and runs unsmoothed
-   ``vtkSurfaceNets3D`` on all labels (every label set explicitly), nothing else.
+   ``vtkSurfaceNets3D`` on all labels (every label set explicitly), nothing else; for scale,
+   the same with VTK's filters on all cores (the ``STDThread`` backend, as the command uses).
 2. The whole ``label-volumes mesh ATLAS --colors TABLE -o x.glb`` command with the default
    smoothing (a separate process, as a user runs it): wall time and peak memory (max RSS).
 
@@ -46,6 +47,12 @@ for n, v in enumerate(labels):
 nets.SetBackgroundLabel(0); nets.SmoothingOff(); nets.SetOutputMeshTypeToQuads(); nets.Update()
 print(len(labels), 2 * nets.GetOutput().GetNumberOfCells())
 """
+
+
+#: VTK's wheels start on the one-thread backend; the command switches to this one.
+ALL_CORES = (
+    "from vtkmodules.vtkCommonCore import vtkSMPTools\nvtkSMPTools.SetBackend('STDThread')\n"
+)
 
 
 def timed_process(cmd: list[str]) -> tuple[float, str]:
@@ -107,7 +114,8 @@ def main() -> int:
     if missing(SOURCE):
         return 0
     floor_cmd = [sys.executable, "-c", FLOOR, str(SOURCE)]
-    floor_times, command_times, info = [], [], ""
+    threaded_cmd = [sys.executable, "-c", ALL_CORES + FLOOR, str(SOURCE)]
+    floor_times, threaded_times, command_times, info = [], [], [], ""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "x.glb"
         command = [str(BIN / "label-volumes"), "mesh", str(SOURCE), "--colors", str(COLORS),
@@ -115,6 +123,7 @@ def main() -> int:
         for _ in range(args.repeat):
             wall, info = timed_process(floor_cmd)
             floor_times.append(wall)
+            threaded_times.append(timed_process(threaded_cmd)[0])
             wall, _ = timed_process(command)
             command_times.append(wall)
         floor_peak = peak_of(floor_cmd)
@@ -123,6 +132,7 @@ def main() -> int:
     labels, triangles = (int(v) for v in info.split())
     floor, whole = statistics.median(floor_times), statistics.median(command_times)
     ratio = whole / floor
+    threaded = statistics.median(threaded_times)
     lines = [
         "# Meshes: seed atlas, whole command against a floor",
         "",
@@ -135,11 +145,14 @@ def main() -> int:
         "|---|---:|---|---:|",
         f"| floor: read + unsmoothed vtkSurfaceNets3D, all labels set, one process "
         f"| {floor:.2f} | {_runs(floor_times)} | {floor_peak:.0f} |",
+        f"| the same floor with VTK's filters on all cores (the command runs them so; for "
+        f"scale) | {threaded:.2f} | {_runs(threaded_times)} | |",
         f"| `label-volumes mesh ATLAS --colors T -o x.glb` (default smoothing, whole command) "
         f"| {whole:.2f} | {_runs(command_times)} | {command_peak:.0f} |",
         "",
         f"Ratio: **{ratio:.2f}x** the floor (target <= {TARGET_RATIO:g}x: "
-        f"{'met' if ratio <= TARGET_RATIO else 'NOT met'}). The .glb: {size_mm(size_mb)}.",
+        f"{'met' if ratio <= TARGET_RATIO else 'NOT met'}); {whole / threaded:.2f}x the floor "
+        f"on all cores. The .glb: {size_mm(size_mb)}.",
         "",
         "Where the command's time goes (one run of each stage in the benchmark's process):",
         "",

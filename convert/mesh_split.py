@@ -91,21 +91,20 @@ def _to_world(points: np.ndarray, index_to_world: np.ndarray) -> list[np.ndarray
     (float32 arithmetic: a few 1e-5 mm off at most, and the same for every structure)."""
     m = np.asarray(index_to_world, np.float64).astype(np.float32)
     half = (len(points) + 1) // 2
+    out = [np.empty(len(points), np.float32) for _ in range(3)]
 
-    def part(lo: int) -> list[np.ndarray]:
+    def part(lo: int) -> None:
         p = points[lo : lo + half]
-        out = []
         for a in range(3):
-            column = np.full(len(p), m[a, 3], np.float32)
+            column = out[a][lo : lo + half]
+            column[:] = m[a, 3]
             for b in range(3):
                 if m[a, b]:  # axis-aligned fields skip most of the nine products
                     column += m[a, b] * p[:, b]
-            out.append(column)
-        return out
 
     with ThreadPoolExecutor(WORKERS) as pool:
-        first, second = pool.map(part, (0, half))
-    return [np.concatenate([first[a], second[a]]) for a in range(3)]
+        list(pool.map(part, (0, half)))
+    return out
 
 
 def _place(

@@ -85,13 +85,9 @@ def _polydata(points: np.ndarray, faces: np.ndarray, deep: bool = True) -> vtkPo
     vp = vtkPoints()
     vp.SetData(nps.numpy_to_vtk(np.ascontiguousarray(points, np.float32), deep=deep))
     poly.SetPoints(vp)
-    corners = faces.shape[1]
-    offsets = np.arange(0, corners * len(faces) + 1, corners, dtype=np.int64)
     cells = vtkCellArray()
-    cells.SetData(
-        nps.numpy_to_vtkIdTypeArray(offsets, deep=True),
-        nps.numpy_to_vtkIdTypeArray(np.ascontiguousarray(faces.ravel(), np.int64), deep=deep),
-    )
+    connectivity = np.ascontiguousarray(faces.ravel(), np.int64)
+    cells.SetData(faces.shape[1], nps.numpy_to_vtkIdTypeArray(connectivity, deep=deep))
     poly.SetPolys(cells)
     return poly
 
