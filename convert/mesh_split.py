@@ -116,8 +116,9 @@ def _place(
     verts = np.stack(columns, axis=1)
     if len(piece.corners) == 3:
         return verts, np.stack(piece.corners, axis=1).astype(np.uint32), None
-    alt = _split_along(columns, piece.corners, piece.flipped)
-    return verts, triangulate(piece.corners, alt), quad_normals(columns, piece.corners)
+    diagonals = _diagonals(columns, piece.corners)
+    normals = quad_normals(diagonals, piece.corners, len(verts))
+    return verts, triangulate(piece.corners, _split_along(diagonals, piece.flipped)), normals
 
 
 def split_quads(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
@@ -125,29 +126,37 @@ def split_quads(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
     n gives triangles n and M + n."""
     columns = list(np.ascontiguousarray(np.asarray(points).T))
     corners = list(np.ascontiguousarray(np.asarray(quads).T))
-    return triangulate(corners, _split_along(columns, corners, np.zeros(len(quads), bool)))
+    alt = _split_along(_diagonals(columns, corners), np.zeros(len(quads), bool))
+    return triangulate(corners, alt)
 
 
-def _split_along(
-    columns: list[np.ndarray], quads: list[np.ndarray], flipped: np.ndarray
-) -> np.ndarray:
+Diagonals = tuple[list[np.ndarray], list[np.ndarray]]
+
+
+def _diagonals(columns: list[np.ndarray], quads: list[np.ndarray]) -> Diagonals:
+    """Each quad's diagonals, corner 0 to 2 and corner 1 to 3, as x, y, z columns."""
+    return (
+        [c[quads[2]] - c[quads[0]] for c in columns],
+        [c[quads[3]] - c[quads[1]] for c in columns],
+    )
+
+
+def _split_along(diagonals: Diagonals, flipped: np.ndarray) -> np.ndarray:
     """Per quad, True to split along corners 1-3: the shorter diagonal. A quad turned around has
     its corners 0-2 where the other side has 1-3 (bit-identical lengths, so both sides agree),
     and a tie goes to the other side's corners 0-2 too."""
-    q = quads
-    d02 = sum(np.square(c[q[0]] - c[q[2]]) for c in columns)
-    d13 = sum(np.square(c[q[1]] - c[q[3]]) for c in columns)
+    d02 = sum(np.square(d) for d in diagonals[0])
+    d13 = sum(np.square(d) for d in diagonals[1])
     return np.where(flipped, d02 >= d13, d02 > d13)
 
 
-def quad_normals(columns: list[np.ndarray], corners: list[np.ndarray]) -> np.ndarray:
-    """Unit vertex normals (n, 3) float32 of a quad mesh given as x, y, z columns and its four
+def quad_normals(diagonals: Diagonals, corners: list[np.ndarray], count: int) -> np.ndarray:
+    """Unit vertex normals (count, 3) float32 of a quad mesh from its :func:`_diagonals` and four
     corner columns: the sum of the vector areas (half the cross product of the diagonals) of
     the quads around each vertex."""
-    d1 = [c[corners[2]] - c[corners[0]] for c in columns]
-    d2 = [c[corners[3]] - c[corners[1]] for c in columns]
+    d1, d2 = diagonals
     area = [d1[(a + 1) % 3] * d2[(a + 2) % 3] - d1[(a + 2) % 3] * d2[(a + 1) % 3] for a in range(3)]
-    sums = [np.zeros(len(columns[0]), np.float32) for _ in range(3)]
+    sums = [np.zeros(count, np.float32) for _ in range(3)]
     for total, weights in zip(sums, area, strict=True):
         for index in corners:
             np.add.at(total, index, weights)  # unlike np.bincount, releases the GIL
