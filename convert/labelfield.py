@@ -10,12 +10,13 @@ import numpy as np
 
 
 def present_labels(labels: np.ndarray) -> np.ndarray:
-    """The non-zero values of a label array, sorted (a table of seen values for 8- and 16-bit
-    types, filled by two threads: numpy's scatter releases the GIL)."""
+    """The non-zero values of a label array, sorted, on two threads (numpy's scatters and
+    sorts release the GIL): a table of seen values for 8- and 16-bit types; for wider ones,
+    only the values where a run of equal voxels starts are sorted (label fields come in runs)."""
     flat = np.ravel(labels, order="K")
+    step = 1 << 22
     if flat.dtype.itemsize <= 2:
         unsigned = flat.view(np.uint8 if flat.dtype.itemsize == 1 else np.uint16)
-        step = 1 << 22
 
         def seen(start: int) -> np.ndarray:
             table = np.zeros(1 << (8 * flat.dtype.itemsize), bool)
@@ -28,7 +29,15 @@ def present_labels(labels: np.ndarray) -> np.ndarray:
         values = np.flatnonzero(found).astype(unsigned.dtype).view(flat.dtype).astype(np.int64)
         values = np.sort(values)
     else:
-        values = np.unique(flat)
+
+        def distinct(start: int) -> np.ndarray:
+            part = flat[start : start + step]
+            starts = np.flatnonzero(part[1:] != part[:-1]) + 1
+            return np.unique(np.concatenate([part[:1], part[starts]]))
+
+        with ThreadPoolExecutor(2) as pool:
+            parts = list(pool.map(distinct, range(0, flat.size, step)))
+        values = np.unique(np.concatenate(parts)) if parts else flat[:0]
     return values[values != 0]
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import struct
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +52,10 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
         size += nbytes  # every array here holds 4-byte numbers: the next stays aligned
         return len(views) - 1
 
-    with ThreadPoolExecutor(2) as pool:  # numpy's reductions release the GIL
-        bounds = list(pool.map(_gltf_bounds, [mesh.vertices for _, _, _, mesh in meshes]))
-    for (label, name, color, mesh), (lo, hi) in zip(meshes, bounds, strict=True):
-        count, base = len(mesh.vertices), len(accessors)
+    colors = np.array([color for _, _, color, _ in meshes], np.float64).reshape(-1, 3)
+    linear_colors = srgb_to_linear(colors).tolist()  # all at once: atlases of 10,000 cells
+    for (label, name, _, mesh), linear in zip(meshes, linear_colors, strict=True):
+        (lo, hi), count, base = _gltf_bounds(mesh.vertices), len(mesh.vertices), len(accessors)
         accessors += [
             {"bufferView": add_view(12 * count, 34962), "componentType": 5126,
              "count": count, "type": "VEC3", "min": lo, "max": hi},
@@ -65,7 +64,6 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
             {"bufferView": add_view(4 * mesh.triangles.size, 34963), "componentType": 5125,
              "count": int(mesh.triangles.size), "type": "SCALAR"},
         ]  # fmt: skip
-        linear = [float(srgb_to_linear(c)) for c in color]
         materials.append(
             {"name": name, "pbrMetallicRoughness": {"baseColorFactor": [*linear, 1.0],
              "metallicFactor": 0.0, "roughnessFactor": 0.6}, "doubleSided": False}

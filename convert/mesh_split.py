@@ -18,6 +18,8 @@ import numpy as np
 
 #: Threads for the per-structure work (the machines we target have two cores or more).
 WORKERS = 2
+#: Structures of fewer faces are done one after another in the calling thread.
+SMALL_FACES = 20_000
 
 
 @dataclass
@@ -50,15 +52,25 @@ def structure_meshes(
     world = _to_world(points, index_to_world)
     local = threading.local()  # each thread's scratch arrays over the shared vertices
 
-    def one(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
-        ids = [order[bounds[n] : bounds[n + 1]] for order, bounds in sides]
-        piece = _piece(faces, ids, len(points), local)
-        return None if piece is None else _place(piece, world)
+    def batch(labels: list[int]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None] | None]:
+        out = []
+        for n in labels:
+            ids = [order[bounds[n] : bounds[n + 1]] for order, bounds in sides]
+            piece = _piece(faces, ids, len(points), local)
+            out.append(None if piece is None else _place(piece, world))
+        return out
 
     with ThreadPoolExecutor(WORKERS) as pool:
         sides = list(pool.map(lambda side: _by_label(pairs[:, side], wanted), (0, 1)))
-        meshes = list(pool.map(one, range(len(wanted))))
-    return {int(label): m for label, m in zip(wanted, meshes, strict=True) if m is not None}
+        sizes = sum(np.diff(bounds[: len(wanted) + 1]) for _, bounds in sides)
+        big = [n for n in range(len(wanted)) if sizes[n] >= SMALL_FACES]
+        futures = {n: pool.submit(batch, [n]) for n in big}
+        # small structures are many short numpy calls that hold the GIL: threads would only
+        # slow them, so this thread does them one after another meanwhile
+        small = [n for n in range(len(wanted)) if sizes[n] < SMALL_FACES]
+        results = dict(zip(small, batch(small), strict=True))
+        results.update((n, future.result()[0]) for n, future in futures.items())
+    return {int(wanted[n]): m for n, m in sorted(results.items()) if m is not None}
 
 
 def _by_label(labels: np.ndarray, wanted: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
