@@ -73,9 +73,29 @@ def test_every_structure_mesh_is_closed_and_faces_outward(meshes, truth):
         assert _enclosed_volume(mesh) > 0, label  # outward normals, though the file mirrors
 
 
-def test_neighbours_share_their_boundary_exactly(meshes):
+@pytest.fixture(scope="module")
+def voxel_step_meshes():
+    """Unsmoothed: every quad a square, both diagonals equally long (the split's tie rule)."""
+    field = read_label_field(SAMPLE).right_handed()
+    return extract_meshes(field, present_labels(field.labels), smoothing=0)
+
+
+@pytest.mark.parametrize("which", ["meshes", "voxel_step_meshes"])
+def test_neighbours_share_their_boundary_exactly(which, request, truth):
     """Across all meshes, each triangle occurs once (against the background) or twice, in
-    opposite windings (a boundary two structures share): no gaps and no overlaps."""
+    opposite windings (a boundary two structures share): no gaps and no overlaps, smoothed or
+    not (both structures split a shared quad along the same diagonal). Surface nets make one
+    quad, two triangles, per pair of face-neighbouring voxels of different labels, so the
+    counts follow from the label field alone."""
+    meshes = request.getfixturevalue(which)
+    labels, _ = truth
+    against_background = between_structures = 0
+    for axis in range(3):
+        a = np.moveaxis(labels, axis, 0)
+        lo, hi = a[:-1], a[1:]
+        differ = lo != hi
+        against_background += int(np.sum(differ & ((lo == 0) | (hi == 0))))
+        between_structures += int(np.sum(differ & (lo != 0) & (hi != 0)))
     seen: dict[bytes, list[tuple[int, tuple]]] = {}
     for label, mesh in meshes.items():
         corners = mesh.vertices[mesh.triangles]  # (M, 3, 3)
@@ -92,7 +112,8 @@ def test_neighbours_share_their_boundary_exactly(meshes):
             assert a != b
             assert wa == (wb[0], wb[2], wb[1])  # the same triangle, wound the other way
             shared += 1
-    assert shared > 5000  # hemispheres, white matter, ventricles, ... touch over large areas
+    assert shared == 2 * between_structures > 5000  # hemispheres, white matter, ventricles...
+    assert len(seen) - shared == 2 * against_background
 
 
 def test_vertices_lie_within_a_voxel_diagonal_of_their_boundary_voxels(meshes, truth):
