@@ -15,7 +15,8 @@ def present_labels(labels: np.ndarray) -> np.ndarray:
     only the values where a run of equal voxels starts are sorted (label fields come in runs)."""
     flat = np.ravel(labels, order="K")
     step = 1 << 22
-    if flat.dtype.itemsize <= 2:
+    workers = 2 if flat.size > step else 1  # no threads for small arrays
+    if flat.dtype.kind in "iub" and flat.dtype.itemsize <= 2:
         unsigned = flat.view(np.uint8 if flat.dtype.itemsize == 1 else np.uint16)
 
         def seen(start: int) -> np.ndarray:
@@ -23,7 +24,7 @@ def present_labels(labels: np.ndarray) -> np.ndarray:
             table[unsigned[start : start + step]] = True
             return table
 
-        with ThreadPoolExecutor(2) as pool:
+        with ThreadPoolExecutor(workers) as pool:
             tables = list(pool.map(seen, range(0, unsigned.size, step)))
         found = np.logical_or.reduce(tables) if tables else np.zeros(1, bool)
         values = np.flatnonzero(found).astype(unsigned.dtype).view(flat.dtype).astype(np.int64)
@@ -35,7 +36,7 @@ def present_labels(labels: np.ndarray) -> np.ndarray:
             starts = np.flatnonzero(part[1:] != part[:-1]) + 1
             return np.unique(np.concatenate([part[:1], part[starts]]))
 
-        with ThreadPoolExecutor(2) as pool:
+        with ThreadPoolExecutor(workers) as pool:
             parts = list(pool.map(distinct, range(0, flat.size, step)))
         values = np.unique(np.concatenate(parts)) if parts else flat[:0]
     return values[values != 0]

@@ -95,14 +95,14 @@ def write_glb(path: Path, meshes: list[tuple[int, str, tuple[float, float, float
         for _, _, _, mesh in meshes:
             f.write(_on_gltf_axes(mesh.vertices, scratch, positions=True))
             f.write(_on_gltf_axes(mesh.vertex_normals(), scratch, positions=False))
-            f.write(memoryview(np.ascontiguousarray(mesh.triangles, np.uint32)).cast("B"))
+            f.write(np.ascontiguousarray(mesh.triangles, np.uint32).reshape(-1).view(np.uint8))
 
 
 #: For each glTF axis, the atlas axis it comes from and the factor (mm to m, and the sign).
 _GLTF_AXES = [(int(np.flatnonzero(row)[0]), float(row[np.flatnonzero(row)[0]])) for row in _TO_GLTF]
 
 
-def _on_gltf_axes(values: np.ndarray, out: np.ndarray, positions: bool) -> memoryview:
+def _on_gltf_axes(values: np.ndarray, out: np.ndarray, positions: bool) -> np.ndarray:
     """Positions (mm to metres) or normals (turned only) on glTF's axes, as bytes of ``out``."""
     view = out[: len(values)]
     for k, (source, factor) in enumerate(_GLTF_AXES):
@@ -110,7 +110,7 @@ def _on_gltf_axes(values: np.ndarray, out: np.ndarray, positions: bool) -> memor
             view[:, k] = values[:, source].astype(np.float64) * factor
         else:
             view[:, k] = values[:, source] * np.float32(np.sign(factor))
-    return memoryview(view).cast("B")
+    return view.reshape(-1).view(np.uint8)  # bytes to write (also for an empty mesh)
 
 
 def _gltf_bounds(vertices: np.ndarray) -> tuple[list[float], list[float]]:

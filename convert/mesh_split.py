@@ -3,8 +3,9 @@
 Each face of the shared mesh lies between two labels. A structure's mesh is its faces, turned
 around where it is the pair's second label (so every normal points out of it), with its own
 compact vertex numbering, its vertices in world mm, its quads split into triangles and its
-vertex normals: :func:`structure_meshes` does that for every structure on two threads (numpy's
-gathers and ``np.add.at`` release the GIL).
+vertex normals: :func:`structure_meshes` does that for every structure, the big ones on two
+worker threads (numpy's gathers and ``np.add.at`` release the GIL), the small ones meanwhile in
+the calling thread.
 """
 
 from __future__ import annotations
@@ -52,9 +53,9 @@ def structure_meshes(
     world = _to_world(points, index_to_world)
     local = threading.local()  # each thread's scratch arrays over the shared vertices
 
-    def batch(labels: list[int]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None] | None]:
-        out = []
-        for n in labels:
+    def batch(slots: list[int]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | None] | None]:
+        out = []  # slots: places among ``wanted``
+        for n in slots:
             ids = [order[bounds[n] : bounds[n + 1]] for order, bounds in sides]
             piece = _piece(faces, ids, len(points), local)
             out.append(None if piece is None else _place(piece, world))
@@ -100,7 +101,8 @@ def _piece(
 
 def _to_world(points: np.ndarray, index_to_world: np.ndarray) -> list[np.ndarray]:
     """x, y, z columns (float32, world mm) of points (N, 3) in index space, on two threads
-    (float32 arithmetic: a few 1e-5 mm off at most, and the same for every structure)."""
+    (float32 arithmetic: off by about 1e-7 of a coordinate, 1e-5 mm over an atlas 100 mm
+    across, and the same for every structure sharing a vertex)."""
     m = np.asarray(index_to_world, np.float64).astype(np.float32)
     half = (len(points) + 1) // 2
     out = [np.empty(len(points), np.float32) for _ in range(3)]
@@ -133,10 +135,10 @@ def _place(
     return verts, triangulate(piece.corners, _split_along(diagonals, piece.flipped)), normals
 
 
-def split_quads(points: np.ndarray, quads: np.ndarray) -> np.ndarray:
-    """Triangles (2M, 3) uint32 of quads (M, 4), each split along its shorter diagonal: quad
-    n gives triangles n and M + n."""
-    columns = list(np.ascontiguousarray(np.asarray(points).T))
+def split_quads(points: np.ndarray, quads: np.ndarray, index_to_world: np.ndarray) -> np.ndarray:
+    """Triangles (2M, 3) uint32 of quads (M, 4) of points (N, 3) in index space, each split
+    along its shorter diagonal in world mm: quad n gives triangles n and M + n."""
+    columns = _to_world(points, index_to_world)
     corners = list(np.ascontiguousarray(np.asarray(quads).T))
     alt = _split_along(_diagonals(columns, corners), np.zeros(len(quads), bool))
     return triangulate(corners, alt)
@@ -164,8 +166,8 @@ def _split_along(diagonals: Diagonals, flipped: np.ndarray) -> np.ndarray:
 
 def quad_normals(diagonals: Diagonals, corners: list[np.ndarray], count: int) -> np.ndarray:
     """Unit vertex normals (count, 3) float32 of a quad mesh from its :func:`_diagonals` and four
-    corner columns: the sum of the vector areas (half the cross product of the diagonals) of
-    the quads around each vertex."""
+    corner columns: the sum of the vector areas of the quads around each vertex (each the cross
+    product of its diagonals: twice its area, which the normalising does not mind)."""
     d1, d2 = diagonals
     area = [d1[(a + 1) % 3] * d2[(a + 2) % 3] - d1[(a + 2) % 3] * d2[(a + 1) % 3] for a in range(3)]
     sums = [np.zeros(count, np.float32) for _ in range(3)]

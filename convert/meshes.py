@@ -101,7 +101,10 @@ def extract_meshes(
     if decimate is not None and decimate < 1.0:
         progress("decimating")
         points, faces, face_pairs = surface_nets.decimate(
-            points, mesh_split.split_quads(points, quads), np.concatenate([pairs, pairs]), decimate
+            points,
+            mesh_split.split_quads(points, quads, field.index_to_world()),
+            np.concatenate([pairs, pairs]),
+            decimate,
         )
     progress("placing")
     placed = mesh_split.structure_meshes(points, faces, face_pairs, wanted, field.index_to_world())

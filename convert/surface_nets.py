@@ -1,10 +1,11 @@
 """VTK's side of the meshes: surface nets over all labels, windowed-sinc smoothing, decimation.
 
-Numpy arrays in, numpy arrays out (points in voxel index coordinates); :mod:`.meshes` does the
-rest. Traps handled here: ``vtkSurfaceNets3D`` must be given every label explicitly (left to
-itself it extracts only some), and its own smoothing shrinks small structures (5-12 %) and
-opens cracks, so it is off and ``vtkWindowedSincPolyDataFilter`` smooths the shared mesh.
-Imported only when meshes are made (the converter's grids need no VTK filters).
+Numpy arrays in, numpy arrays out (points in voxel index coordinates); :mod:`.meshes` and
+:mod:`.mesh_split` do the rest. Traps handled here: ``vtkSurfaceNets3D`` must be given every
+label explicitly (left to itself it extracts only some), and its own smoothing shrinks small
+structures (5-12 %) and opens cracks, so it is off and ``vtkWindowedSincPolyDataFilter``
+smooths the shared mesh. Imported only when meshes are made (the converter's grids need no
+VTK filters).
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def smooth(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: fl
 
 def _polydata(points: np.ndarray, faces: np.ndarray, deep: bool = True) -> vtkPolyData:
     """A VTK mesh of points (N, 3) and faces (M, k) of k corners each: deep copies, or with
-    ``deep=False`` views of the arrays (which must then outlive the mesh's use)."""
+    ``deep=False`` views of the arrays (VTK's wrappers keep the arrays alive)."""
     poly = vtkPolyData()
     vp = vtkPoints()
     vp.SetData(nps.numpy_to_vtk(np.ascontiguousarray(points, np.float32), deep=deep))

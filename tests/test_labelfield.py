@@ -38,3 +38,22 @@ def test_an_extreme_label_and_the_empty_cases():
     assert present_labels(np.zeros((5, 5, 5), np.int32)).size == 0
     assert present_labels(np.zeros((0, 4, 4), np.uint16)).size == 0
     assert present_labels(np.zeros((0, 4, 4), np.int64)).size == 0
+
+
+@pytest.mark.parametrize("dtype", [np.uint16, np.int32, np.uint64])
+def test_runs_across_the_chunks_two_threads_share(dtype):
+    """Over 3 chunks of 2**22 voxels, with runs that cross the chunk borders and values that
+    occur only there."""
+    step = 1 << 22
+    a = np.zeros(3 * step + 5, dtype)
+    big = 2**50 + 3 if dtype == np.uint64 else np.iinfo(dtype).max
+    a[step - 2 : step + 3] = 11  # a run across the first border
+    a[2 * step - 1] = big  # the last voxel of the second chunk
+    a[2 * step] = 12  # the first voxel of the third
+    a[-1] = 13
+    assert [int(v) for v in present_labels(a.reshape(1, 1, -1))] == sorted([11, 12, 13, int(big)])
+
+
+def test_half_floats_are_not_read_as_16_bit_integers():
+    a = np.array([0.0, 0.5, 1.5, 1.5], np.float16)
+    assert present_labels(a).tolist() == [0.5, 1.5]

@@ -64,6 +64,19 @@ def _mean_neighbour_angle(mesh) -> float:
     return float(np.degrees(np.arccos(cos)).mean())
 
 
+def _voxel_faces(labels: np.ndarray) -> dict[tuple[int, int], int]:
+    """How many faces neighbouring voxels of two different labels share, by (smaller, larger)
+    label: surface nets make one quad, two triangles, of each."""
+    pairs = []
+    for axis in range(3):
+        x = np.moveaxis(labels, axis, 0)
+        lo, hi = x[:-1].ravel(), x[1:].ravel()
+        differ = lo != hi
+        pairs.append(np.stack([np.minimum(lo, hi)[differ], np.maximum(lo, hi)[differ]], axis=1))
+    found, counts = np.unique(np.concatenate(pairs), axis=0, return_counts=True)
+    return {(int(a), int(b)): int(n) for (a, b), n in zip(found, counts, strict=True)}
+
+
 def test_every_structure_mesh_is_closed_and_faces_outward(meshes, truth):
     labels, _ = truth
     assert sorted(meshes) == sorted(int(v) for v in np.unique(labels) if v)
@@ -84,18 +97,12 @@ def voxel_step_meshes():
 def test_neighbours_share_their_boundary_exactly(which, request, truth):
     """Across all meshes, each triangle occurs once (against the background) or twice, in
     opposite windings (a boundary two structures share): no gaps and no overlaps, smoothed or
-    not (both structures split a shared quad along the same diagonal). Surface nets make one
-    quad, two triangles, per pair of face-neighbouring voxels of different labels, so the
-    counts follow from the label field alone."""
+    not (both structures split a shared quad along the same diagonal); the counts follow from
+    the label field alone (:func:`_voxel_faces`)."""
     meshes = request.getfixturevalue(which)
-    labels, _ = truth
-    against_background = between_structures = 0
-    for axis in range(3):
-        a = np.moveaxis(labels, axis, 0)
-        lo, hi = a[:-1], a[1:]
-        differ = lo != hi
-        against_background += int(np.sum(differ & ((lo == 0) | (hi == 0))))
-        between_structures += int(np.sum(differ & (lo != 0) & (hi != 0)))
+    faces = _voxel_faces(truth[0])
+    against_background = sum(n for (a, _), n in faces.items() if a == 0)
+    between_structures = sum(n for (a, _), n in faces.items() if a != 0)
     seen: dict[bytes, list[tuple[int, tuple]]] = {}
     for label, mesh in meshes.items():
         corners = mesh.vertices[mesh.triangles]  # (M, 3, 3)
@@ -114,6 +121,51 @@ def test_neighbours_share_their_boundary_exactly(which, request, truth):
             shared += 1
     assert shared == 2 * between_structures > 5000  # hemispheres, white matter, ventricles...
     assert len(seen) - shared == 2 * against_background
+
+
+def _odd_labels_field():
+    """Axis-aligned, isotropic 1 mm voxels (every unsmoothed quad a square: all ties), labels
+    below zero and above 2**24 (the sorted lookup, not the table), and a structure of two
+    specks far apart (renumbered by sorting, not by marking)."""
+    from label_volumes.convert.labelfield import LabelField
+
+    a = np.zeros((40, 36, 30), np.int64)
+    a[4:20, 5:30, 3:25] = -5
+    a[20:34, 5:30, 3:25] = 1 << 30
+    a[12:26, 12:22, 10:18] = 7  # inside both, touching each
+    a[1:3, 1:3, 1:3] = 99
+    a[37:39, 33:35, 27:29] = 99
+    return LabelField(a, (1.0, 1.0, 1.0), (-20.0, 5.0, 2.0), np.eye(3))
+
+
+def test_odd_labels_and_many_threads_give_closed_shared_exact_meshes(monkeypatch):
+    """Unsmoothed surface nets are exact: each structure's mesh encloses its voxels' volume;
+    neighbours share every triangle of their boundary; and the big-structure path on worker
+    threads gives the very arrays the calling thread gives."""
+    from label_volumes.convert import mesh_split
+
+    field = _odd_labels_field()
+    labels = [-5, 7, 99, 1 << 30]
+    monkeypatch.setattr(mesh_split, "SMALL_FACES", 10**9)  # all in the calling thread
+    alone = extract_meshes(field, labels, smoothing=0)
+    monkeypatch.setattr(mesh_split, "SMALL_FACES", 0)  # all on the worker threads
+    threaded = extract_meshes(field, labels, smoothing=0)
+    assert sorted(alone) == sorted(threaded) == sorted(labels)
+    for label in labels:
+        mesh = alone[label]
+        for part in ("vertices", "triangles", "normals"):
+            np.testing.assert_array_equal(getattr(threaded[label], part), getattr(mesh, part))
+        uses = _edge_uses(mesh)
+        assert uses.min() == 2 and set(np.unique(uses)) <= {2, 4}, label  # closed
+        count = int((field.labels == label).sum())
+        assert _enclosed_volume(mesh) == pytest.approx(count, rel=1e-5), label
+    assert len(np.unique(alone[99].vertices, axis=0)) == 2 * 26  # two specks: 3 x 3 x 3 - 1
+    # -5 | 7 and 7 | 2**30 share whole walls: every one of their triangles, turned around
+    faces = _voxel_faces(field.labels)
+    for a, b in ((-5, 7), (7, 1 << 30), (-5, 1 << 30)):
+        ta = {frozenset(map(bytes, t)) for t in alone[a].vertices[alone[a].triangles]}
+        tb = {frozenset(map(bytes, t)) for t in alone[b].vertices[alone[b].triangles]}
+        assert len(ta & tb) == 2 * faces[(a, b)] > 0, (a, b)
 
 
 def test_vertices_lie_within_a_voxel_diagonal_of_their_boundary_voxels(meshes, truth):
@@ -381,3 +433,21 @@ def test_mesh_never_replaces_a_folder_holding_its_input_and_warns_of_absent_labe
     assert code == 0, err
     assert out.startswith("wrote 2 meshes, ")
     assert "warning: 1 labels asked for do not occur in the volume: 999" in err
+
+
+def test_vtk_runs_on_every_core_unless_the_user_chose(monkeypatch):
+    from vtkmodules.vtkCommonCore import vtkSMPTools
+
+    from label_volumes.convert.surface_nets import use_all_cores
+
+    before = vtkSMPTools.GetBackend()
+    try:
+        vtkSMPTools.SetBackend("Sequential")
+        monkeypatch.setenv("VTK_SMP_BACKEND_IN_USE", "Sequential")
+        use_all_cores()
+        assert vtkSMPTools.GetBackend() == "Sequential"
+        monkeypatch.delenv("VTK_SMP_BACKEND_IN_USE")
+        use_all_cores()
+        assert vtkSMPTools.GetBackend() == "STDThread"
+    finally:
+        vtkSMPTools.SetBackend(before)
