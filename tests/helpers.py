@@ -1,5 +1,5 @@
 """Test helpers in one place: sample paths, the CLI runner, PNG pixels and VDB grids read
-back, and snapshots.
+back, snapshots, and the add-on UI tests' fixtures (``addon``, ``loaded``) and helpers.
 
 Everything here reads results independently of the code under test where it can: PNGs through
 VTK's codec, VDB files through OpenVDB alone, as another tool would.
@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -39,15 +40,20 @@ __all__ = [
     "SHARED",
     "SNAPSHOTS",
     "UPDATE_SNAPSHOTS_ENV",
+    "FakeLayout",
+    "addon",
     "check_snapshot",
     "dense",
+    "loaded",
     "read_grids",
     "read_png",
     "read_rgb_levels",
+    "render_pixels",
     "run",
     "sample_scene",
     "sky_world",
     "srgb8",
+    "structure_items",
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -163,3 +169,83 @@ def dense(grid) -> tuple[np.ndarray, tuple[int, int, int]]:
     a = np.zeros(shape, dtype=np.float32)
     grid.copyToArray(a, ijk=lo)
     return a, tuple(lo)
+
+
+# --- the add-on UI (test_ui_*.py, test_render_batch.py) -----------------------------------------
+# Fixtures here are used by importing them into a test module: ``addon = helpers.addon``.
+
+
+@pytest.fixture
+def addon(blender, tmp_path, monkeypatch):
+    """The add-on registered in a fresh session, with a private atlas cache."""
+    import label_volumes
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    label_volumes.register()
+    yield blender
+    label_volumes.unregister()
+
+
+@pytest.fixture
+def loaded(addon, sample_labels, sample_colors):
+    """The sample imported through the operator; returns the atlas root."""
+    bpy = addon
+    result = bpy.ops.label_volumes.import_label_field(
+        filepath=str(sample_labels), color_table=str(sample_colors)
+    )
+    assert result == {"FINISHED"}
+    return bpy.context.scene.label_volumes.atlas
+
+
+def structure_items(root):
+    """The atlas root's structure list items by label."""
+    return {item.label: item for item in root.label_volumes.structures}
+
+
+def render_pixels(bpy, path: Path) -> np.ndarray:
+    """A rendered image read back through Blender: float32 RGBA (height, width, 4), row 0 at
+    the bottom."""
+    image = bpy.data.images.load(str(path))
+    try:
+        w, h = image.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        image.pixels.foreach_get(px)
+    finally:
+        bpy.data.images.remove(image)
+    return px.reshape(h, w, 4)
+
+
+class FakeLayout:
+    """Records what a panel draws; checks every property and operator it names exists."""
+
+    def __init__(self, calls):
+        self.calls = calls
+        self.use_property_split = False
+        self.ui_units_x = 0
+
+    def _sub(self, *args, **kwargs):
+        return FakeLayout(self.calls)
+
+    row = column = box = split = grid_flow = _sub
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, f"{data} has no property {name!r}"
+        self.calls.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        import bpy
+
+        module, op = idname.split(".")
+        assert op in dir(getattr(bpy.ops, module)), f"no operator {idname}"
+        self.calls.append(("operator", idname))
+        return SimpleNamespace()
+
+    def label(self, **kwargs):
+        self.calls.append(("label", kwargs.get("text", "")))
+
+    def template_list(self, listtype, list_id, data, propname, active_data, active_prop, **kw):
+        import bpy
+
+        assert hasattr(bpy.types, listtype)
+        assert propname in data.bl_rna.properties and active_prop in data.bl_rna.properties
+        self.calls.append(("list", propname))

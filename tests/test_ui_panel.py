@@ -1,0 +1,154 @@
+"""The add-on's registration and its sidebar UI, drawn headless: the panels in the Label Volumes
+tab, what they draw (every property and operator they name must exist, checked through
+helpers.FakeLayout), the Render panel's buttons, and the structure list's name filter.
+"""
+
+from types import SimpleNamespace
+
+import helpers
+from helpers import FakeLayout
+
+addon = helpers.addon  # the shared fixtures (see helpers)
+loaded = helpers.loaded
+
+ADDON_TYPES = (
+    "LABEL_VOLUMES_UL_structures",
+    "VIEW3D_PT_label_volumes",
+    "VIEW3D_PT_label_volumes_structures",
+    "VIEW3D_PT_label_volumes_look",
+    "VIEW3D_PT_label_volumes_clip",
+    "VIEW3D_PT_label_volumes_camera",
+    "VIEW3D_PT_label_volumes_render",
+    "LABEL_VOLUMES_OT_import_label_field",
+    "LABEL_VOLUMES_OT_load_atlas",
+    "LABEL_VOLUMES_OT_export_vdb",
+)
+
+
+# --- registration ---------------------------------------------------------------------------
+
+
+def _registration_state(bpy):
+    from label_volumes.addon import operators, panel, properties
+
+    classes = properties.classes + operators.classes + panel.classes
+    return (
+        {cls.__name__ for cls in classes if cls.is_registered},
+        {name for name in dir(bpy.types)
+         if "label_volumes" in name.lower() or name.startswith("LabelVolumes")},
+        hasattr(bpy.types.Object, "label_volumes"),
+        hasattr(bpy.types.Scene, "label_volumes"),
+        len(bpy.app.handlers.save_pre),
+        set(dir(bpy.ops.label_volumes)),
+    )  # fmt: skip
+
+
+def test_register_unregister_twice_leaves_nothing_behind(blender):
+    import label_volumes
+
+    bpy = blender
+    before = _registration_state(bpy)
+    assert before[0] == set() and not before[2] and not before[3]
+    for _ in range(2):
+        label_volumes.register()
+        registered, types, on_object, on_scene, handlers, ops = _registration_state(bpy)
+        assert len(registered) == 24  # 24: Load Surfaces (issue 10)
+        assert set(ADDON_TYPES) <= types
+        assert {"import_label_field", "load_atlas", "export_vdb", "render_still"} <= ops
+        assert on_object and on_scene and handlers == before[3] + 1
+        assert hasattr(bpy.types, "LABEL_VOLUMES_OT_render_still")
+        label_volumes.unregister()
+        assert _registration_state(bpy) == before
+    assert not hasattr(bpy.types, "LABEL_VOLUMES_OT_render_still")
+
+
+def test_panels_live_in_the_sidebar_tab(addon):
+    bpy = addon
+    main = bpy.types.VIEW3D_PT_label_volumes
+    assert (main.bl_space_type, main.bl_region_type, main.bl_category) == (
+        "VIEW_3D", "UI", "Label Volumes",
+    )  # fmt: skip
+    for name in ADDON_TYPES[2:7]:
+        panel = getattr(bpy.types, name)
+        assert panel.bl_category == "Label Volumes"
+        assert panel.bl_parent_id == "VIEW3D_PT_label_volumes"
+    assert issubclass(bpy.types.LABEL_VOLUMES_UL_structures, bpy.types.UIList)
+
+
+def test_panels_draw_existing_properties_and_operators(loaded):
+    import bpy
+
+    from label_volumes.addon import operators, panel
+
+    bpy.ops.label_volumes.add_clip_plane()
+    bpy.ops.label_volumes.add_clip_box()
+    calls = []
+    for cls in panel.classes[1:]:
+        assert cls.poll(bpy.context) if hasattr(cls, "poll") else True
+        cls.draw(SimpleNamespace(layout=FakeLayout(calls)), bpy.context)
+    drawn = {name for kind, name in calls if kind == "operator"}
+    assert drawn == {o.bl_idname for o in operators.classes}
+    assert ("list", "structures") in calls
+    for item in loaded.label_volumes.structures:
+        panel.LABEL_VOLUMES_UL_structures.draw_item(
+            None, bpy.context, FakeLayout(calls), None, item, 0, None, "", 0
+        )
+    props = {name for kind, name in calls if kind == "prop"}
+    assert {"color", "opacity", "visible", "clipped", "selected", "edge_emphasis", "shading",
+            "unit_distance", "render_preset", "atlas"} <= props  # fmt: skip
+
+
+def test_render_panel_has_transparent_and_apply_preset(loaded):
+    """The scene's ``transparent`` had no checkbox and ``apply_preset`` no button."""
+    import bpy
+
+    from label_volumes.addon.panel import VIEW3D_PT_label_volumes_render
+
+    buttons = []
+
+    class Recording(FakeLayout):
+        def operator(self, idname, **kwargs):
+            super().operator(idname, **kwargs)
+            buttons.append(SimpleNamespace(idname=idname, text=kwargs.get("text")))
+            return buttons[-1]
+
+        def _sub(self, *args, **kwargs):
+            return Recording(self.calls)
+
+        row = column = box = split = grid_flow = _sub
+
+    calls = []
+    VIEW3D_PT_label_volumes_render.draw(SimpleNamespace(layout=Recording(calls)), bpy.context)
+    assert ("prop", "transparent") in calls
+    renders = [b for b in buttons if b.idname == "label_volumes.render_still"]
+    assert [getattr(b, "apply_preset", False) for b in renders] == [False, True]
+    assert renders[1].text == "Apply Preset and Render"
+
+
+def test_structure_list_filters_by_name(loaded):
+    from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
+
+    settings = loaded.label_volumes
+    ul = SimpleNamespace(
+        filter_name="", bitflag_filter_item=1 << 30, use_filter_invert=False,
+        use_filter_sort_alpha=False,
+    )  # fmt: skip
+
+    def shown():
+        flags, order = LABEL_VOLUMES_UL_structures.filter_items(ul, None, settings, "structures")
+        assert order == []
+        return {it.name for it, f in zip(settings.structures, flags, strict=True) if f}
+
+    assert len(shown()) == 12
+    ul.filter_name = "ventricle"
+    assert shown() == {"left_lateral_ventricle", "right_lateral_ventricle"}
+    ul.use_filter_invert = True
+    assert len(shown()) == 10
+    ul.filter_name, ul.use_filter_invert = "", False
+    settings.name_filter = "left_*"  # the atlas's own filter (also used by select all/none)
+    assert shown() == {
+        "left_cerebral_cortex", "left_white_matter", "left_lateral_ventricle",
+        "left_caudate_nucleus",
+    }  # fmt: skip
+    settings.name_filter = "CAUDATE"  # substring, case-insensitive
+    assert shown() == {"left_caudate_nucleus", "right_caudate_nucleus"}
