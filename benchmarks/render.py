@@ -39,6 +39,9 @@ c. Speed and error against one many-sample reference of the same scene, RMSE in 
 
    Comparisons run at 200 x 200 (``--size``): the default cannot render at 800 px in any
    reasonable time here, and the error ranking does not depend on the size.
+
+The scene-building and rendering process is in render_worker.py, the images, error measures,
+figure and summary table in render_report.py.
 """
 
 from __future__ import annotations
@@ -53,19 +56,16 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from common import RESULTS, SEED_ATLAS, SEED_COLORS, SEED_SOURCE
+from render_report import figure, read_png, rmse, silhouette, summary, write_png
+from render_worker import PY, REF_SETTINGS, run_worker, worker
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
-SEED = SHARED / "seed"
-ATLAS_DIR = SEED / "nac_brain_atlas"
-LABELS = ATLAS_DIR / "brain_segmentation.mha"
-COLORS = ATLAS_DIR / "colorfile.txt"
+SEED = SEED_ATLAS.parent
 REFERENCE_PNG = SEED / "reference" / "4-gpu-raycast-clipped.png"
-RESULTS = ROOT / "benchmarks" / "results"
-PY = sys.executable
 CLI = str(Path(PY).with_name("label-volumes"))
 
 SEED_VIEW = [
@@ -76,148 +76,15 @@ SEED_VIEW = [
     "--clip-plane", "0.25", "0.25", "255.25", "0", "0", "-1",
 ]  # fmt: skip
 SUBSET = [19, 23, 144, 133]
-REF_SETTINGS = {"volume_biased": True, "volume_step_rate": 0.25, "volume_max_steps": 4096,
-                "use_denoising": False, "samples": 16}  # fmt: skip
-WHITE_THRESHOLD = 250  # a pixel is "brain" when some channel is below this (white background)
-
-
-# ----------------------------------------------------------------------------- PNG I/O (VTK)
-
-
-def read_png(path: Path) -> np.ndarray:
-    """RGB as float64 in 8-bit levels (16-bit PNGs scaled), row 0 at the top."""
-    from label_volumes.addon.png import read_png as read
-    from label_volumes.addon.png import to_levels
-
-    return to_levels(read(path))
-
-
-def write_png(path: Path, rgb: np.ndarray) -> None:
-    """Write RGB in 8-bit levels (rows, cols, 3), row 0 at the top, as an 8-bit PNG."""
-    from label_volumes.addon.png import write_png as write
-
-    write(path, np.clip(np.rint(rgb), 0, 255).astype(np.uint8))
-
-
-def downsample(rgb: np.ndarray, size: int) -> np.ndarray:
-    """Box-average a square image down to size x size (its side must be a multiple)."""
-    n = rgb.shape[0] // size
-    return rgb[: n * size, : n * size].reshape(size, n, size, n, 3).mean(axis=(1, 3))
-
-
-def rmse(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
-    d = (a - b) ** 2
-    if mask is not None:
-        d = d[mask]
-    return float(np.sqrt(d.mean()))
-
-
-def silhouette(rgb: np.ndarray) -> np.ndarray:
-    return rgb.min(axis=-1) < WHITE_THRESHOLD
-
-
-# ----------------------------------------------------------------------------- the worker
-
-
-def worker(spec: dict) -> None:
-    """Runs in a fresh process: build the seed scene once, then render or time builds."""
-    import bpy
-
-    from label_volumes.addon.jobs import RenderJob, RenderSettings
-    from label_volumes.addon.render_settings import render_still
-    from label_volumes.addon.scene_build import build_scene, job_camera, place_camera
-
-    size = int(spec.get("size", 200))
-    job = RenderJob(
-        source=Path(spec["atlas"]), output=Path("/nonexistent.png"), size=(size, size),
-        preset="final", clip_planes=[(0.25, 0.25, 255.25, 0.0, 0.0, -1.0)],
-        camera_position=(-256.0, -256.0, 512.0), camera_focal_point=(0.0, 0.0, 255.0),
-        camera_view_up=(0.46, -0.80, -0.38), camera_view_angle=30.0,
-    )  # fmt: skip
-
-    def build():
-        bpy.ops.wm.read_factory_settings(use_empty=True)
-        scene = bpy.data.scenes[0]
-        t = time.perf_counter()
-        atlas = build_scene(job, scene, {})
-        place_camera(scene, atlas, job_camera(atlas, job))
-        return scene, atlas, time.perf_counter() - t
-
-    if spec.get("build_repeats"):
-        times = []
-        for _ in range(int(spec["build_repeats"])):
-            scene, atlas, dt = build()
-            times.append(dt)
-        emit({"build_times": times, "structures": len(atlas.structures)})
-        return
-
-    scene, atlas, dt = build()
-    if spec.get("subset"):
-        keep = set(spec["subset"])
-        for label, obj in atlas.structures.items():
-            obj.hide_render = label not in keep
-    cy = scene.cycles
-    base = {k: getattr(cy, k) for k in ("samples", "volume_biased", "volume_step_rate",
-                                        "volume_max_steps", "use_denoising", "seed")}  # fmt: skip
-    rna = cy.bl_rna.properties
-    defaults = {k: rna[k].default for k in ("volume_biased", "volume_step_rate",
-                                            "volume_max_steps")}  # fmt: skip
-    for r in spec["renders"]:
-        settings = dict(base)
-        if r.get("preset"):
-            from label_volumes.addon.render_settings import configure_render
-
-            p = configure_render(scene, RenderSettings(preset=r["preset"], size=(size, size)))
-            settings = {"samples": p.samples, "volume_biased": True,
-                        "volume_step_rate": p.volume_step_rate,
-                        "volume_max_steps": p.volume_max_steps,
-                        "use_denoising": cy.use_denoising, "seed": 0}  # fmt: skip
-        if r.get("blender_default_volume"):
-            settings.update(defaults)
-        settings.update(r.get("settings", {}))
-        for k, v in settings.items():
-            setattr(cy, k, v)
-        scene.render.image_settings.color_depth = str(r.get("depth", 8))
-        emit({"starting": r["name"], "unix": time.time()})
-        t = time.perf_counter()
-        render_still(scene, Path(r["path"]))
-        emit({"name": r["name"], "time": time.perf_counter() - t, "settings": settings})
-
-
-def emit(obj: dict) -> None:
-    print("RESULT " + json.dumps(obj), flush=True)
-
-
-def run_worker(spec: dict, timeout: float | None = None) -> tuple[list[dict], bool]:
-    """Run the worker in a new process; returns its results and whether it finished in time."""
-    proc = subprocess.Popen(
-        [PY, __file__, "--worker", json.dumps(spec)], stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL, text=True, start_new_session=True, cwd=ROOT,
-    )  # fmt: skip
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-        finished = True
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, 9)
-        out, _ = proc.communicate()
-        finished = False
-    results = [json.loads(line[7:]) for line in out.splitlines() if line.startswith("RESULT ")]
-    if not finished:
-        started = [r["unix"] for r in results if "starting" in r]
-        if started:  # how long the unfinished render itself ran
-            results.append({"unfinished_render_seconds": time.time() - started[-1]})
-    results = [r for r in results if "starting" not in r]
-    if finished and proc.returncode != 0:
-        raise RuntimeError(f"worker failed ({proc.returncode}) for {spec}")
-    return results, finished
 
 
 # ----------------------------------------------------------------------------- measurements
 
 
 def whole_command(out: Path, cache: Path) -> float:
+    """Wall time of one whole ``label-volumes render`` of the seed scene with this cache."""
     env = dict(os.environ, LABEL_VOLUMES_CACHE=str(cache))
-    cmd = [CLI, "render", str(LABELS), "--colors", str(COLORS), "-o", str(out),
+    cmd = [CLI, "render", str(SEED_SOURCE), "--colors", str(SEED_COLORS), "-o", str(out),
            "--size", "800", "800", "--preset", "final", *SEED_VIEW]  # fmt: skip
     t = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -240,7 +107,7 @@ def log_interp(x_target: float, xs: list[float], ys: list[float]) -> float:
 
 
 def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, budget: float,
-               tag: str, log) -> dict:  # fmt: skip
+               tag: str, log: Callable[[str], None]) -> dict:  # fmt: skip
     """Reference, ours (final, draft; 3 timed renders each) and the default, on one scene."""
     d = work / tag
     d.mkdir(parents=True, exist_ok=True)
@@ -353,6 +220,7 @@ def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, bud
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark (or, with ``--worker SPEC``, one measurement process)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--size", type=int, default=200, help="comparison size (default 200)")
@@ -373,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker:
         worker(json.loads(args.worker))
         return 0
-    if not LABELS.is_file() or not REFERENCE_PNG.is_file():
+    if not SEED_SOURCE.is_file() or not REFERENCE_PNG.is_file():
         print(f"skipped: the seed is not in {SEED} (needs ../shared next to the repository)")
         return 0
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -435,116 +303,6 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(md)
     return 0
-
-
-def figure(work: Path, path: Path, full: dict, part: dict | None) -> None:
-    """Reference | final | draft | best default, per compared scene, one row each."""
-    rows = []
-    for tag, res in (("full", full), ("part", part)):
-        if res is None:
-            continue
-        d = work / tag
-        ref = (read_png(d / "ref_0.png") + read_png(d / "ref_1.png")) / 2
-        tiles = [ref, read_png(d / "final.png"), read_png(d / "draft.png")]
-        if res["default_series"]:
-            tiles.append(read_png(d / f"default_{res['default_series'][-1]['spp']}.png"))
-        else:
-            tiles.append(np.full_like(ref, 200.0))
-        gap = np.full((ref.shape[0], 8, 3), 255.0)
-        row = []
-        for t in tiles:
-            row += [t, gap]
-        rows.append(np.concatenate(row[:-1], 1))
-        rows.append(np.full((8, rows[-1].shape[1], 3), 255.0))
-    write_png(path, np.concatenate(rows[:-1], 0))
-
-
-def summary(cold, warm, builds, iou, colour, full, part, args, total) -> str:
-    med = statistics.median
-    s = []
-    s.append("# Render benchmark: the seed scene\n")
-    s.append(f"Written by `benchmarks/render.py` ({time.strftime('%Y-%m-%d %H:%M')}, "
-             f"{os.cpu_count()} CPU cores shared with other jobs: times are noisy, medians of "
-             f"the runs listed; whole benchmark {total / 60:.1f} min).\n")  # fmt: skip
-    s.append("| measurement | result | requirement |")
-    s.append("| --- | --- | --- |")
-    s.append(f"| (a) whole `label-volumes render`, 800 x 800 `--preset final`, empty cache "
-             f"(conversion included) | {med(cold):.1f} s ({', '.join(f'{t:.1f}' for t in cold)}) "
-             f"| <= 20 s |")  # fmt: skip
-    s.append(f"| (a) the same, warm cache | {med(warm):.1f} s "
-             f"({', '.join(f'{t:.1f}' for t in warm)}) | |")  # fmt: skip
-    s.append(f"| (b) scene build, 149 structures (atlas + looks + clip + camera) | "
-             f"{med(builds):.2f} s (median of {len(builds)}) | < 1 s |")  # fmt: skip
-    for tag, res in (("full scene, 149 structures", full), ("4-structure part", part)):
-        if res is None:
-            continue
-        n = res["size"]
-        f, dr = res["final"], res["draft"]
-        s.append(f"| (c) {tag}, {n} px: `final` | {f['time']:.2f} s, RMSE {f['rmse']:.2f} "
-                 f"(in silhouette {f['rmse_mask']:.2f}) | |")  # fmt: skip
-        s.append(f"| (c) {tag}, {n} px: `draft` | {dr['time']:.2f} s, RMSE {dr['rmse']:.2f} "
-                 f"(in silhouette {dr['rmse_mask']:.2f}) | |")  # fmt: skip
-        for p in res["default_series"]:
-            s.append(f"| (c) {tag}, {n} px: Blender default volume settings, {p['spp']} spp "
-                     f"| {p['time']:.1f} s, RMSE {p['rmse']:.2f} "
-                     f"(in silhouette {p['rmse_mask']:.2f}) | |")  # fmt: skip
-        if res["default_stopped"]:
-            b = res["default_stopped"]
-            s.append(f"| (c) {tag}, {n} px: Blender default volume settings, {b['spp']} spp "
-                     f"| no image after {b['seconds']:.0f} s (stopped) | |")  # fmt: skip
-        t_eq = res["default_time_at_equal_rmse"]
-        pre = {"lower bound": ">= ", "extrapolated": "~ "}.get(res["kind"], "")
-        if res.get("default_spp_at_equal_rmse"):
-            fit = res["default_time_fit"]
-            s.append(f"| (c) {tag}: default's samples for `final`'s RMSE (log-log in spp) | "
-                     f"{res['default_spp_at_equal_rmse']:.0f} spp; locally {fit['seconds']:.1f} s"
-                     f" + {fit['per_sample']:.3f} s/spp | |")  # fmt: skip
-            only = fit["per_sample"] * res["default_spp_at_equal_rmse"]
-            s.append(f"| (c) {tag}: the same, sampling alone (preparation excluded) | "
-                     f"{only:.1f} s = {only / res['final']['time']:.0f}x `final`'s whole "
-                     "render | |")  # fmt: skip
-        s.append(f"| (c) {tag}: default's time to reach `final`'s RMSE ({res['kind']}) | "
-                 f"{pre}{t_eq:.1f} s (measured lower bound {res['default_lower_bound']:.1f} s)"
-                 " | |")  # fmt: skip
-        s.append(f"| (c) {tag}: **speed-up of `final` at equal or lower error** | "
-                 f"**{pre}{res['ratio']:.0f}x** (lower bound {res['ratio_lower_bound']:.0f}x)"
-                 " | >= 5x |")  # fmt: skip
-        if res.get("default_prep_per_structure"):
-            k = res["default_prep_per_structure"]
-            s.append(f"| (c) {tag}: default's 1-spp time per structure | {k:.1f} s "
-                     f"(x 149 structures ~ {149 * k / 60:.0f} min for the full scene, an "
-                     "estimate) | |")  # fmt: skip
-        s.append(f"| (c) {tag}: reference's own noise (RMSE half A vs B / 2) | "
-                 f"{res['ref_noise']:.2f} (in silhouette {res['ref_noise_mask']:.2f}); "
-                 f"{res['ref_time']:.0f} s | |")  # fmt: skip
-    s.append(f"| seed reference `4-gpu-raycast-clipped.png` vs ours, 800 px: silhouette IoU "
-             f"| {iou:.3f} | same silhouette |")  # fmt: skip
-    s.append(f"| the same: mean colour difference inside both silhouettes | "
-             f"{colour:.1f} / 255 per channel | same colours |")  # fmt: skip
-    s.append("")
-    s.append("RMSE is in 8-bit sRGB levels (0..255) over the whole image (brain pixels in "
-             "parentheses), against the reference: biased ray marching at step rate 0.25 and "
-             f"max steps 4096, 2 x {REF_SETTINGS['samples']} samples with different seeds "
-             "averaged, 16-bit PNG. Blender's default volume settings: `volume_biased` False "
-             "(unbiased null scattering), step rate and max steps at Blender's defaults, all "
-             "else as in `final`. Its cost on this scene is dominated by per-object "
-             "preparation before the first sample (see the per-structure row), so on the full "
-             "scene the time to our error is a lower bound (how long its render ran before "
-             "it was stopped); on the 4-structure part the default's samples are raised "
-             "x4 until it matches our RMSE or its budget is spent, and the time at equal "
-             "RMSE is found from the sample count at equal RMSE (log-log interpolation, "
-             "extrapolated from the last two points if it never got there: marked ~) and the "
-             "time, linear in spp, between the two renders around that count. Figures: "
-             "`seed_side_by_side.png` (ours, 800 px `final` | the seed's VTK GPU ray cast), "
-             "`speed_error.png` (per row: "
-             "reference | final | draft | default at its highest sample count; full scene, "
-             "then the part).")  # fmt: skip
-    s.append("")
-    s.append("```json")
-    s.append(json.dumps({"cold": cold, "warm": warm, "builds": builds, "full": full,
-                         "part": part}, indent=1, default=str))  # fmt: skip
-    s.append("```")
-    return "\n".join(s) + "\n"
 
 
 if __name__ == "__main__":
