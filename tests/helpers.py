@@ -1,5 +1,6 @@
 """Test helpers in one place: sample paths, the CLI runner, PNG pixels and VDB grids read
-back, snapshots, and the add-on UI tests' fixtures (``addon``, ``loaded``) and helpers.
+back, snapshots, the add-on UI tests' fixtures (``addon``, ``loaded``) and helpers, and the
+extension tests' manifest, extension tool and built zips.
 
 Everything here reads results independently of the code under test where it can: PNGs through
 VTK's codec, VDB files through OpenVDB alone, as another tool would.
@@ -17,12 +18,16 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from label_volumes.addon import compat
 from label_volumes.addon.png import read_png, to_levels
 from label_volumes.cli import main
 from label_volumes.convert.colors import linear_to_srgb
@@ -30,11 +35,13 @@ from label_volumes.convert.readers import read_label_field
 from label_volumes.convert.vdb import openvdb
 
 __all__ = [
+    "BUILD_SCRIPT",
     "COLORS",
     "DATA",
     "DIMS",
     "DIRECTION",
     "DIRECTION_PROPER",
+    "MANIFEST",
     "ORIGIN",
     "ROOT",
     "SAMPLE",
@@ -45,20 +52,26 @@ __all__ = [
     "SHARED",
     "SNAPSHOTS",
     "SPACING",
+    "THIS_PYTHON",
     "TOL",
     "UPDATE_SNAPSHOTS_ENV",
     "VOXELS",
+    "WHEEL_CACHE",
     "FakeLayout",
     "addon",
     "assert_matches_sitk",
+    "bpy_dir",
+    "built_zips",
     "check_snapshot",
     "dense",
+    "extension_manifest",
     "loaded",
     "read_grids",
     "read_png",
     "read_rgb_levels",
     "render_pixels",
     "run",
+    "run_extension_tool",
     "sample_scene",
     "sky_world",
     "srgb8",
@@ -358,3 +371,53 @@ def volume_vti_image(extent_start=(2, -1, 0)):
     scalars.SetName("labels")
     image.GetPointData().SetScalars(scalars)
     return image
+
+
+# --- the Blender extension (test_extension_build.py, test_extension_install.py) ----------------
+
+MANIFEST = ROOT / "blender_manifest.toml"
+BUILD_SCRIPT = ROOT / ".ci" / "build_extension.py"
+WHEEL_CACHE = Path(
+    os.environ.get("LABEL_VOLUMESWHEEL_CACHE", Path.home() / ".cache/label-volumes/wheels")
+)
+#: The Python running the suite (and so the Blender of its bpy).
+THIS_PYTHON = sys.version_info[:2]
+_BUILT_ZIPS: dict[Path, dict[str, Path]] = {}  # per session (its base temporary folder)
+
+
+def bpy_dir() -> Path:
+    """The installed bpy package folder; skips the test where bpy is not installed."""
+    try:
+        return compat.bpy_package_dir()
+    except LookupError:
+        pytest.skip("bpy is not installed")
+
+
+def extension_manifest() -> dict:
+    """blender_manifest.toml, parsed."""
+    return tomllib.loads(MANIFEST.read_text("utf-8"))
+
+
+def run_extension_tool(*args: str) -> subprocess.CompletedProcess:
+    """Run this bpy's extension command line tool (``blender_ext.py ARGS``)."""
+    cmd = [sys.executable, str(compat.extension_tool(bpy_dir())), *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+
+def built_zips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Build every platform's zip into a temporary folder, as `make extension` does (the vtk
+    wheels come from, or go into, the shared download cache and are linked into wheels/); once
+    per test session, for the ``built`` fixtures of both extension test files."""
+    base = tmp_path_factory.getbasetemp()
+    if base in _BUILT_ZIPS:
+        return _BUILT_ZIPS[base]
+    out = tmp_path_factory.mktemp("dist")
+    cmd = [sys.executable, str(BUILD_SCRIPT), "--output-dir", str(out), "--cache", str(WHEEL_CACHE)]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
+    m = extension_manifest()
+    zips = {p: out / f"{m['id']}-{m['version']}-{p.replace('-', '_')}.zip" for p in m["platforms"]}
+    for path in zips.values():
+        assert path.is_file(), result.stdout
+    _BUILT_ZIPS[base] = zips
+    return zips

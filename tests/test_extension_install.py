@@ -1,0 +1,363 @@
+"""Installing the built extension zip into a clean Blender.
+
+The test installs into the Blender of the interpreter running the suite (5.0 in ``.venv``,
+5.2 LTS in ``.venv313``; ``make test`` covers one, ``.ci/run`` both). It runs Blender (the bpy
+module) in a subprocess that can see nothing but the standard library and bpy with its declared
+requirements (numpy, and since 5.2 ``cattrs``, which the extension manager imports):
+``python -I -S`` (no site-packages, no PYTHON* variables, no script or working folder on
+``sys.path``) plus one temporary folder holding symlinks to just those distributions, as real
+Blender bundles them in its Python. So ``vtk``, ``tifffile``, ``zarr`` (with ``numcodecs``)
+and ``label_volumes`` can only come from the zip, which the subprocess checks before and after
+installing it; there it imports the sample through the operator and loads BrainGlobe folders
+and OME-Zarr label images through Load Atlas Folder. The zips are built once per session for
+this file and test_extension_build.py (helpers.built_zips). Deselect this slow test with
+``-m "not extension"``.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from label_volumes.addon import compat
+
+from helpers import ROOT, THIS_PYTHON, bpy_dir, built_zips, extension_manifest, run_extension_tool
+from zarr_fixtures import (
+    STRUCTURES,
+    bg_annotation,
+    multiscales,
+    write_brainglobe_classic,
+    write_brainglobe_v3,
+    write_ome_zarr2,
+    write_ome_zarr3,
+)
+
+EXPECTED_STRUCTURES = 12  # labels in data/sample_colors.txt besides background
+
+
+extension = pytest.mark.extension  # deselect with -m "not extension"
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> dict[str, Path]:
+    """Every platform's zip, built once per test session (helpers.built_zips)."""
+    return built_zips(tmp_path_factory)
+
+
+# --- installing into a clean Blender ------------------------------------------------------------
+
+# Runs under `python -I -S` with argv: site_dir zip foreign_zip user_resources repo out_dir
+# atlases (JSON: name -> a BrainGlobe or OME-Zarr folder for Load Atlas Folder).
+INSTALL_SCRIPT = r"""
+import json, os, sys, time
+
+site_dir, zip_path, foreign_zip, user_resources, repo, out_dir, atlases = sys.argv[1:8]
+sys.path.insert(0, site_dir)
+report = {"sys_path": list(sys.path), "python": list(sys.version_info[:2])}
+
+
+def missing(name):
+    try:
+        __import__(name)
+    except ImportError:
+        return True
+    return False
+
+
+# Nothing of the project or of the .venv is reachable before the install.
+report["before"] = {
+    n: missing(n)
+    for n in ("vtk", "vtkmodules", "label_volumes", "nibabel", "tifffile", "zarr", "numcodecs")
+}
+
+t = time.perf_counter()
+import bpy
+import addon_utils
+import numpy
+
+report["bpy_seconds"] = time.perf_counter() - t
+report["blender"] = list(bpy.app.version)
+report["numpy"] = numpy.__version__
+
+# An extension whose only wheel is for a Python this Blender does not run is refused (Blender
+# raises and leaves it disabled, its wheel not installed): what keeps the manifest's open
+# version range honest.
+try:
+    bpy.ops.extensions.package_install_files(
+        filepath=foreign_zip, repo="user_default", enable_on_install=True)
+    report["foreign_error"] = None
+except RuntimeError as exc:
+    report["foreign_error"] = str(exc)
+probe = "bl_ext.user_default.label_volumes_probe"
+report["foreign_enabled"] = probe in bpy.context.preferences.addons
+report["foreign_wheel_missing"] = missing("probe")
+
+t = time.perf_counter()
+report["install"] = sorted(bpy.ops.extensions.package_install_files(
+    filepath=zip_path, repo="user_default", enable_on_install=True))
+report["install_seconds"] = time.perf_counter() - t
+name = "bl_ext.user_default.label_volumes"
+module = sys.modules.get(name)
+report["module_file"] = getattr(module, "__file__", None)
+report["enabled"] = name in bpy.context.preferences.addons
+report["addon_loaded"] = addon_utils.check(name)[1]
+
+import vtk
+import importlib.metadata
+
+report["vtk_file"] = vtk.__file__
+report["vtk_version"] = vtk.vtkVersion.GetVTKVersion()
+vtk_dist = importlib.metadata.distribution("vtk")
+report["vtk_dist"] = str(vtk_dist._path)
+report["vtk_wheel_tags"] = vtk_dist.read_text("WHEEL").split()
+report["vtk_dists"] = sorted(
+    n for n in os.listdir(os.path.dirname(report["vtk_dist"])) if n.startswith("vtk-")
+)
+
+# The atlas readers' modules, from the zip's wheels: where they load from and which version.
+report["readers"] = {}
+for dist, module_name in (("tifffile", "tifffile"), ("zarr", "zarr"), ("numcodecs", "numcodecs")):
+    mod = __import__(module_name)
+    report["readers"][dist] = {
+        "file": mod.__file__,
+        "version": importlib.metadata.version(dist),
+        "dist": str(importlib.metadata.distribution(dist)._path),
+    }
+
+# The add-on's own converter, as installed, reads the sample with the zip's vtk and writes VDBs.
+convert = __import__(name + ".convert.pipeline", fromlist=["convert"])
+t = time.perf_counter()
+result = convert.convert(
+    os.path.join(repo, "data", "sample_labels.mha"),
+    os.path.join(out_dir, "converted"),
+    convert.ConvertOptions(colors=os.path.join(repo, "data", "sample_colors.txt")),
+)
+report["convert_structures"] = len(result.manifest.structures)
+report["convert_seconds"] = time.perf_counter() - t
+
+# The import operator (File > Import), as a user runs it from the panel.
+report["operator"] = "import_label_field" in dir(bpy.ops.label_volumes)
+if report["operator"]:
+    t = time.perf_counter()
+    report["import"] = sorted(bpy.ops.label_volumes.import_label_field(
+        filepath=os.path.join(repo, "data", "sample_labels.mha"),
+        color_table=os.path.join(repo, "data", "sample_colors.txt"),
+    ))
+    report["import_seconds"] = time.perf_counter() - t
+    volumes = [o for o in bpy.data.objects if o.type == "VOLUME"]
+    report["volumes"] = len(volumes)
+    for o in volumes:
+        o.data.grids.load()
+    report["volumes_loaded"] = sum(1 for o in volumes if o.data.grids.is_loaded)
+
+# Load Atlas Folder, as from the panel: BrainGlobe folders (tifffile; zarr for version 3) and
+# OME-Zarr label images (zarr), converted into the cache by the installed add-on.
+item_label = __import__(name + ".addon.tree", fromlist=["item_label"]).item_label
+report["atlases"] = {}
+for key, folder in json.loads(atlases).items():
+    entry = report["atlases"][key] = {}
+    try:
+        entry["result"] = sorted(bpy.ops.label_volumes.load_atlas(directory=folder))
+    except RuntimeError as exc:
+        entry["result"] = [str(exc)]
+        continue
+    items = bpy.context.scene.label_volumes.atlas.label_volumes.structures
+    entry["rows"] = [[item_label(i), i.name, i.is_group] for i in items]
+    loaded = 0
+    for i in items:
+        if i.object is not None and i.object.type == "VOLUME":
+            i.object.data.grids.load()
+            loaded += i.object.data.grids.is_loaded
+    entry["volumes_loaded"] = loaded
+
+# Every loaded module whose file is inside the repository (bpy and its requirements are, via
+# the virtual environment the suite runs in).
+report["modules_in_repo"] = sorted(
+    os.path.relpath(os.path.realpath(f), repo)
+    for mod in list(sys.modules.values())
+    if (f := getattr(mod, "__file__", None)) and os.path.realpath(f).startswith(repo + os.sep)
+)
+print("REPORT " + json.dumps(report), flush=True)
+"""
+
+
+def _top_level_entries(dist: importlib.metadata.Distribution) -> set[str]:
+    """The names a distribution installs directly into site-packages (packages, modules,
+    its .dist-info and .libs folders), from its RECORD."""
+    return {
+        f.parts[0]
+        for f in dist.files or []
+        if f.parts and f.parts[0] not in ("..", "__pycache__") and len(f.parts[0]) > 0
+    }
+
+
+def _isolated_site(folder: Path) -> tuple[Path, set[str]]:
+    """A folder with symlinks to only bpy and the distributions it requires (numpy; since 5.2
+    also cattrs, which its extension manager imports at start-up), as real Blender bundles
+    them in its Python. Returns the folder and the linked names."""
+    folder.mkdir()
+    site = bpy_dir().parent
+    names: set[str] = set()
+    for dist_name in compat.runtime_requirements("bpy"):
+        dist = importlib.metadata.distribution(dist_name)
+        assert Path(dist.locate_file("")).resolve() == site.resolve(), dist_name
+        names |= _top_level_entries(dist)
+    for name in sorted(names):
+        if (site / name).exists():
+            (folder / name).symlink_to(site / name)
+    assert not any(n.startswith(("vtk", "label_volumes", "label-volumes")) for n in names), names
+    return folder, names
+
+
+def _foreign_python_zip(folder: Path) -> Path:
+    """A tiny extension whose one wheel is for CPython 3.99, built with this Blender's tool."""
+    src = folder / "src"
+    (src / "wheels").mkdir(parents=True)
+    (src / "__init__.py").write_text("def register():\n    pass\n\n\ndef unregister():\n    pass\n")
+    wheel = "probe-1.0-cp399-cp399-any.whl"
+    with zipfile.ZipFile(src / "wheels" / wheel, "w") as zf:
+        zf.writestr("probe/__init__.py", "")
+    (src / "blender_manifest.toml").write_text(
+        'schema_version = "1.0.0"\nid = "label_volumes_probe"\nversion = "1.0.0"\n'
+        'name = "Probe"\ntagline = "Probe"\nmaintainer = "Label Volumes"\ntype = "add-on"\n'
+        f'blender_version_min = "5.0.0"\nlicense = ["SPDX:GPL-3.0-or-later"]\n'
+        f'wheels = ["./wheels/{wheel}"]\n',
+        "utf-8",
+    )
+    out = folder / "out"
+    out.mkdir()
+    result = run_extension_tool("build", "--source-dir", str(src), "--output-dir", str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    (built,) = out.glob("*.zip")
+    return built
+
+
+@extension
+def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
+    site, linked = _isolated_site(tmp_path / "site")
+    foreign = _foreign_python_zip(tmp_path / "foreign")
+    user_resources = tmp_path / "blender_user"
+    user_resources.mkdir()
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    script = tmp_path / "install_and_import.py"
+    script.write_text(INSTALL_SCRIPT, "utf-8")
+    atlases = _atlas_folders(tmp_path / "atlases")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
+    env["BLENDER_USER_RESOURCES"] = str(user_resources)
+    env["LABEL_VOLUMES_CACHE"] = str(out_dir / "cache")  # where the import operator converts
+    cmd = [sys.executable, "-I", "-S", str(script), str(site), str(built["linux-x64"])]
+    cmd += [str(foreign), str(user_resources), str(ROOT), str(out_dir)]
+    cmd.append(json.dumps({k: str(v) for k, v in atlases.items()}))
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env)
+    lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
+    log = result.stdout[-3000:] + result.stderr[-3000:]
+    # Checked first: a crash at interpreter exit (e.g. OpenVDB grids that crossed threads)
+    # shows up as a negative return code after the report was printed.
+    assert result.returncode == 0, f"exit code {result.returncode}\n{log}"
+    assert len(lines) == 1, log
+    report = json.loads(lines[0].removeprefix("REPORT "))
+    # Blender's own add-ons (the extension manager among them) registered: none lacked a module
+    # (bpy 5.2's extension manager fails without cattrs, yet installs still report FINISHED).
+    assert "Exception in module register()" not in result.stdout + result.stderr, log
+
+    # The Blender of this suite, on its own Python and numpy.
+    assert tuple(report["python"]) == THIS_PYTHON
+    assert compat.python_for_blender(tuple(report["blender"])) == THIS_PYTHON
+    assert report["numpy"] == importlib.metadata.version("numpy")
+
+    venv_or_repo = [p for p in report["sys_path"] if p.startswith(str(ROOT))]
+    assert not venv_or_repo, venv_or_repo
+    assert all(report["before"].values()), report["before"]
+
+    # The probe built for Python 3.99 was refused with Blender's own reason.
+    this = f"{THIS_PYTHON[0]}.{THIS_PYTHON[1]}"
+    reason = f"This Python version ({this}) isn't compatible with (3.99)"
+    assert reason in (report["foreign_error"] or ""), report["foreign_error"]
+    assert not report["foreign_enabled"] and report["foreign_wheel_missing"], report
+
+    assert report["install"] == ["FINISHED"], log
+    assert report["enabled"] and report["addon_loaded"], log
+    assert Path(report["module_file"]).is_relative_to(user_resources), report["module_file"]
+    # vtk is the zip's wheel for this Python (and only that one), unpacked into the extensions'
+    # shared site-packages.
+    assert Path(report["vtk_file"]).is_relative_to(user_resources), report["vtk_file"]
+    assert Path(report["vtk_dist"]).is_relative_to(user_resources), report["vtk_dist"]
+    assert f"/python{this}/site-packages/" in report["vtk_file"], report["vtk_file"]
+    tag = compat.cpython_tag(THIS_PYTHON)
+    assert f"{tag}-{tag}-manylinux_2_17_x86_64" in report["vtk_wheel_tags"], report
+    assert report["vtk_dists"] == [f"vtk-{importlib.metadata.version('vtk')}.dist-info"]
+    assert report["vtk_version"] == importlib.metadata.version("vtk")
+    assert report["convert_structures"] == EXPECTED_STRUCTURES
+    # Only bpy and its requirements may load from this environment (through the symlinks).
+    site_rel = os.path.relpath(bpy_dir().parent.resolve(), ROOT)
+    allowed = tuple(f"{site_rel}/{name}" for name in linked)
+    outside = [f for f in report["modules_in_repo"] if not f.startswith(allowed)]
+    assert not outside, outside
+
+    assert report["operator"], "bpy.ops.label_volumes.import_label_field is not registered"
+    assert report["import"] == ["FINISHED"], log
+    assert report["volumes"] == EXPECTED_STRUCTURES, report
+    assert report["volumes_loaded"] == EXPECTED_STRUCTURES, report
+
+    # tifffile, zarr and numcodecs came from the zip's wheels (the ones for this Python), not
+    # from this environment, and read a BrainGlobe folder of each layout and an OME-Zarr label
+    # image of each Zarr format through Load Atlas Folder.
+    bundled = {
+        Path(w).name.split("-")[0]: Path(w).name.split("-")[1]
+        for w in extension_manifest()["wheels"]
+    }
+    for dist, found in report["readers"].items():
+        assert Path(found["file"]).is_relative_to(user_resources), found
+        assert f"/python{this}/site-packages/" in found["file"], found
+        assert Path(found["dist"]).is_relative_to(user_resources), found
+        assert found["version"] == bundled[dist], (dist, found)
+    present = {int(v) for v in bg_annotation().flat} - {0}
+    bg_rows = sorted([i, n, i not in present] for i, _, n, _, _ in STRUCTURES)
+    cells_rows = [[3, "label_3", False], [5, "label_5", False], [7, "nucleus", False]]
+    assert set(report["atlases"]) == set(atlases)
+    for key, entry in report["atlases"].items():
+        assert entry["result"] == ["FINISHED"], (key, entry, log)
+        want = bg_rows if key.startswith("brainglobe") else cells_rows
+        assert sorted(entry["rows"]) == want, (key, entry["rows"])
+        assert entry["volumes_loaded"] == sum(1 for row in want if not row[2]), (key, entry)
+
+
+#: A small OME-Zarr label image, (z, y, x) = (4, 6, 8): a box of label 3, one voxel of 7, two
+#: of 5; the image-label metadata colours 3 and names 7.
+CELLS_COLORS = {
+    "image-label": {
+        "version": "0.4",
+        "colors": [{"label-value": 3, "rgba": [255, 0, 0, 255]}],
+        "properties": [{"label-value": 7, "class": "nucleus"}],
+    }
+}
+
+
+def _atlas_folders(folder: Path) -> dict[str, Path]:
+    """Folders for Load Atlas Folder, written here with this environment's tifffile and zarr
+    (tests/zarr_fixtures.py): a BrainGlobe classic folder (annotation.tiff) and a version 3 one
+    (a Zarr format 3 annotation), an OME-Zarr label image in NGFF 0.4 (Zarr format 2, written by
+    zarr) and 0.5 (format 3, written byte by byte)."""
+    cells = np.zeros((4, 6, 8), np.uint32)
+    cells[1:3, 2:4, 3:6] = 3
+    cells[3, 5, 7] = 7
+    cells[0, 0, 0:2] = 5
+    axes = [{"name": n, "type": "space", "unit": "micrometer"} for n in "zyx"]
+    ms = multiscales(axes, [[2.0, 1.0, 0.5]], [[0.0, 0.0, 0.0]])
+    return {
+        "brainglobe_classic": write_brainglobe_classic(folder / "test_mouse_10um_v1.2"),
+        "brainglobe_v3": write_brainglobe_v3(folder / "brainglobe"),
+        "ngff04": write_ome_zarr2(folder / "a.ome.zarr" / "labels" / "cells", [cells], ms,
+                                  CELLS_COLORS),
+        "ngff05": write_ome_zarr3(folder / "b.ome.zarr" / "labels" / "cells", [cells], ms,
+                                  CELLS_COLORS),
+    }  # fmt: skip
