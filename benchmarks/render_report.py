@@ -37,12 +37,6 @@ def write_png(path: Path, rgb: np.ndarray) -> None:
     write(path, np.clip(np.rint(rgb), 0, 255).astype(np.uint8))
 
 
-def downsample(rgb: np.ndarray, size: int) -> np.ndarray:
-    """Box-average a square image down to size x size (its side must be a multiple)."""
-    n = rgb.shape[0] // size
-    return rgb[: n * size, : n * size].reshape(size, n, size, n, 3).mean(axis=(1, 3))
-
-
 def rmse(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
     """Root-mean-square difference of two images (only the pixels in ``mask`` if given)."""
     d = (a - b) ** 2

@@ -1,6 +1,7 @@
 """Test helpers in one place: sample paths, the CLI runner, PNG pixels and VDB grids read
-back, snapshots, the add-on UI tests' fixtures (``addon``, ``loaded``) and helpers, and the
-extension tests' manifest, extension tool and built zips.
+back, snapshots, and the add-on UI tests' fixtures (``addon``, ``loaded``) and helpers. The reader
+tests' synthetic volume is in reader_volume.py, the extension tests' parts in
+extension_helpers.py.
 
 Everything here reads results independently of the code under test where it can: PNGs through
 VTK's codec, VDB files through OpenVDB alone, as another tool would.
@@ -18,31 +19,20 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
-import tomllib
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from label_volumes.addon import compat
 from label_volumes.addon.png import read_png, to_levels
 from label_volumes.cli import main
 from label_volumes.convert.colors import linear_to_srgb
-from label_volumes.convert.readers import read_label_field
 from label_volumes.convert.vdb import openvdb
 
 __all__ = [
-    "BUILD_SCRIPT",
     "COLORS",
     "DATA",
-    "DIMS",
-    "DIRECTION",
-    "DIRECTION_PROPER",
-    "MANIFEST",
-    "ORIGIN",
     "ROOT",
     "SAMPLE",
     "SAMPLE_COLORS",
@@ -51,37 +41,21 @@ __all__ = [
     "SEED_REFERENCE",
     "SHARED",
     "SNAPSHOTS",
-    "SPACING",
-    "THIS_PYTHON",
-    "TOL",
     "UPDATE_SNAPSHOTS_ENV",
-    "VOXELS",
-    "WHEEL_CACHE",
     "FakeLayout",
     "addon",
-    "assert_matches_sitk",
-    "bpy_dir",
-    "built_zips",
     "check_snapshot",
     "dense",
-    "extension_manifest",
     "loaded",
     "read_grids",
     "read_png",
     "read_rgb_levels",
     "render_pixels",
     "run",
-    "run_extension_tool",
     "sample_scene",
     "sky_world",
     "srgb8",
     "structure_items",
-    "volume_labels",
-    "volume_nifti_affine",
-    "volume_nrrd_header",
-    "volume_sitk_image",
-    "volume_vti_image",
-    "volume_world",
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -277,147 +251,3 @@ class FakeLayout:
         assert hasattr(bpy.types, listtype)
         assert propname in data.bl_rna.properties and active_prop in data.bl_rna.properties
         self.calls.append(("list", propname))
-
-
-# --- the synthetic volume of the reader tests (test_metaimage/nrrd/nifti/vti, test_reader_errors)
-# Distinct voxel values 1..140, anisotropic spacing, a non-zero origin and a rotated +
-# axis-permuted + flipped direction, so any transposed matrix, reversed axis or misplaced origin
-# shows up as a wrong world position or a wrong label at a known voxel. SimpleITK and VTK are
-# imported by the helpers that need them only.
-
-DIMS = (7, 5, 4)
-SPACING = (0.5, 0.7, 1.3)
-ORIGIN = (10.0, -20.0, 30.0)
-#: The voxels compared with the reference readers: the corners and two inside.
-VOXELS = [(0, 0, 0), (6, 0, 0), (0, 4, 0), (0, 0, 3), (6, 4, 3), (3, 2, 1), (5, 1, 2)]
-#: World positions agree to this many mm.
-TOL = 1e-4
-_PERMUTE = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], float)
-#: Rotation (0.5 rad about (1, 2, 3)) x axis permutation x flip of j: det = -1.
-DIRECTION = rotation((1, 2, 3), 0.5) @ _PERMUTE @ np.diag([1.0, -1.0, 1.0])
-#: A proper rotation with a permutation (det = +1), for the qfac = +1 NIfTI path.
-DIRECTION_PROPER = rotation((-2, 1, 0.5), 1.1) @ _PERMUTE
-
-
-def volume_labels(dtype=np.int16) -> np.ndarray:
-    """Distinct values 1..140 indexed [i, j, k] (Fortran order: i fastest)."""
-    n = int(np.prod(DIMS))
-    return np.arange(1, n + 1, dtype=dtype).reshape(DIMS, order="F")
-
-
-def volume_world(direction: np.ndarray, ijk) -> np.ndarray:
-    """World mm of voxel ``ijk`` of the volume with ``direction``, computed by hand."""
-    return np.asarray(ORIGIN) + direction @ (np.asarray(SPACING) * np.asarray(ijk, float))
-
-
-def volume_sitk_image(a: np.ndarray, direction: np.ndarray = DIRECTION):
-    """``a`` (indexed [i, j, k]) as a SimpleITK image with the volume's geometry."""
-    import SimpleITK as sitk
-
-    img = sitk.GetImageFromArray(np.ascontiguousarray(a.transpose(2, 1, 0)))
-    img.SetSpacing(SPACING)
-    img.SetOrigin(ORIGIN)
-    img.SetDirection(direction.flatten().tolist())
-    return img
-
-
-def assert_matches_sitk(path: Path, flip_xy: bool = False) -> None:
-    """Our world positions and labels equal SimpleITK's at every test voxel."""
-    import SimpleITK as sitk
-
-    lf = read_label_field(path)
-    ref = sitk.ReadImage(str(path))
-    assert lf.dims == ref.GetSize()
-    for ijk in VOXELS:
-        world = np.array(ref.TransformIndexToPhysicalPoint(ijk))
-        if flip_xy:  # ITK turns RAS files into LPS; we keep the file's own RAS
-            world[:2] *= -1
-        np.testing.assert_allclose(lf.world_of(ijk)[0], world, atol=TOL)
-        assert lf.labels[ijk] == ref.GetPixel(ijk)
-
-
-def volume_nrrd_header(space: str, encoding: str, direction: np.ndarray = DIRECTION) -> dict:
-    """A pynrrd header with the volume's geometry in ``space``."""
-    return {
-        "space": space,
-        "space directions": (direction @ np.diag(SPACING)).T,  # one row per index axis
-        "space origin": np.array(ORIGIN),
-        "kinds": ["domain"] * 3,
-        "encoding": encoding,
-    }
-
-
-def volume_nifti_affine(direction: np.ndarray) -> np.ndarray:
-    """The 4x4 NIfTI affine of the volume's geometry with ``direction``."""
-    affine = np.eye(4)
-    affine[:3, :3] = direction @ np.diag(SPACING)
-    affine[:3, 3] = ORIGIN
-    return affine
-
-
-def volume_vti_image(extent_start=(2, -1, 0)):
-    """The volume as a vtkImageData whose extent starts at ``extent_start``."""
-    from vtkmodules.util.numpy_support import numpy_to_vtk
-    from vtkmodules.vtkCommonDataModel import vtkImageData
-
-    x0, y0, z0 = extent_start
-    image = vtkImageData()
-    nx, ny, nz = DIMS
-    image.SetExtent(x0, x0 + nx - 1, y0, y0 + ny - 1, z0, z0 + nz - 1)
-    image.SetSpacing(SPACING)
-    image.SetOrigin(ORIGIN)
-    image.SetDirectionMatrix(DIRECTION.flatten().tolist())
-    scalars = numpy_to_vtk(volume_labels().ravel(order="F"), deep=1)
-    scalars.SetName("labels")
-    image.GetPointData().SetScalars(scalars)
-    return image
-
-
-# --- the Blender extension (test_extension_build.py, test_extension_install.py) ----------------
-
-MANIFEST = ROOT / "blender_manifest.toml"
-BUILD_SCRIPT = ROOT / ".ci" / "build_extension.py"
-WHEEL_CACHE = Path(
-    os.environ.get("LABEL_VOLUMESWHEEL_CACHE", Path.home() / ".cache/label-volumes/wheels")
-)
-#: The Python running the suite (and so the Blender of its bpy).
-THIS_PYTHON = sys.version_info[:2]
-_BUILT_ZIPS: dict[Path, dict[str, Path]] = {}  # per session (its base temporary folder)
-
-
-def bpy_dir() -> Path:
-    """The installed bpy package folder; skips the test where bpy is not installed."""
-    try:
-        return compat.bpy_package_dir()
-    except LookupError:
-        pytest.skip("bpy is not installed")
-
-
-def extension_manifest() -> dict:
-    """blender_manifest.toml, parsed."""
-    return tomllib.loads(MANIFEST.read_text("utf-8"))
-
-
-def run_extension_tool(*args: str) -> subprocess.CompletedProcess:
-    """Run this bpy's extension command line tool (``blender_ext.py ARGS``)."""
-    cmd = [sys.executable, str(compat.extension_tool(bpy_dir())), *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-
-
-def built_zips(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Build every platform's zip into a temporary folder, as `make extension` does (the vtk
-    wheels come from, or go into, the shared download cache and are linked into wheels/); once
-    per test session, for the ``built`` fixtures of both extension test files."""
-    base = tmp_path_factory.getbasetemp()
-    if base in _BUILT_ZIPS:
-        return _BUILT_ZIPS[base]
-    out = tmp_path_factory.mktemp("dist")
-    cmd = [sys.executable, str(BUILD_SCRIPT), "--output-dir", str(out), "--cache", str(WHEEL_CACHE)]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
-    m = extension_manifest()
-    zips = {p: out / f"{m['id']}-{m['version']}-{p.replace('-', '_')}.zip" for p in m["platforms"]}
-    for path in zips.values():
-        assert path.is_file(), result.stdout
-    _BUILT_ZIPS[base] = zips
-    return zips

@@ -5,7 +5,7 @@ the built zips hold.
 Every test here runs against the bpy of the interpreter running the suite (Blender 5.0 in
 ``.venv``, 5.2 LTS in ``.venv313``): validation and building use that version's own extension
 tool. ``make test`` covers one, ``.ci/run`` both. Installing a built zip into a clean Blender is
-in test_extension_install.py (both files share one build per session: helpers.built_zips).
+in test_extension_install.py (both files share one build per session: extension_helpers.built_zips).
 Deselect the slow test with ``-m "not extension"``.
 """
 
@@ -21,20 +21,20 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
-
-import label_volumes
-from label_volumes.addon import compat
-
-from helpers import (
+from extension_helpers import (
     BUILD_SCRIPT,
     MANIFEST,
-    ROOT,
     THIS_PYTHON,
     bpy_dir,
     built_zips,
     extension_manifest,
     run_extension_tool,
 )
+
+import label_volumes
+from label_volumes.addon import compat
+
+from helpers import ROOT
 
 extension = pytest.mark.extension  # deselect with -m "not extension"
 
@@ -248,7 +248,7 @@ def test_find_python_finds_this_suites_python_and_nothing_for_an_unknown_one():
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> dict[str, Path]:
-    """Every platform's zip, built once per test session (helpers.built_zips)."""
+    """Every platform's zip, built once per test session (extension_helpers.built_zips)."""
     return built_zips(tmp_path_factory)
 
 

@@ -10,7 +10,7 @@ Blender bundles them in its Python. So ``vtk``, ``tifffile``, ``zarr`` (with ``n
 and ``label_volumes`` can only come from the zip, which the subprocess checks before and after
 installing it; there it imports the sample through the operator and loads BrainGlobe folders
 and OME-Zarr label images through Load Atlas Folder. The zips are built once per session for
-this file and test_extension_build.py (helpers.built_zips). Deselect this slow test with
+this file and test_extension_build.py (extension_helpers.built_zips). Deselect this slow test with
 ``-m "not extension"``.
 """
 
@@ -26,10 +26,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from extension_helpers import (
+    THIS_PYTHON,
+    bpy_dir,
+    built_zips,
+    extension_manifest,
+    run_extension_tool,
+)
 
 from label_volumes.addon import compat
 
-from helpers import ROOT, THIS_PYTHON, bpy_dir, built_zips, extension_manifest, run_extension_tool
+from helpers import ROOT
 from zarr_fixtures import (
     STRUCTURES,
     bg_annotation,
@@ -48,7 +55,7 @@ extension = pytest.mark.extension  # deselect with -m "not extension"
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> dict[str, Path]:
-    """Every platform's zip, built once per test session (helpers.built_zips)."""
+    """Every platform's zip, built once per test session (extension_helpers.built_zips)."""
     return built_zips(tmp_path_factory)
 
 

@@ -14,13 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reader_volume import DIRECTION, ORIGIN, SPACING
+from reader_volume import assert_matches_sitk as _assert_matches_sitk
+from reader_volume import volume_labels as _labels
+from reader_volume import volume_sitk_image as _sitk_image
 
 from label_volumes.convert.readers import read_label_field
-
-from helpers import DIRECTION, ORIGIN, SPACING
-from helpers import assert_matches_sitk as _assert_matches_sitk
-from helpers import volume_labels as _labels
-from helpers import volume_sitk_image as _sitk_image
 
 sitk = pytest.importorskip("SimpleITK")
 

@@ -12,13 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reader_volume import DIRECTION, DIRECTION_PROPER, SPACING, TOL, VOXELS
+from reader_volume import volume_labels as _labels
+from reader_volume import volume_nifti_affine as _affine
+from reader_volume import volume_sitk_image as _sitk_image
 
 from label_volumes.convert.readers import read_label_field
-
-from helpers import DIRECTION, DIRECTION_PROPER, SPACING, TOL, VOXELS
-from helpers import volume_labels as _labels
-from helpers import volume_nifti_affine as _affine
-from helpers import volume_sitk_image as _sitk_image
 
 sitk = pytest.importorskip("SimpleITK")
 nib = pytest.importorskip("nibabel")

@@ -13,16 +13,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reader_volume import DIMS, DIRECTION, SPACING, TOL, VOXELS
+from reader_volume import assert_matches_sitk as _assert_matches_sitk
+from reader_volume import volume_labels as _labels
+from reader_volume import volume_nrrd_header as _nrrd_header
+from reader_volume import volume_sitk_image as _sitk_image
+from reader_volume import volume_world as _expected_world
 
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.readers import read_label_field
-
-from helpers import DIMS, DIRECTION, SPACING, TOL, VOXELS
-from helpers import assert_matches_sitk as _assert_matches_sitk
-from helpers import volume_labels as _labels
-from helpers import volume_nrrd_header as _nrrd_header
-from helpers import volume_sitk_image as _sitk_image
-from helpers import volume_world as _expected_world
 
 sitk = pytest.importorskip("SimpleITK")
 nrrd = pytest.importorskip("nrrd")

@@ -9,16 +9,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reader_volume import DIMS, DIRECTION
+from reader_volume import volume_labels as _labels
+from reader_volume import volume_nifti_affine as _affine
+from reader_volume import volume_nrrd_header as _nrrd_header
+from reader_volume import volume_sitk_image as _sitk_image
+from reader_volume import volume_vti_image as _vti_reference
 
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.readers import read_label_field
-
-from helpers import DIMS, DIRECTION
-from helpers import volume_labels as _labels
-from helpers import volume_nifti_affine as _affine
-from helpers import volume_nrrd_header as _nrrd_header
-from helpers import volume_sitk_image as _sitk_image
-from helpers import volume_vti_image as _vti_reference
 
 sitk = pytest.importorskip("SimpleITK")
 nib = pytest.importorskip("nibabel")

@@ -10,12 +10,12 @@ import sys
 
 import numpy as np
 import pytest
-import test_ui
 from test_render_cli import CUBE_CAMERA, make_cube
 
+import helpers
 from helpers import COLORS, SAMPLE, read_png, run, sky_world
 
-addon = test_ui.addon  # the add-on registered, with a private atlas cache
+addon = helpers.addon  # the add-on registered, with a private atlas cache
 
 
 @pytest.fixture

@@ -2,7 +2,7 @@
 
 Deleting objects the usual Blender way, hiding them in the Outliner, importing a file again
 with other options, copying a .blend to another folder, rendering in a file never saved. The
-fixtures and helpers are test_ui's.
+fixtures and helpers are the UI tests' (in helpers.py).
 """
 
 import shutil
@@ -11,12 +11,15 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import test_ui
 from test_clip import delete_like_a_user
-from test_ui import FakeLayout, _items, _render_pixels
 
-addon = test_ui.addon  # the fixtures, shared
-loaded = test_ui.loaded
+import helpers
+from helpers import FakeLayout
+from helpers import render_pixels as _render_pixels
+from helpers import structure_items as _items
+
+addon = helpers.addon  # the fixtures, shared
+loaded = helpers.loaded
 
 
 def _shown_names(settings) -> set[str]:

@@ -12,13 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reader_volume import DIRECTION, ORIGIN, SPACING, TOL, VOXELS
+from reader_volume import volume_labels as _labels
+from reader_volume import volume_vti_image as _vti_reference
+from reader_volume import volume_world as _expected_world
 
 from label_volumes.convert.readers import read_label_field
-
-from helpers import DIRECTION, ORIGIN, SPACING, TOL, VOXELS
-from helpers import volume_labels as _labels
-from helpers import volume_vti_image as _vti_reference
-from helpers import volume_world as _expected_world
 
 
 @pytest.mark.parametrize("mode", ["Ascii", "Binary", "Appended"])
