@@ -70,8 +70,9 @@ def smooth(points: np.ndarray, quads: np.ndarray, iterations: int, pass_band: fl
     """Windowed-sinc smoothing of the whole quad mesh: new points (N, 3) float32.
 
     Junctions of three structures move along their line (non-manifold smoothing), the field's
-    border stays put. VTK runs the iterations on every core (:func:`use_all_cores`) and releases
-    the GIL meanwhile, so Python threads can work beside it.
+    border stays put. VTK runs the iterations on every core (:func:`use_all_cores`); it releases
+    the GIL, but Python work beside it slows every iteration (its threads wait for each other),
+    so callers run their own work before or after.
     """
     if not iterations or not len(quads):
         return points
