@@ -15,14 +15,14 @@ from pathlib import Path
 from typing import NoReturn
 
 from . import __version__
-from .addon.render_cli import add_render_parser
+from .addon.render.cli import add_render_parser
 from .convert.errors import LabelVolumesError
+from .convert.grids.smoothing import DEFAULT_SMOOTH
 from .convert.labelcheck import INSIST_FLAG
-from .convert.mesh_io import DEFAULT_FORMAT
-from .convert.mesh_io import FORMATS as MESH_FORMATS
-from .convert.meshes import DEFAULT_MESH_SMOOTHING
+from .convert.mesh.extract import DEFAULT_MESH_SMOOTHING
+from .convert.mesh.files import DEFAULT_FORMAT
+from .convert.mesh.files import FORMATS as MESH_FORMATS
 from .convert.readers import SUFFIXES, formats_help
-from .convert.smoothing import DEFAULT_SMOOTH
 
 PROG = "label-volumes"
 
@@ -137,7 +137,7 @@ def _mesh_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_mesh(args: argparse.Namespace) -> int:
-    from .convert.mesh_export import MeshOptions, make_meshes
+    from .convert.mesh.export import MeshOptions, make_meshes
     from .convert.pipeline import parse_label_list
 
     options = MeshOptions(args.format, args.mesh_smoothing, args.decimate)
@@ -157,7 +157,7 @@ def _run_mesh(args: argparse.Namespace) -> int:
 
 
 def _run_convert(args: argparse.Namespace) -> int:
-    from .convert.mesh_export import MeshOptions
+    from .convert.mesh.export import MeshOptions
     from .convert.pipeline import ConvertOptions, convert, parse_label_list
     from .convert.progress import terminal_progress
 

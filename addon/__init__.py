@@ -11,7 +11,7 @@ import importlib
 from types import ModuleType
 
 # UI modules in registration order (property groups before the classes that use them).
-_UI_MODULES: tuple[str, ...] = ("properties", "operators", "panel")
+_UI_MODULES: tuple[str, ...] = ("properties.groups", "ui.operators", "ui.panel")
 
 
 def _modules() -> list[ModuleType]:

@@ -53,7 +53,7 @@ def timed_process(cmd: list[str]) -> tuple[float, float]:
 
 def naive_convert(labels: np.ndarray, m: np.ndarray, out: Path) -> None:
     """The naive way: for every label a full-volume float mask, copied into its own grid."""
-    from label_volumes.convert.grids import vdb_transform
+    from label_volumes.convert.grids.density import vdb_transform
     from label_volumes.convert.vdb import openvdb
 
     vdb = openvdb()

@@ -78,10 +78,11 @@ def peak_of(cmd: list[str]) -> float:
 
 def stages() -> list[tuple[str, float]]:
     """Seconds of each stage of the command's work, in this process (one run)."""
-    from label_volumes.convert import mesh_split, surface_nets
     from label_volumes.convert.labelfield import present_labels
-    from label_volumes.convert.mesh_io import write_glb
-    from label_volumes.convert.meshes import PASS_BAND, Mesh
+    from label_volumes.convert.mesh import split as mesh_split
+    from label_volumes.convert.mesh import surface_nets
+    from label_volumes.convert.mesh.extract import PASS_BAND, Mesh
+    from label_volumes.convert.mesh.files import write_glb
     from label_volumes.convert.readers import read_label_field
 
     out, t = [], time.perf_counter()

@@ -28,9 +28,9 @@ def worker(spec: dict) -> None:
     """Runs in a fresh process: build the seed scene once, then render or time builds."""
     import bpy
 
-    from label_volumes.addon.jobs import RenderJob, RenderSettings
-    from label_volumes.addon.render_settings import render_still
-    from label_volumes.addon.scene_build import build_scene, job_camera, place_camera
+    from label_volumes.addon.plan.jobs import RenderJob, RenderSettings
+    from label_volumes.addon.render.settings import render_still
+    from label_volumes.addon.scene.build import build_scene, job_camera, place_camera
 
     size = int(spec.get("size", 200))
     job = RenderJob(
@@ -70,7 +70,7 @@ def worker(spec: dict) -> None:
     for r in spec["renders"]:
         settings = dict(base)
         if r.get("preset"):
-            from label_volumes.addon.render_settings import configure_render
+            from label_volumes.addon.render.settings import configure_render
 
             p = configure_render(scene, RenderSettings(preset=r["preset"], size=(size, size)))
             settings = {"samples": p.samples, "volume_biased": True,

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ArgumentError, InputError
+from .grids.smoothing import DEFAULT_SMOOTH
 from .manifest import MANIFEST_NAME, SCHEMA_VERSION, is_atlas_folder
-from .smoothing import DEFAULT_SMOOTH
 
 CACHE_ENV = "LABEL_VOLUMES_CACHE"
 CAP_ENV = "LABEL_VOLUMES_CACHE_MAX_GB"

@@ -17,26 +17,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import __version__
-from .chunked import ChunkedLabels, group_chunked, survey
 from .colortables import read_color_table
 from .errors import ArgumentError
 from .export import write_combined
-from .grids import LabelVoxels, density_block, density_grid, group_voxels
+from .grids.chunked import ChunkedLabels, group_chunked, survey
+from .grids.density import LabelVoxels, density_block, density_grid, group_voxels
+from .grids.smoothing import DEFAULT_SMOOTH, check_smooth
 from .labelcheck import check_label_field
 from .labelfield import LabelField
-from .manifest import (
-    COMBINED_NAME,
-    STRUCTURES_DIR,
-    Group,
-    Manifest,
-    Structure,
-    write_manifest,
-)
-from .mesh_export import MeshOptions, record_meshes, structure_rows, write_meshes
+from .manifest import COMBINED_NAME, STRUCTURES_DIR, Group, Manifest, Structure, write_manifest
+from .mesh.export import MeshOptions, record_meshes, structure_rows, write_meshes
 from .output import atomic_folder, check_output, check_output_keeps_inputs
 from .progress import Progress, no_progress
 from .readers import read_label_field
-from .smoothing import DEFAULT_SMOOTH, check_smooth
 from .structures import resolve_structures, safe_name, select_labels
 from .vdb import openvdb
 

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from label_volumes.addon.animation import interpolate
-from label_volumes.addon.frames import (
+from label_volumes.addon.plan.animation import interpolate
+from label_volumes.addon.plan.frames import (
     batch_frames,
     frame_of,
     parse_frame_range,
@@ -17,7 +17,7 @@ from label_volumes.addon.frames import (
     select_frames,
     settings_hash,
 )
-from label_volumes.addon.jobs import job_from_values
+from label_volumes.addon.plan.jobs import job_from_values
 from label_volumes.convert.errors import ArgumentError
 
 from helpers import COLORS, SAMPLE, read_png, run

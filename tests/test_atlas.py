@@ -7,8 +7,8 @@ import shutil
 import numpy as np
 import pytest
 
-from label_volumes.addon import atlas as atlas_mod
-from label_volumes.addon import materials
+from label_volumes.addon.scene import atlas as atlas_mod
+from label_volumes.addon.scene import volume_material as materials
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.pipeline import ConvertOptions, convert
 
@@ -67,7 +67,7 @@ def test_loading_again_replaces_the_atlas(blender, sample_folder):
 
 def test_remove_atlas_leaves_nothing(blender, sample_folder):
     a = atlas_mod.load_atlas(sample_folder)
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     clip.add_clip_plane(a.root, (0, 0, 40), (0, 0, 1))
     atlas_mod.remove_atlas(sample_folder)
@@ -117,7 +117,7 @@ def test_selectors(blender, sample_folder):
 
 
 def test_structure_look_edits_change_properties_not_nodes(blender, sample_folder):
-    from label_volumes.addon.nodes import tree_snapshot
+    from label_volumes.addon.scene.nodes import tree_snapshot
 
     a = atlas_mod.load_atlas(sample_folder)
     before = tree_snapshot(a.material.node_tree)

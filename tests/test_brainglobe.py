@@ -59,7 +59,7 @@ def test_every_voxel_is_at_its_ras_position_in_mm(atlas_folder: Path) -> None:
     annotation = bg_annotation()
     labels = field.labels if isinstance(field.labels, np.ndarray) else None
     if labels is None:  # version 3: chunked; read it whole for the check
-        from label_volumes.convert.chunked import survey
+        from label_volumes.convert.grids.chunked import survey
 
         assert survey(field.labels).labels.tolist() == sorted(set(annotation.flat) - {0})
         labels = np.zeros(field.dims, np.uint32)
@@ -147,7 +147,7 @@ def test_bad_orientation_is_refused(tmp_path: Path) -> None:
 
 
 def test_selectors_take_a_subtree_by_acronym_or_name(blender, tmp_path) -> None:
-    from label_volumes.addon import atlas as atlas_mod
+    from label_volumes.addon.scene import atlas as atlas_mod
 
     convert(write_brainglobe_classic(tmp_path / "atlas"), tmp_path / "out")
     a = atlas_mod.load_atlas(tmp_path / "out")
@@ -169,7 +169,7 @@ def test_selectors_take_a_subtree_by_acronym_or_name(blender, tmp_path) -> None:
 
 
 def test_a_brainglobe_folder_loads_through_the_cache(blender, tmp_path, monkeypatch) -> None:
-    from label_volumes.addon import atlas as atlas_mod
+    from label_volumes.addon.scene import atlas as atlas_mod
 
     monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
     folder = write_brainglobe_v3(tmp_path / "bg")
@@ -198,7 +198,7 @@ def _rows(settings) -> list[tuple[str, int, bool]]:
 
 
 def test_panel_list_is_the_tree_with_groups(addon_tree) -> None:
-    from label_volumes.addon.tree import item_label
+    from label_volumes.addon.properties.tree import item_label
 
     # children in name order: "Primary motor area" before "Primary visual area"
     assert _rows(addon_tree) == [
@@ -212,7 +212,7 @@ def test_panel_list_is_the_tree_with_groups(addon_tree) -> None:
 def _shown(settings, filter_name: str = "") -> list[str]:
     from types import SimpleNamespace
 
-    from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
+    from label_volumes.addon.ui.panel import LABEL_VOLUMES_UL_structures
 
     ul = SimpleNamespace(filter_name=filter_name, bitflag_filter_item=1 << 30,
                          use_filter_invert=False, use_filter_sort_alpha=False)  # fmt: skip

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from label_volumes.addon.camera import (
+from label_volumes.addon.plan.views import standard_view
+from label_volumes.addon.scene.camera import (
     SEED_CAMERA,
     VtkCamera,
     camera_problem,
@@ -17,7 +18,6 @@ from label_volumes.addon.camera import (
     set_vtk_camera,
     vtk_view_basis,
 )
-from label_volumes.addon.views import standard_view
 
 vtk = pytest.importorskip("vtk")
 
@@ -283,8 +283,8 @@ def _absorbing_material(bpy, sigma: float):
 @pytest.mark.render
 @pytest.mark.parametrize("size", [(96, 96), (96, 64)])
 def test_rendered_blob_lands_where_vtk_projects_it(blender, tmp_path: Path, size) -> None:
-    from label_volumes.addon.jobs import RenderSettings
-    from label_volumes.addon.render_settings import configure_render, render_still
+    from label_volumes.addon.plan.jobs import RenderSettings
+    from label_volumes.addon.render.settings import configure_render, render_still
 
     bpy = blender
     scene = bpy.data.scenes[0]

@@ -33,8 +33,9 @@ def counts(s: Scene) -> tuple[int, int]:
 
 
 def test_plane_hides_the_blob_its_normal_points_away_from(two):
-    from label_volumes.addon import clip, materials
-    from label_volumes.addon.nodes import tree_snapshot
+    from label_volumes.addon.scene import clip
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.nodes import tree_snapshot
 
     s, _, right = two
     red, green = counts(s)
@@ -68,7 +69,7 @@ def test_plane_hides_the_blob_its_normal_points_away_from(two):
 
 
 def test_box_keeps_inside_invert_keeps_outside(two):
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     s, _, _ = two
     red, green = counts(s)
@@ -82,7 +83,7 @@ def test_box_keeps_inside_invert_keeps_outside(two):
 
 
 def test_several_clips_multiply(two):
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     s, _, _ = two
     red, green = counts(s)
@@ -95,8 +96,8 @@ def test_several_clips_multiply(two):
 
 
 def test_clip_group_snapshot(two):
-    from label_volumes.addon import clip
-    from label_volumes.addon.nodes import tree_snapshot
+    from label_volumes.addon.scene import clip
+    from label_volumes.addon.scene.nodes import tree_snapshot
 
     s, _, _ = two
     group = clip.clip_group(s.root)
@@ -114,7 +115,7 @@ def test_clip_group_snapshot(two):
 def test_plane_orientation_and_validation(blender, tmp_path):
     from mathutils import Vector
 
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     s = Scene(blender, tmp_path)
     plane = clip.add_clip_plane(s.root, (1.0, 2.0, 3.0), (0.0, 0.0, -1.0))
@@ -151,7 +152,7 @@ def delete_like_a_user(bpy, obj) -> None:
 
 
 def test_a_deleted_clip_stops_clipping(registered, tmp_path):
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     bpy = registered
     s = Scene(bpy, tmp_path)

@@ -9,12 +9,13 @@ import re
 import numpy as np
 import pytest
 
-from label_volumes.convert import grids, smoothing
 from label_volumes.convert.errors import ArgumentError, InputError, OutputError
+from label_volumes.convert.grids import density as grids
+from label_volumes.convert.grids import smoothing
+from label_volumes.convert.grids.smoothing import MAX_SMOOTH
 from label_volumes.convert.manifest import GRID_NAME, SCHEMA_VERSION, read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert, parse_label_list
 from label_volumes.convert.readers import read_label_field
-from label_volumes.convert.smoothing import MAX_SMOOTH
 from label_volumes.convert.vdb import openvdb
 
 from helpers import SAMPLE_COLORS, SAMPLE_LABELS, dense, load_sample_truth, read_grids, truth_world

@@ -36,7 +36,7 @@ def _manifest(folder: Path) -> dict:
 
 
 def test_export_as_converted_ignores_the_edits(edited, tmp_path):
-    from label_volumes.addon.atlas import atlas_folder
+    from label_volumes.addon.scene.atlas import atlas_folder
 
     bpy, root = edited
     out = tmp_path / "as_converted"
@@ -56,7 +56,7 @@ def test_export_as_converted_ignores_the_edits(edited, tmp_path):
 
 
 def test_export_with_the_edited_look(edited, tmp_path):
-    from label_volumes.addon.transfer import extinction_per_mm
+    from label_volumes.addon.plan.transfer import extinction_per_mm
 
     bpy, _ = edited
     out = tmp_path / "edited"

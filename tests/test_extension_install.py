@@ -167,7 +167,7 @@ if report["operator"]:
 
 # Load Atlas Folder, as from the panel: BrainGlobe folders (tifffile; zarr for version 3) and
 # OME-Zarr label images (zarr), converted into the cache by the installed add-on.
-item_label = __import__(name + ".addon.tree", fromlist=["item_label"]).item_label
+item_label = __import__(name + ".addon.properties.tree", fromlist=["item_label"]).item_label
 report["atlases"] = {}
 for key, folder in json.loads(atlases).items():
     entry = report["atlases"][key] = {}

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from label_volumes.addon.transfer import MAX_ALPHA, extinction_per_mm, opacity_per_unit
+from label_volumes.addon.plan.transfer import MAX_ALPHA, extinction_per_mm, opacity_per_unit
 from label_volumes.convert.colors import linear_to_srgb
 
 from helpers import UPDATE_SNAPSHOTS_ENV, check_snapshot
@@ -50,7 +50,7 @@ class Scene:
     """An atlas root, the atlas material, a camera, a world colour and a render-to-pixels."""
 
     def __init__(self, bpy, tmp_path: Path):
-        from label_volumes.addon import materials
+        from label_volumes.addon.scene import volume_material as materials
 
         self.bpy, self.tmp = bpy, tmp_path
         self.scene = scene = bpy.data.scenes[0]
@@ -88,7 +88,7 @@ class Scene:
 
     def structure(self, name: str, size_mm: int, center_mm=(0.0, 0.0, 0.0), **look):
         """A volume object under the root with the atlas material and set_structure_look(look)."""
-        from label_volumes.addon import materials
+        from label_volumes.addon.scene import volume_material as materials
 
         bpy = self.bpy
         path = write_cube(self.tmp / f"{name}.vdb", size_mm, center_mm)
@@ -170,8 +170,8 @@ def test_extinction_rejects_bad_input(alpha, d):
 
 
 def test_atlas_material_snapshot(scene):
-    from label_volumes.addon import materials
-    from label_volumes.addon.nodes import tree_snapshot
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.nodes import tree_snapshot
 
     mat = scene.material
     assert materials.atlas_material("LV Atlas") is mat  # get, not a second material
@@ -192,7 +192,7 @@ def test_atlas_material_snapshot(scene):
 
 
 def test_set_structure_look_properties(scene):
-    from label_volumes.addon import materials
+    from label_volumes.addon.scene import volume_material as materials
 
     obj = scene.structure("s", 4, color_srgb=(0.2, 0.6, 0.9), alpha=0.25, unit_distance_mm=2.0)
     assert obj["lv_extinction"] == pytest.approx(-math.log(0.75) / 2.0)
@@ -220,8 +220,8 @@ def test_slab_and_opaque_colour_are_exact_and_edits_need_no_rebuild(scene):
     0.98 ** 40; alpha 1 on black shows the table colour exactly; a hidden structure nothing.
     Every edit is a property the shared material reads: its node tree never changes.
     """
-    from label_volumes.addon import materials
-    from label_volumes.addon.nodes import tree_snapshot
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.nodes import tree_snapshot
 
     obj = scene.structure("cube", 40, color_srgb=(1.0, 0.0, 0.0), alpha=0.05, unit_distance_mm=1)
     before = tree_snapshot(scene.material.node_tree)
@@ -242,7 +242,7 @@ def test_slab_and_opaque_colour_are_exact_and_edits_need_no_rebuild(scene):
 
 
 def test_lit_mode_responds_to_light_emission_does_not(scene):
-    from label_volumes.addon import materials
+    from label_volumes.addon.scene import volume_material as materials
 
     bpy = scene.bpy
     scene.background((0.0, 0.0, 0.0))
@@ -273,7 +273,7 @@ def test_lit_mode_responds_to_light_emission_does_not(scene):
 
 def test_edge_emphasis_fades_interiors(scene):
     """Edge emphasis 1 keeps only the d ~ 1/2 shell: the centre ray gets far more transparent."""
-    from label_volumes.addon import materials
+    from label_volumes.addon.scene import volume_material as materials
 
     scene.structure("cube", 40, color_srgb=(1.0, 0.0, 0.0), alpha=0.05)
     g_off = centre(scene.render())[1]
@@ -287,8 +287,9 @@ def test_edge_emphasis_fades_interiors(scene):
 
 
 def test_material_without_root_has_no_clipping_until_given_a_group(blender):
-    from label_volumes.addon import clip, materials
-    from label_volumes.addon.nodes import input_socket
+    from label_volumes.addon.scene import clip
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.nodes import input_socket
 
     bpy = blender
     mat = materials.atlas_material("Loose")

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from label_volumes.convert.labelfield import present_labels
-from label_volumes.convert.mesh_export import MeshOptions, make_meshes, write_meshes
-from label_volumes.convert.mesh_io import read_mesh_file
-from label_volumes.convert.meshes import extract_meshes
+from label_volumes.convert.mesh.export import MeshOptions, make_meshes, write_meshes
+from label_volumes.convert.mesh.extract import extract_meshes
+from label_volumes.convert.mesh.files import read_mesh_file
 from label_volumes.convert.readers import read_label_field
 
 from helpers import SAMPLE_COLORS as COLORS

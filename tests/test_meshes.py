@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from label_volumes.convert.labelfield import present_labels
-from label_volumes.convert.meshes import extract_meshes
+from label_volumes.convert.mesh.extract import extract_meshes
 from label_volumes.convert.readers import read_label_field
 
 from helpers import SAMPLE_LABELS as SAMPLE
@@ -138,7 +138,7 @@ def test_odd_labels_and_many_threads_give_closed_shared_exact_meshes(monkeypatch
     """Unsmoothed surface nets are exact: each structure's mesh encloses its voxels' volume;
     neighbours share every triangle of their boundary; and the big-structure path on worker
     threads gives the very arrays the calling thread gives."""
-    from label_volumes.convert import mesh_split
+    from label_volumes.convert.mesh import split as mesh_split
 
     field = _odd_labels_field()
     labels = [-5, 7, 99, 1 << 30]
@@ -267,7 +267,7 @@ def test_decimation_keeps_meshes_closed_and_welded():
 def test_vtk_runs_on_every_core_unless_the_user_chose(monkeypatch):
     from vtkmodules.vtkCommonCore import vtkSMPTools
 
-    from label_volumes.convert.surface_nets import use_all_cores
+    from label_volumes.convert.mesh.surface_nets import use_all_cores
 
     before = vtkSMPTools.GetBackend()
     try:

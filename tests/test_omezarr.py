@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from label_volumes.convert.chunked import ChunkedLabels, group_chunked, survey
 from label_volumes.convert.errors import ArgumentError, InputError
-from label_volumes.convert.grids import group_voxels, unravel
+from label_volumes.convert.grids.chunked import ChunkedLabels, group_chunked, survey
+from label_volumes.convert.grids.density import group_voxels, unravel
 from label_volumes.convert.manifest import read_manifest
 from label_volumes.convert.pipeline import ConvertOptions, convert
 from label_volumes.convert.readers import read_label_field

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from label_volumes.addon.png import read_png, to_levels, write_png
+from label_volumes.addon.render.png import read_png, to_levels, write_png
 
 
 @pytest.mark.parametrize(("channels", "dtype"), [(3, np.uint8), (4, np.uint8), (3, np.uint16)])

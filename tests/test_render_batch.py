@@ -164,21 +164,23 @@ def test_the_ui_does_not_import_the_command_line_and_cli_does_not_hide_import_er
     """scene_build imported render_cli (and render_cli scene_build): the UI loaded argparse's
     module; cli.py swallowed an ImportError of the render command."""
     ui = (
-        "import sys, label_volumes.addon.scene_build, label_volumes.addon.operators; "
-        "print('label_volumes.addon.render_cli' in sys.modules)"
+        "import sys, label_volumes.addon.scene.build, label_volumes.addon.ui.operators; "
+        "print('label_volumes.addon.render.cli' in sys.modules)"
     )
     # the answer is the last line: Blender 5.2 may print "Using OCIO=..." first (its env)
     proc = subprocess.run([sys.executable, "-c", ui], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip().splitlines()[-1] == "False", proc.stderr
-    plain = "import sys, label_volumes.addon.jobs; print('bpy' in sys.modules)"  # bpy-free jobs
+    plain = (
+        "import sys, label_volumes.addon.plan.jobs; print('bpy' in sys.modules)"  # bpy-free jobs
+    )
     proc = subprocess.run([sys.executable, "-c", plain], capture_output=True, text=True, timeout=99)
     assert proc.returncode == 0 and proc.stdout.strip().splitlines()[-1] == "False", proc.stderr
     broken = (
-        "import sys; sys.modules['label_volumes.addon.render_cli'] = None; "
+        "import sys; sys.modules['label_volumes.addon.render.cli'] = None; "
         "from label_volumes import cli; cli.main(['render', '--help'])"
     )
     proc = subprocess.run(
         [sys.executable, "-c", broken], capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 1
-    assert "ModuleNotFoundError: import of label_volumes.addon.render_cli halted" in proc.stderr
+    assert "ModuleNotFoundError: import of label_volumes.addon.render.cli halted" in proc.stderr

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from label_volumes.addon.jobs import parse_structure_spec
-from label_volumes.addon.render_cli import add_render_parser, jobs_from_args
+from label_volumes.addon.plan.jobs import parse_structure_spec
+from label_volumes.addon.render.cli import add_render_parser, jobs_from_args
 from label_volumes.convert.errors import ArgumentError
 
 from helpers import COLORS, SAMPLE, SAMPLE_LABELS, read_png, run, sample_scene, srgb8
@@ -179,7 +179,7 @@ def test_colors_with_a_converted_folder_exit_2(tmp_path, capsys):
 
 def test_colors_with_a_brainglobe_folder_are_accepted(tmp_path):
     """A BrainGlobe (or OME-Zarr) folder is a label field: a table may rename and recolour."""
-    from label_volumes.addon.jobs import check_job
+    from label_volumes.addon.plan.jobs import check_job
 
     from zarr_fixtures import write_brainglobe_classic
 

@@ -10,17 +10,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from label_volumes.addon import render_settings as rs
-from label_volumes.addon.camera import VtkCamera, set_vtk_camera
-from label_volumes.addon.jobs import RenderSettings
-from label_volumes.addon.presets import DEFAULT_PRESET, PRESET_NAMES, preset_items
-from label_volumes.addon.render_settings import (
+from label_volumes.addon.plan.jobs import RenderSettings
+from label_volumes.addon.plan.presets import DEFAULT_PRESET, PRESET_NAMES, preset_items
+from label_volumes.addon.render import settings as rs
+from label_volumes.addon.render.settings import (
     PRESETS,
     RenderError,
     configure_render,
     preset_pending,
     render_still,
 )
+from label_volumes.addon.scene.camera import VtkCamera, set_vtk_camera
 from label_volumes.convert.colors import srgb_to_linear
 from label_volumes.convert.errors import ArgumentError
 
@@ -81,9 +81,9 @@ def test_preset_texts_choices_and_defaults_come_from_one_table(blender) -> None:
     default preset was draft in two places and final in a third."""
     import argparse
 
-    from label_volumes.addon import properties
-    from label_volumes.addon.jobs import RenderJob
-    from label_volumes.addon.render_cli import add_render_parser
+    from label_volumes.addon.plan.jobs import RenderJob
+    from label_volumes.addon.properties import groups as properties
+    from label_volumes.addon.render.cli import add_render_parser
 
     assert dict((n, t) for n, _, t in preset_items()) == {
         "draft": "1 sample, ray-march step rate 4, no denoising; lit shading: 2 samples, "
@@ -108,11 +108,13 @@ def test_preset_texts_choices_and_defaults_come_from_one_table(blender) -> None:
 def test_defaults_come_from_their_one_definition() -> None:
     import argparse
 
-    from label_volumes.addon import materials, operators_edit, properties
-    from label_volumes.addon.camera import DEFAULT_VIEW_ANGLE_DEG
-    from label_volumes.addon.jobs import RenderJob
-    from label_volumes.addon.presets import DEFAULT_BACKGROUND, DEFAULT_SIZE
-    from label_volumes.addon.render_cli import add_render_parser
+    from label_volumes.addon.plan.jobs import RenderJob
+    from label_volumes.addon.plan.presets import DEFAULT_BACKGROUND, DEFAULT_SIZE
+    from label_volumes.addon.properties import groups as properties
+    from label_volumes.addon.render.cli import add_render_parser
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.camera import DEFAULT_VIEW_ANGLE_DEG
+    from label_volumes.addon.ui.operators import edit as operators_edit
 
     def default(cls, name):
         return cls.__annotations__[name].keywords["default"]

@@ -45,7 +45,7 @@ def write_field(folder: Path) -> tuple[Path, Path]:
 
 def convert_cubes(folder: Path, meshes: bool = False) -> Path:
     """The cubes converted into ``folder``/atlas (with meshes, or without: made on demand)."""
-    from label_volumes.convert.mesh_export import MeshOptions
+    from label_volumes.convert.mesh.export import MeshOptions
     from label_volumes.convert.pipeline import ConvertOptions, convert
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -66,9 +66,9 @@ class View:
     """The loaded atlas, the camera along +Y, render settings, and renders to pixels."""
 
     def __init__(self, bpy, folder: Path, tmp: Path, background=(1.0, 1.0, 1.0)):
-        from label_volumes.addon import atlas
-        from label_volumes.addon.jobs import RenderSettings
-        from label_volumes.addon.scene_build import prepare_render
+        from label_volumes.addon.plan.jobs import RenderSettings
+        from label_volumes.addon.scene import atlas
+        from label_volumes.addon.scene.build import prepare_render
 
         self.bpy, self.tmp, self.count = bpy, tmp, 0
         self.scene = bpy.data.scenes[0]
@@ -86,7 +86,8 @@ class View:
 
     def look(self, **look) -> None:
         """set_structure_look on both cubes, then surfaces made where asked for."""
-        from label_volumes.addon import materials, surfaces
+        from label_volumes.addon.scene import surfaces
+        from label_volumes.addon.scene import volume_material as materials
 
         for obj in (self.left, self.right):
             materials.set_structure_look(obj, **look)
@@ -94,7 +95,7 @@ class View:
 
     def render(self) -> np.ndarray:
         """(rows, cols, RGBA) sRGB floats of a render."""
-        from label_volumes.addon import surfaces
+        from label_volumes.addon.scene import surfaces
 
         surfaces.prepare_scene(self.scene, self.atlas.root)
         self.count += 1
@@ -127,7 +128,7 @@ def srgb(rgb8) -> np.ndarray:
 def test_opaque_flat_surface_is_its_table_colour_and_half_alpha_blends_over_white(
     blender, cubes, tmp_path
 ):
-    from label_volumes.addon import surfaces
+    from label_volumes.addon.scene import surfaces
 
     view = View(blender, cubes, tmp_path, background=(0.0, 0.0, 0.0))
     view.look(display="surface", surface_alpha=1.0)
@@ -151,9 +152,9 @@ def test_opaque_flat_surface_is_its_table_colour_and_half_alpha_blends_over_whit
 
 def test_display_compositing_blends_display_values(blender, cubes, tmp_path):
     """Under ``--compositing display`` (the volumes' VTK 5 blend) surfaces blend the same way."""
-    from label_volumes.addon import materials
-    from label_volumes.addon.jobs import RenderSettings
-    from label_volumes.addon.scene_build import prepare_render
+    from label_volumes.addon.plan.jobs import RenderSettings
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.build import prepare_render
 
     view = View(blender, cubes, tmp_path)
     materials.set_compositing(view.atlas.material, "display")
@@ -165,9 +166,10 @@ def test_display_compositing_blends_display_values(blender, cubes, tmp_path):
 
 
 def test_surface_edits_are_live_and_need_no_rebuild(blender, cubes, tmp_path):
-    from label_volumes.addon import materials, surfaces
-    from label_volumes.addon.nodes import tree_snapshot
-    from label_volumes.addon.surface_material import surface_material
+    from label_volumes.addon.scene import surfaces
+    from label_volumes.addon.scene import volume_material as materials
+    from label_volumes.addon.scene.nodes import tree_snapshot
+    from label_volumes.addon.scene.surface_material import surface_material
 
     view = View(blender, cubes, tmp_path, background=(0.0, 0.0, 0.0))
     view.look(display="both", surface_alpha=1.0)
@@ -200,7 +202,8 @@ def test_surface_edits_are_live_and_need_no_rebuild(blender, cubes, tmp_path):
 
 def test_clip_plane_cuts_surfaces_exactly_like_volumes(blender, cubes, tmp_path):
     """The clip test of test_clip.py, once with volumes and once with surfaces."""
-    from label_volumes.addon import clip, materials
+    from label_volumes.addon.scene import clip
+    from label_volumes.addon.scene import volume_material as materials
 
     view = View(blender, cubes, tmp_path, background=(0.0, 0.0, 0.0))
     seen = {}
@@ -231,7 +234,7 @@ def test_clip_plane_cuts_surfaces_exactly_like_volumes(blender, cubes, tmp_path)
 
 
 def test_meshes_are_made_on_demand_into_the_folder_or_the_cache(blender, tmp_path, monkeypatch):
-    from label_volumes.addon import atlas, mesh_files, surfaces
+    from label_volumes.addon.scene import atlas, mesh_files, surfaces
     from label_volumes.convert.manifest import read_manifest
 
     monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
@@ -257,7 +260,7 @@ def test_meshes_are_made_on_demand_into_the_folder_or_the_cache(blender, tmp_pat
 
 
 def test_save_and_reopen_keeps_surfaces(blender, cubes, tmp_path):
-    from label_volumes.addon import surfaces
+    from label_volumes.addon.scene import surfaces
 
     view = View(blender, cubes, tmp_path, background=(0.0, 0.0, 0.0))
     view.look(display="surface", surface_alpha=1.0)
@@ -294,7 +297,7 @@ def test_render_cli_look_surface_makes_meshes_once(tmp_path, monkeypatch, capsys
 
 
 def test_spec_items_and_toml_keys_for_surfaces(tmp_path):
-    from label_volumes.addon.jobs import job_from_values, parse_structure_spec
+    from label_volumes.addon.plan.jobs import job_from_values, parse_structure_spec
     from label_volumes.convert.errors import ArgumentError
 
     spec = parse_structure_spec("cortex*=surface:0.3,#ff0000")
@@ -325,7 +328,8 @@ def registered(blender):
 
 
 def test_panel_display_and_surface_opacity_per_structure_and_atlas_wide(registered, cubes):
-    from label_volumes.addon import atlas, properties, surfaces
+    from label_volumes.addon.properties import groups as properties
+    from label_volumes.addon.scene import atlas, surfaces
 
     bpy = registered
     loaded = atlas.load_atlas(cubes)

@@ -23,7 +23,7 @@ loaded = helpers.loaded
 
 
 def _shown_names(settings) -> set[str]:
-    from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
+    from label_volumes.addon.ui.panel import LABEL_VOLUMES_UL_structures
 
     ul = SimpleNamespace(filter_name="", bitflag_filter_item=1 << 30, use_filter_invert=False,
                          use_filter_sort_alpha=False)  # fmt: skip
@@ -34,7 +34,10 @@ def _shown_names(settings) -> set[str]:
 def test_a_structure_deleted_by_hand_leaves_the_list(loaded):
     import bpy
 
-    from label_volumes.addon import atlas, operators_render, panel, properties
+    from label_volumes.addon.properties import groups as properties
+    from label_volumes.addon.scene import atlas
+    from label_volumes.addon.ui import panel
+    from label_volumes.addon.ui.operators import render as operators_render
 
     settings = loaded.label_volumes
     victim = _items(loaded)[300].object
@@ -54,7 +57,7 @@ def test_a_structure_deleted_by_hand_leaves_the_list(loaded):
 
 
 def test_hiding_in_the_outliner_shows_in_the_list(loaded):
-    from label_volumes.addon import materials
+    from label_volumes.addon.scene import volume_material as materials
 
     item = _items(loaded)[2]
     obj = item.object
@@ -86,7 +89,7 @@ def test_reimporting_with_other_options_replaces_the_atlas(loaded, sample_labels
 def test_undoing_a_clip_deletion_brings_its_cut_back(loaded):
     import bpy
 
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     name = loaded.name
     bpy.ops.ed.undo_push(message="start")  # initialises undo in background mode
@@ -106,7 +109,7 @@ def test_undoing_a_clip_deletion_brings_its_cut_back(loaded):
 def test_a_blend_copied_elsewhere_finds_its_atlas_or_says_why(loaded, tmp_path):
     import bpy
 
-    from label_volumes.addon import atlas
+    from label_volumes.addon.scene import atlas
     from label_volumes.convert.errors import InputError
 
     scene = bpy.context.scene

@@ -26,7 +26,7 @@ loaded = helpers.loaded
 def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels, sample_colors):
     import bpy
 
-    from label_volumes.addon import atlas
+    from label_volumes.addon.scene import atlas
     from label_volumes.convert.manifest import read_manifest
 
     root = loaded
@@ -81,7 +81,7 @@ def test_import_errors_are_reported_and_leave_nothing(addon, tmp_path, sample_co
 
 def test_conversion_job_steps_and_cancel_leaves_no_cache(addon, tmp_path, sample_labels,
                                                          sample_colors):  # fmt: skip
-    from label_volumes.addon.operators import ConversionJob
+    from label_volumes.addon.ui.operators import ConversionJob
     from label_volumes.convert.manifest import is_atlas_folder
 
     cache = tmp_path / "cache"
@@ -154,8 +154,8 @@ def test_modal_import_steps_on_timer_and_esc_cancels(addon, tmp_path, sample_lab
     headless Blender has no event loop to send timer events."""
     import bpy
 
-    from label_volumes.addon.operators import ConversionJob
-    from label_volumes.addon.operators_import import LABEL_VOLUMES_OT_import_label_field as Op
+    from label_volumes.addon.ui.operators import ConversionJob
+    from label_volumes.addon.ui.operators.load import LABEL_VOLUMES_OT_import_label_field as Op
 
     status, progress, reports = [], [], []
     wm = SimpleNamespace(
@@ -283,7 +283,7 @@ def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, 
         assert vol.grids.is_loaded, vol.grids.error_message
     # The project moved as a whole (the recorded absolute folder is gone): the atlas folder is
     # found from the relative paths, and the views still work.
-    from label_volumes.addon.atlas import atlas_folder
+    from label_volumes.addon.scene.atlas import atlas_folder
 
     moved = tmp_path / "moved"
     project.rename(moved)
@@ -295,7 +295,7 @@ def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, 
 
 def test_saving_makes_absolute_atlas_paths_relative(addon, tmp_path, sample_labels,
                                                     sample_colors):  # fmt: skip
-    from label_volumes.addon import atlas
+    from label_volumes.addon.scene import atlas
     from label_volumes.convert.pipeline import ConvertOptions, convert
 
     bpy = addon

@@ -27,8 +27,8 @@ loaded = helpers.loaded
 
 
 def test_property_updates_change_the_values_the_shader_reads(loaded):
-    from label_volumes.addon import materials
-    from label_volumes.addon.transfer import extinction_per_mm
+    from label_volumes.addon.plan.transfer import extinction_per_mm
+    from label_volumes.addon.scene import volume_material as materials
     from label_volumes.convert.colors import srgb_to_linear
 
     root = loaded
@@ -144,7 +144,7 @@ def test_undo_restores_operator_and_property_edits(loaded):
 def test_clip_operators(loaded):
     import bpy
 
-    from label_volumes.addon import clip
+    from label_volumes.addon.scene import clip
 
     root = loaded
     assert bpy.ops.label_volumes.add_clip_plane(normal=(0.0, 0.0, 1.0)) == {"FINISHED"}
@@ -169,7 +169,7 @@ def test_clip_operators(loaded):
 def test_standard_views_follow_the_atlas_orientation(loaded):
     import bpy
 
-    from label_volumes.addon.atlas import atlas_from_root
+    from label_volumes.addon.scene.atlas import atlas_from_root
 
     atlas = atlas_from_root(loaded)
     assert atlas.manifest.space == "LPS"  # the sample: +x left, +y posterior
@@ -192,7 +192,7 @@ def test_standard_views_follow_the_atlas_orientation(loaded):
 def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     import bpy
 
-    from label_volumes.addon.atlas import atlas_folder
+    from label_volumes.addon.scene.atlas import atlas_folder
     from label_volumes.convert.manifest import read_manifest
     from label_volumes.convert.vdb import openvdb
 

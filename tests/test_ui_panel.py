@@ -29,7 +29,8 @@ ADDON_TYPES = (
 
 
 def _registration_state(bpy):
-    from label_volumes.addon import operators, panel, properties
+    from label_volumes.addon.properties import groups as properties
+    from label_volumes.addon.ui import operators, panel
 
     classes = properties.classes + operators.classes + panel.classes
     return (
@@ -78,7 +79,7 @@ def test_panels_live_in_the_sidebar_tab(addon):
 def test_panels_draw_existing_properties_and_operators(loaded):
     import bpy
 
-    from label_volumes.addon import operators, panel
+    from label_volumes.addon.ui import operators, panel
 
     bpy.ops.label_volumes.add_clip_plane()
     bpy.ops.label_volumes.add_clip_box()
@@ -102,7 +103,7 @@ def test_render_panel_has_transparent_and_apply_preset(loaded):
     """The scene's ``transparent`` had no checkbox and ``apply_preset`` no button."""
     import bpy
 
-    from label_volumes.addon.panel import VIEW3D_PT_label_volumes_render
+    from label_volumes.addon.ui.panel import VIEW3D_PT_label_volumes_render
 
     buttons = []
 
@@ -126,7 +127,7 @@ def test_render_panel_has_transparent_and_apply_preset(loaded):
 
 
 def test_structure_list_filters_by_name(loaded):
-    from label_volumes.addon.panel import LABEL_VOLUMES_UL_structures
+    from label_volumes.addon.ui.panel import LABEL_VOLUMES_UL_structures
 
     settings = loaded.label_volumes
     ul = SimpleNamespace(

@@ -26,8 +26,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..chunked import ChunkedLabels
 from ..errors import ArgumentError, InputError
+from ..grids.chunked import ChunkedLabels
 from ..labelfield import LabelField
 from ._common import Raw, as_labels, geometry
 from .brainglobe import is_brainglobe, read_brainglobe

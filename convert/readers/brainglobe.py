@@ -174,7 +174,7 @@ def _corner_origin(direction: np.ndarray, spacing: np.ndarray, dims: tuple) -> n
 
 def _level_of_resolution(annotation: Path, res_um: list[float]) -> int | None:
     """The pyramid level whose scale (mm, array axes) is the atlas's resolution."""
-    from ..zarrio import group_attributes
+    from .zarrio import group_attributes
 
     ms = (group_attributes(annotation).get("multiscales") or [{}])[0]
     for n, d in enumerate(ms.get("datasets") or []):

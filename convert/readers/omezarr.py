@@ -24,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from ..chunked import ChunkedLabels
 from ..colors import rgb255_to_unit
 from ..errors import ArgumentError, InputError
+from ..grids.chunked import ChunkedLabels
 from ..labelfield import Segment
-from ..zarrio import group_attributes, is_zarr_group, open_array
 from ._common import Raw
+from .zarrio import group_attributes, is_zarr_group, open_array
 
 #: The default level is the finest whose label array (voxels x bytes per voxel) fits this.
 BUDGET_ENV = "LABEL_VOLUMES_LEVEL_BUDGET_GB"

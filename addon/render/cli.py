@@ -1,0 +1,263 @@
+"""``label-volumes render``: headless batch renders of an atlas through the bpy module.
+
+Every option of the command line can also be written in a TOML scene file (``--scene``), with
+the same names (``camera_position = [x, y, z]``, ``structure = {"left_*" = "0.05"}``), and
+several ``[[render]]`` tables that each override them: views, clip positions, turntables, all
+rendered in one process. Paths on the command line are relative to the current folder, paths in
+the scene file relative to the scene file's folder. The jobs themselves and their checks are
+plain data in :mod:`.jobs`; this module only reads arguments and TOML, and runs the batch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+import tempfile
+import tomllib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, TextIO
+
+from ...convert.errors import ArgumentError
+from ..plan.jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, job_from_values
+from ..plan.output_paths import image_suffixes
+from ..plan.presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
+from ..scene.camera import DEFAULT_VIEW_ANGLE_DEG
+from ..scene.surfaces import DEFAULT_SURFACE_ALPHA, DISPLAY_MODES
+from ..scene.volume_material import DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM
+from .farm_cli import add_farm_arguments, run_batch_command
+
+__all__ = ["add_render_parser", "hidden_output", "jobs_from_args", "run_render"]
+
+
+def add_render_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``render`` sub-command to the main parser."""
+    p = sub.add_parser(
+        "render",
+        help="render an atlas (converted folder or label field) to an image with Cycles",
+        description="Render a converted atlas folder or a label field headless with Cycles. "
+        "Coordinates are world mm of the atlas, as in VTK.",
+    )
+    p.add_argument("source", type=Path, nargs="?", help="converted folder or label field")
+    p.add_argument(
+        "-o", "--output", type=Path, metavar="OUT.png",
+        help=f"the image to write; its extension names the format ({image_suffixes()})",
+    )  # fmt: skip
+    p.add_argument("--colors", type=Path, metavar="TABLE", help="colour table for a label field")
+    p.add_argument(
+        "--size", type=int, nargs=2, metavar=("W", "H"), help="pixels ({} {})".format(*DEFAULT_SIZE)
+    )
+    p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
+    p.add_argument(
+        "--preset",
+        choices=PRESET_NAMES,
+        help=f"default {DEFAULT_PRESET}; "
+        + "; ".join(f"{name}: {describe_preset(name)}" for name in PRESET_NAMES),
+    )
+    p.add_argument("--shading", choices=SHADINGS, help="emission (VTK, default) or lit")
+    p.add_argument(
+        "--compositing",
+        choices=COMPOSITINGS,
+        help="blend colours in linear light (default, physically right) or on display values "
+        "as VTK 5 did (darker where structures are semi-transparent)",
+    )
+    p.add_argument(
+        "--opacity", type=float, metavar="A",
+        help=f"opacity per unit distance (default {DEFAULT_ALPHA:g})",
+    )  # fmt: skip
+    p.add_argument(
+        "--unit-distance", type=float, metavar="D",
+        help=f"in mm (default {DEFAULT_UNIT_DISTANCE_MM:g})",
+    )  # fmt: skip
+    p.add_argument("--edge", type=float, metavar="S", help="edge emphasis 0..1 (default 0)")
+    p.add_argument(
+        "--structure",
+        action="append",
+        metavar="SELECTOR=SPEC",
+        help="per structure: SELECTOR a label, a name, acronym or glob, or NAME/** (a structure "
+        "and everything below it in the atlas's hierarchy); SPEC comma-separated: an opacity, "
+        "hidden, visible, #rrggbb, not-clipped, clipped, volume, surface, both, surface:A (a "
+        "surface of opacity A) (e.g. 'left_*'=0.05, 17=hidden, 'cortex*'=surface:0.3, "
+        "'Isocortex/**'=0.05)",
+    )
+    p.add_argument(
+        "--look", choices=DISPLAY_MODES,
+        help="what every structure shows: volume (default), surface (meshes, made from the "
+        "label field where the atlas has none) or both",
+    )  # fmt: skip
+    p.add_argument(
+        "--surface-opacity", type=float, metavar="A",
+        help=f"every surface's opacity 0..1 (default {DEFAULT_SURFACE_ALPHA:g})",
+    )  # fmt: skip
+    p.add_argument(
+        "--clip-plane",
+        type=float,
+        nargs=6,
+        action="append",
+        metavar=("OX", "OY", "OZ", "NX", "NY", "NZ"),
+        help="keep the side the normal points into, like a VTK plane (repeatable)",
+    )
+    box = ("XMIN", "XMAX", "YMIN", "YMAX", "ZMIN", "ZMAX")
+    p.add_argument("--clip-box", type=float, nargs=6, metavar=box, help="keep the inside")
+    p.add_argument("--clip-box-invert", action="store_true", default=None, help="keep outside")
+    xyz = ("X", "Y", "Z")
+    p.add_argument("--camera-position", type=float, nargs=3, metavar=xyz, help="mm")
+    p.add_argument("--camera-focal-point", type=float, nargs=3, metavar=xyz, help="mm")
+    p.add_argument("--camera-view-up", type=float, nargs=3, metavar=xyz, help="direction")
+    p.add_argument(
+        "--camera-view-angle", type=float, metavar="DEG",
+        help=f"vertical ({DEFAULT_VIEW_ANGLE_DEG:g})",
+    )  # fmt: skip
+    p.add_argument(
+        "--view",
+        choices=VIEWS,
+        help="a standard anatomical view instead of camera coordinates",
+    )
+    p.add_argument("--turntable", type=int, metavar="N", help="N frames around the view up")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(
+        "--background", type=float, nargs=3, metavar=("R", "G", "B"), help="0..1 (white)"
+    )
+    group.add_argument("--transparent", action="store_true", default=None, help="alpha film")
+    p.add_argument("--save-blend", type=Path, metavar="FILE", help="also save the .blend")
+    p.add_argument("--scene", type=Path, metavar="FILE.toml", help="render jobs from TOML")
+    p.add_argument(
+        "--verbose", action="store_true", help="also show Blender's own output (render log)"
+    )
+    add_farm_arguments(p)
+    p.set_defaults(run=run_render, parser=p)
+
+
+def jobs_from_args(args: argparse.Namespace) -> list[RenderJob]:
+    """The render jobs the command line (and its --scene file) asks for, all checked.
+
+    Raises ArgumentError (exit code 2) on any bad value, and where two images (or saved
+    scenes) would go to the same file.
+    """
+    cwd = Path.cwd()
+    cli = {k: getattr(args, k) for k in KEYS if getattr(args, k, None) is not None}
+    for key, value in cli.items():  # command-line paths: from the current folder
+        if KEYS[key] == "path":
+            cli[key] = cwd / Path(value).expanduser()
+    if args.scene is None:
+        jobs = [job_from_values(cli, cwd, "command line")]
+    else:
+        jobs = _scene_jobs(cwd / args.scene, cli)
+    _check_distinct(jobs)
+    return jobs
+
+
+def _scene_jobs(path: Path, cli: dict[str, Any]) -> list[RenderJob]:
+    scene = _read_scene(path)
+    base = {k.replace("-", "_"): v for k, v in scene.items() if k != "render"}
+    entries = scene.get("render", [{}])
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise ArgumentError(f"{path}: render must be [[render]] tables")
+    entries = entries or [{}]
+    for key, option in (("output", "-o/--output"), ("save_blend", "--save-blend")):
+        if key in cli and len(entries) > 1:
+            raise ArgumentError(
+                f"{option} names one file, but {path} has {len(entries)} [[render]] tables: "
+                f"write {key} in each table instead"
+            )
+    return [
+        job_from_values(
+            {**base, **{k.replace("-", "_"): v for k, v in entry.items()}, **cli},
+            base_dir=path.parent,
+            where=f"{path} [[render]] {n}",
+        )
+        for n, entry in enumerate(entries, start=1)
+    ]
+
+
+def _read_scene(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ArgumentError(f"scene file not found: {path}") from None
+    except IsADirectoryError:
+        raise ArgumentError(f"scene file {path} is a folder") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ArgumentError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _check_distinct(jobs: list[RenderJob]) -> None:
+    """No image and no saved scene is written twice by one batch."""
+    seen: dict[Path, int] = {}
+    for n, job in enumerate(jobs, start=1):
+        files = image_paths(job) + ([job.save_blend] if job.save_blend is not None else [])
+        for path in files:
+            key = Path(os.path.abspath(path))
+            if key in seen:
+                which = f"jobs {seen[key]} and {n}" if seen[key] != n else f"job {n}"
+                raise ArgumentError(
+                    f"{path} would be written twice ({which}): give each its own file"
+                )
+            seen[key] = n
+
+
+# ---------------------------------------------------------------------------- running
+
+
+def run_render(args: argparse.Namespace) -> int:
+    """Entry point of ``label-volumes render``: progress on stderr, one summary line."""
+    return run_batch_command(args, jobs_from_args(args))  # see .farm_cli
+
+
+@contextlib.contextmanager
+def hidden_output(hide: bool = True) -> Iterator[None]:
+    """Within the block, what Blender itself prints (render log lines, ``Saved: ...``, library
+    warnings) goes nowhere, at the level of the process's file descriptors 1 and 2; Python's
+    ``sys.stdout`` and ``sys.stderr`` keep writing where they wrote before."""
+    if not hide:
+        yield
+        return
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
+    swapped: dict[str, TextIO] = {}
+    try:
+        for fd, name in ((1, "stdout"), (2, "stderr")):
+            stream = getattr(sys, name)
+            if _writes_to(stream, fd):
+                swapped[name] = stream
+                setattr(sys, name, _reopen(stream, saved[fd]))
+        with tempfile.TemporaryFile() as sink:
+            _flush_c_streams()
+            for fd in saved:
+                os.dup2(sink.fileno(), fd)
+            try:
+                yield
+            finally:
+                _flush_c_streams()
+                for fd, copy in saved.items():
+                    os.dup2(copy, fd)
+    finally:
+        for name, stream in swapped.items():
+            getattr(sys, name).close()
+            setattr(sys, name, stream)
+        for copy in saved.values():
+            os.close(copy)
+
+
+def _writes_to(stream: Any, fd: int) -> bool:
+    try:
+        return stream.fileno() == fd
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def _reopen(stream: TextIO, fd: int) -> TextIO:
+    """A line-buffered text stream like ``stream`` on a copy of ``fd``."""
+    encoding = getattr(stream, "encoding", None) or "utf-8"
+    return open(os.dup(fd), "w", encoding=encoding, errors="backslashreplace", buffering=1)
+
+
+def _flush_c_streams() -> None:
+    """Flush C's stdio buffers (Blender prints through them) before file descriptors move."""
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)

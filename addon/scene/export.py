@@ -1,0 +1,128 @@
+"""Exporting an atlas from Blender for other tools: as converted, or with the edited look.
+
+*As converted* (the default) is :func:`..convert.export.export_atlas`: the per-structure VDBs
+copied byte for byte, every structure (hidden ones too) with the colours of the colour table,
+plus the combined ``atlas.vdb``. *Edited look* writes what the Blender scene shows instead:
+the colours as edited, structures hidden (or deleted) in Blender left out, and each grid's
+metadata recording the structure's look (:data:`LOOK_METADATA`), which other tools read as
+grid attributes: ``opacity`` per ``unit_distance_mm`` (VTK's scalar opacity), the extinction
+per mm it amounts to, and the sRGB colour.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ...convert.errors import InputError, OutputError
+from ...convert.export import export_atlas, write_combined
+from ...convert.manifest import (
+    COMBINED_NAME,
+    GRID_NAME,
+    STRUCTURES_DIR,
+    read_manifest,
+    write_manifest,
+)
+from ...convert.output import atomic_folder
+from ...convert.vdb import openvdb
+from ..plan.transfer import extinction_per_mm
+
+#: Grid metadata keys an edited-look export writes on every structure's grid.
+LOOK_METADATA = ("color_srgb", "opacity", "unit_distance_mm", "extinction_per_mm")
+
+
+@dataclass(frozen=True)
+class StructureLook:
+    """One structure as the Blender scene shows it."""
+
+    color_srgb: tuple[float, float, float]
+    opacity: float
+    unit_distance_mm: float
+    visible: bool
+
+
+def scene_looks(root: Any) -> dict[int, StructureLook]:
+    """The look of every structure of the atlas of ``root`` still in a scene, by label."""
+    from . import atlas as atlas_mod
+    from . import volume_material as materials
+
+    looks = {}
+    for label, obj in atlas_mod.structure_objects(root).items():
+        looks[label] = StructureLook(
+            color_srgb=tuple(
+                float(c) for c in obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB)
+            ),
+            opacity=float(obj.get(materials.ALPHA_PROP, materials.DEFAULT_ALPHA)),
+            unit_distance_mm=float(
+                obj.get(materials.UNIT_DISTANCE_PROP, materials.DEFAULT_UNIT_DISTANCE_MM)
+            ),
+            visible=not obj.hide_render,
+        )
+    return looks
+
+
+def export_edited(
+    folder: Path, out: Path, looks: Mapping[int, StructureLook], *, overwrite: bool = False
+) -> Path:
+    """Write the atlas of ``folder`` to ``out`` with ``looks`` applied (bpy-free).
+
+    Structures missing from ``looks`` or not visible are left out; the others get their
+    colour in atlas.json and :data:`LOOK_METADATA` on their grid (in structures/ and in the
+    combined ``atlas.vdb``). Atomic, like :func:`..convert.export.export_atlas`.
+    """
+    folder, out = Path(folder).resolve(), Path(out).absolute()
+    manifest = read_manifest(folder)
+    if out.resolve() == folder:
+        raise OutputError(f"cannot export the atlas onto itself: {out}")
+    kept = [s for s in manifest.structures if s.label in looks and looks[s.label].visible]
+    if not kept:
+        raise InputError("every structure is hidden: show at least one to export the edited look")
+    vdb = openvdb()
+    with atomic_folder(out, overwrite, "export folder") as tmp:
+        (tmp / STRUCTURES_DIR).mkdir()
+        grids, structures = [], []
+        for s in kept:
+            src = folder / s.file
+            if not src.is_file():
+                raise InputError(f"the atlas's grid file is missing: {src}")
+            look = looks[s.label]
+            grid = vdb.read(str(src), GRID_NAME)
+            grid.saveFloatAsHalf = bool(manifest.half_float)
+            grid["color_srgb"] = tuple(float(c) for c in look.color_srgb)
+            grid["opacity"] = float(look.opacity)
+            grid["unit_distance_mm"] = float(look.unit_distance_mm)
+            grid["extinction_per_mm"] = extinction_per_mm(look.opacity, look.unit_distance_mm)
+            vdb.write(str(tmp / s.file), grids=[grid])
+            edited = copy.copy(s)
+            edited.color = [float(c) for c in look.color_srgb]
+            grids.append(grid)
+            structures.append(edited)
+        write_combined(grids, structures, tmp / COMBINED_NAME)
+        manifest.structures = structures
+        manifest.combined_file = COMBINED_NAME
+        write_manifest(manifest, tmp)
+    return out
+
+
+def export_root(
+    root: Any, out: Path, *, overwrite: bool = False, edited_look: bool = False
+) -> Path:
+    """Export the atlas of ``root`` to ``out``: as converted, or with the scene's edited look.
+
+    A folder that is not empty is refused unless ``overwrite`` (the operator's Overwrite
+    option); OutputError then says so.
+    """
+    from . import atlas as atlas_mod
+
+    out = Path(out)
+    folder = atlas_mod.atlas_folder(root)
+    if out.absolute().resolve() == folder.resolve():
+        raise OutputError(f"cannot export the atlas onto itself: {out}")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise OutputError(f"export folder is not empty: {out} (turn on Overwrite to replace it)")
+    if edited_look:
+        return export_edited(folder, out, scene_looks(root), overwrite=overwrite)
+    return export_atlas(folder, out, overwrite=overwrite)

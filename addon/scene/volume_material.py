@@ -1,0 +1,328 @@
+"""The transfer-function material: one shared volume material per atlas.
+
+Every structure is a Volume object whose grid ``density`` (0..1) lives in world millimetres
+(``volume.render.space == 'OBJECT'``, so extinction is per mm). The material reads everything
+that differs between structures from the *object's* custom properties through Attribute nodes
+of type 'OBJECT', so editing a structure's look is setting a property, never a rebuild:
+
+- ``lv_color``      scene-linear RGB (3 floats), the emission colour / albedo;
+- ``lv_extinction`` sigma per mm (see :mod:`.transfer`);
+- ``lv_clipped``    1.0 = cut by the atlas's clip objects, 0.0 = exempt.
+
+For the UI the sRGB colour, opacity and unit distance are kept too (``lv_color_srgb``,
+``lv_alpha``, ``lv_unit_distance_mm``); the shader never reads them.
+
+Per shading point, with d the density grid, m the clip mask and e the edge factor::
+
+    ext = lv_extinction * d * mix(1, m, lv_clipped) * e
+    Principled Volume: Density = ext (no density attribute), Absorption Color = black,
+      emission mode: Color = black,   Emission Color = lv_color, Emission Strength = ext
+      lit mode:      Color = lv_color, Emission Strength = 0
+
+Principled Volume with Absorption Color black has extinction = Density in both modes (Color
+only splits it into scattering and absorption), and emission is *not* multiplied by density, so
+Emission Strength = ext makes the emission-absorption integral exact: a uniform slab of length
+L transmits exp(-sigma L) and emits C (1 - exp(-sigma L)) (measured in tests/test_materials.py:
+a 40 mm cube of 1 mm voxels at alpha 0.05 / mm renders as an effective 40.06 mm with unbiased
+Cycles, 64 spp, 5.6 s, and 39.45 mm with biased ray marching, 4 spp, 0.03 s at 48 px: 1.4/255
+in sRGB, from ray marching across the 1-voxel linear-interpolation ramps at the faces).
+
+Edge emphasis (atlas-wide strength s in 0..1, off by default) replaces the seed's gradient
+opacity. A shader cannot sample neighbouring voxels, but the converter's grids are smoothed
+indicators: across a boundary d goes 1 -> 0 monotonically, and for a Gaussian-smoothed edge
+|grad d| is a monotone function of 4 d (1 - d) (both peak at d = 1/2, the surface, and vanish
+inside and outside). So the edge factor is e = mix(1, 4 d (1 - d), s): at s = 1 interiors
+(d = 1) become transparent and only a shell around each boundary remains, at s = 0 nothing
+changes. (Blender 5.0 also has a geometry-nodes Grid Gradient node; a modifier computing a
+true |grad d| grid per structure is possible but costs memory and evaluation time per object
+and is not needed for the monotone profile above.)
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Sequence
+from typing import Any
+
+from ...convert.manifest import GRID_NAME
+from ..plan.transfer import extinction_per_mm
+from . import nodes as nd
+from .clip import MASK_SOCKET, clip_group
+
+COLOR_PROP = "lv_color"
+EXTINCTION_PROP = "lv_extinction"
+CLIPPED_PROP = "lv_clipped"
+COLOR_SRGB_PROP = "lv_color_srgb"
+ALPHA_PROP = "lv_alpha"
+UNIT_DISTANCE_PROP = "lv_unit_distance_mm"
+
+SHADING_PROP = "lv_shading"
+EDGE_PROP = "lv_edge_strength"
+SHADING_MODES = ("emission", "lit")
+
+DEFAULT_COLOR_SRGB = (1.0, 1.0, 1.0)
+DEFAULT_ALPHA = 0.25  # the seed's scalar opacity ...
+DEFAULT_UNIT_DISTANCE_MM = 1.0  # ... per VTK's default unit distance (1 mm here)
+
+LIT_NODE = "Lit"
+EDGE_NODE = "Edge Strength"
+CLIP_NODE = "Clip Mask"
+
+
+def _build(material: Any, clip_group: Any | None) -> None:
+    """(Re)build the node tree of ``material``; values come from custom properties."""
+    tree = material.node_tree
+    nd.clear(tree)
+    add = nd.add_node
+
+    def math(name: str, op: str, loc: tuple[float, float], **inputs: Any) -> Any:
+        return add(tree, "ShaderNodeMath", name, loc, operation=op, inputs=inputs or None)
+
+    def attr(name: str, kind: str, attribute: str, loc: tuple[float, float]) -> Any:
+        return add(tree, "ShaderNodeAttribute", name, loc, attribute_type=kind,
+                   attribute_name=attribute)  # fmt: skip
+
+    density = attr("Density", "GEOMETRY", GRID_NAME, (-1200, 300))
+    color = attr("Structure Color", "OBJECT", COLOR_PROP, (-1200, -300))
+    sigma = attr("Structure Extinction", "OBJECT", EXTINCTION_PROP, (-1200, 550))
+    clipped = attr("Structure Clipped", "OBJECT", CLIPPED_PROP, (-1200, 0))
+    lit = add(tree, "ShaderNodeValue", LIT_NODE, (-1200, -550), outputs={0: 0.0})
+    edge_s = add(tree, "ShaderNodeValue", EDGE_NODE, (-1200, 800), outputs={0: 0.0})
+
+    # Clip factor mix(1, mask, lv_clipped).
+    add(tree, "ShaderNodeGroup", CLIP_NODE, (-1000, 100))
+    clip_f = add(tree, "ShaderNodeMix", "Clip Factor", (-800, 100), data_type="FLOAT",
+                 inputs={"A": 1.0, "B": 1.0})  # fmt: skip
+
+    # Edge factor mix(1, 4 d (1 - d), s).
+    one_minus_d = math("Edge 1 - d", "SUBTRACT", (-1000, 700), Value=1.0)
+    d_1_d = math("Edge d(1 - d)", "MULTIPLY", (-800, 700))
+    profile = math("Edge Profile", "MULTIPLY", (-600, 700), Value_001=4.0)
+    edge_f = add(tree, "ShaderNodeMix", "Edge Factor", (-400, 700), data_type="FLOAT",
+                 inputs={"A": 1.0})  # fmt: skip
+
+    # ext = sigma * d * clip * edge.
+    ext_d = math("Extinction x Density", "MULTIPLY", (-600, 450))
+    ext_c = math("x Clip", "MULTIPLY", (-400, 350))
+    ext = math("Extinction", "MULTIPLY", (-200, 350))
+
+    # Mode switch: albedo = lit ? colour : black; emission strength = ext * (1 - lit).
+    albedo = add(tree, "ShaderNodeMix", "Albedo", (-400, -300), data_type="RGBA",
+                 inputs={"A": (0.0, 0.0, 0.0, 1.0)})  # fmt: skip
+    emit_w = math("Emission Weight", "SUBTRACT", (-800, -550), Value=1.0)
+    emit = math("Emission Strength", "MULTIPLY", (-200, -100))
+
+    vol = add(tree, "ShaderNodeVolumePrincipled", "Principled Volume", (100, 0),
+              inputs={"Density Attribute": "", "Absorption Color": (0.0, 0.0, 0.0, 1.0),
+                      "Anisotropy": 0.0})  # fmt: skip
+    out = add(tree, "ShaderNodeOutputMaterial", "Material Output", (400, 0), target="ALL")
+
+    if clip_group is not None:
+        use_clip_group(material, clip_group)
+    nd.link_all(
+        tree,
+        [
+            (clipped, "Fac", clip_f, "Factor"),
+            (density, "Fac", one_minus_d, "Value_001"),
+            (density, "Fac", d_1_d, "Value"),
+            (one_minus_d, "Value", d_1_d, "Value_001"),
+            (d_1_d, "Value", profile, "Value"),
+            (profile, "Value", edge_f, "B"),
+            (edge_s, 0, edge_f, "Factor"),
+            (sigma, "Fac", ext_d, "Value"),
+            (density, "Fac", ext_d, "Value_001"),
+            (ext_d, "Value", ext_c, "Value"),
+            (clip_f, "Result", ext_c, "Value_001"),
+            (ext_c, "Value", ext, "Value"),
+            (edge_f, "Result", ext, "Value_001"),
+            (lit, 0, albedo, "Factor"),
+            (color, "Color", albedo, "B"),
+            (lit, 0, emit_w, "Value_001"),
+            (ext, "Value", emit, "Value"),
+            (emit_w, "Value", emit, "Value_001"),
+            (albedo, "Result", vol, "Color"),
+            (ext, "Value", vol, "Density"),
+            (color, "Color", vol, "Emission Color"),
+            (emit, "Value", vol, "Emission Strength"),
+            (vol, "Volume", out, "Volume"),
+        ],
+    )
+
+
+def atlas_material(name: str = "Label Volumes", root: Any | None = None) -> Any:
+    """The atlas's shared transfer-function material, created (or fetched by ``name``).
+
+    With ``root`` (the atlas root empty) the material's clip mask node uses that atlas's clip
+    group (see :mod:`.clip`); without, the mask node is left empty and clipping is off until
+    :func:`use_clip_group` is called. New materials start in emission mode, edge emphasis off,
+    linear volume interpolation.
+    """
+    import bpy
+
+    material = bpy.data.materials.get(name)
+    group = None
+    if root is not None:
+        group = clip_group(root)
+    if material is None:
+        material = bpy.data.materials.new(name)
+        material[SHADING_PROP] = "emission"
+        material[EDGE_PROP] = 0.0
+        _build(material, group)
+    elif group is not None:
+        use_clip_group(material, group)
+    material.cycles.volume_interpolation = "LINEAR"
+    set_shading(material, material.get(SHADING_PROP, "emission"))
+    set_edge_emphasis(material, float(material.get(EDGE_PROP, 0.0)))
+    return material
+
+
+def rebuild(material: Any) -> None:
+    """Rebuild ``material``'s node tree (keeps its clip group, mode and edge strength)."""
+    node = material.node_tree.nodes.get(CLIP_NODE)
+    group = node.node_tree if node is not None else None
+    _build(material, group)
+    set_shading(material, material.get(SHADING_PROP, "emission"))
+    set_edge_emphasis(material, float(material.get(EDGE_PROP, 0.0)))
+
+
+def use_clip_group(material: Any, group: Any) -> None:
+    """Make ``material`` clip with ``group`` (an atlas's clip node group)."""
+    tree = material.node_tree
+    if CLIP_NODE not in tree.nodes:
+        rebuild(material)
+    node = tree.nodes[CLIP_NODE]
+    node.node_tree = group
+    nd.link(tree, node, MASK_SOCKET, tree.nodes["Clip Factor"], "B")
+
+
+def set_shading(material: Any, mode: str) -> None:
+    """Switch the whole atlas between ``"emission"`` (VTK shading off) and ``"lit"``.
+
+    emission: colour is emitted, light is only absorbed, lights and world do not matter.
+    lit: colour is the scattering albedo, no emission, lit by lights and world with shadows.
+    """
+    if mode not in SHADING_MODES:
+        raise ValueError(f"shading mode must be one of {SHADING_MODES}, got {mode!r}")
+    material[SHADING_PROP] = mode
+    material.node_tree.nodes[LIT_NODE].outputs[0].default_value = 1.0 if mode == "lit" else 0.0
+
+
+COMPOSITING_MODES = ("linear", "display")
+COMPOSITING_PROP = "lv_compositing"
+
+
+def set_compositing(material: Any, mode: str) -> None:
+    """Blend colours in ``"linear"`` light (physically right, the default) or on ``"display"``
+    values as VTK 5 did (its pictures are darker where structures are semi-transparent).
+
+    ``display`` makes the shader read the structure's sRGB colour as is; the render settings
+    then write the film without the sRGB curve (view transform Raw, see
+    :func:`.render_settings.configure_render`), so the 0..1 numbers VTK blended are blended here.
+    """
+    if mode not in COMPOSITING_MODES:
+        raise ValueError(f"compositing must be one of {COMPOSITING_MODES}, got {mode!r}")
+    material[COMPOSITING_PROP] = mode
+    node = material.node_tree.nodes["Structure Color"]
+    node.attribute_name = COLOR_SRGB_PROP if mode == "display" else COLOR_PROP
+
+
+def shading(material: Any) -> str:
+    """The material's current shading mode."""
+    return str(material.get(SHADING_PROP, "emission"))
+
+
+def set_edge_emphasis(material: Any, strength: float) -> None:
+    """Set the atlas-wide edge emphasis in [0, 1] (0 = off): interiors fade, boundaries stay."""
+    strength = float(strength)
+    if not 0.0 <= strength <= 1.0:
+        raise ValueError(f"edge emphasis must be in [0, 1], got {strength}")
+    material[EDGE_PROP] = strength
+    material.node_tree.nodes[EDGE_NODE].outputs[0].default_value = strength
+
+
+def assign_material(obj: Any, material: Any) -> None:
+    """Give the volume object ``obj`` the atlas material (its only slot)."""
+    mats = obj.data.materials
+    if len(mats) == 0:
+        mats.append(material)
+    else:
+        mats[0] = material
+        while len(mats) > 1:
+            mats.pop()
+
+
+def set_structure_look(
+    obj: Any,
+    *,
+    color_srgb: Sequence[float] | None = None,
+    alpha: float | None = None,
+    unit_distance_mm: float | None = None,
+    visible: bool | None = None,
+    clipped: bool | None = None,
+    display: str | None = None,
+    surface_alpha: float | None = None,
+) -> None:
+    """Set a structure's transfer function through its custom properties (no rebuild).
+
+    ``color_srgb`` is 0..1 sRGB (as in colour tables) and stored scene-linear in ``lv_color``;
+    ``alpha`` is the opacity per ``unit_distance_mm`` (VTK's scalar opacity), stored as
+    ``lv_extinction`` = -ln(1 - alpha) / d. Arguments left None keep their current value;
+    properties missing on ``obj`` get defaults (white, alpha 0.25 per 1 mm, clipped).
+    ``visible`` drives hide_render and hide_viewport (of the volume, the surface or both:
+    ``display`` is volume, surface or both, ``surface_alpha`` the surface's opacity 0..1; see
+    :mod:`.surfaces`, whose surface objects follow every change).
+    """
+    from ...convert.colors import srgb_to_linear
+    from . import surfaces
+
+    if display is not None:
+        surfaces.check_display(display)
+    if surface_alpha is not None:
+        surfaces.check_surface_alpha(surface_alpha)
+    was_visible = surfaces.structure_visible(obj)
+
+    if color_srgb is not None:
+        rgb = tuple(float(c) for c in color_srgb)
+        if len(rgb) != 3 or not all(0.0 <= c <= 1.0 for c in rgb):
+            raise ValueError(f"color_srgb must be 3 values in 0..1, got {color_srgb}")
+    else:
+        rgb = tuple(obj.get(COLOR_SRGB_PROP, DEFAULT_COLOR_SRGB))
+    a = float(alpha) if alpha is not None else float(obj.get(ALPHA_PROP, DEFAULT_ALPHA))
+    d = (
+        float(unit_distance_mm)
+        if unit_distance_mm is not None
+        else float(obj.get(UNIT_DISTANCE_PROP, DEFAULT_UNIT_DISTANCE_MM))
+    )
+    sigma = extinction_per_mm(a, d)  # validates alpha and d before anything is written
+
+    obj[COLOR_SRGB_PROP] = list(rgb)
+    obj[COLOR_PROP] = [float(c) for c in srgb_to_linear(rgb)]
+    obj[ALPHA_PROP] = a
+    obj[UNIT_DISTANCE_PROP] = d
+    obj[EXTINCTION_PROP] = sigma
+    if clipped is not None:
+        obj[CLIPPED_PROP] = 1.0 if clipped else 0.0
+    elif CLIPPED_PROP not in obj:
+        obj[CLIPPED_PROP] = 1.0
+    _describe_properties(obj)
+    if display is not None or surface_alpha is not None:
+        surfaces.set_surface_look(obj, display=display, surface_alpha=surface_alpha)
+    if visible is not None or display is not None:
+        surfaces.show(obj, was_visible if visible is None else visible)
+    surfaces.follow(obj)
+    obj.update_tag()
+
+
+def _describe_properties(obj: Any) -> None:
+    """UI hints for the custom properties (colour pickers, ranges), best effort."""
+    hints = {
+        COLOR_SRGB_PROP: {"subtype": "COLOR_GAMMA", "min": 0.0, "max": 1.0},
+        COLOR_PROP: {"subtype": "COLOR", "min": 0.0},
+        ALPHA_PROP: {"min": 0.0, "max": 1.0},
+        UNIT_DISTANCE_PROP: {"min": 1e-6},
+        EXTINCTION_PROP: {"min": 0.0},
+        CLIPPED_PROP: {"min": 0.0, "max": 1.0},
+    }
+    for key, hint in hints.items():
+        with contextlib.suppress(TypeError, KeyError, AttributeError):
+            obj.id_properties_ui(key).update(**hint)

@@ -1,0 +1,251 @@
+"""Loading operators: import a label field (converted into the cache, modal with progress) and
+load an already converted atlas folder.
+
+:class:`ConversionJob` is the plain (bpy-free) part of the import: a cancellable conversion into
+the atlas cache, stepped by the operator's modal timer.
+"""
+
+import os
+from pathlib import Path
+from typing import Any
+
+import bpy
+from bpy.props import BoolProperty, FloatProperty, StringProperty
+
+from ....convert import cache
+from ....convert.grids.smoothing import DEFAULT_SMOOTH
+from ....convert.manifest import is_atlas_folder
+from ....convert.readers import file_browser_glob
+from ...properties import groups as props
+from ...properties import sync
+from ...scene import atlas as atlas_mod
+from ...scene import camera
+from .common import ERRORS, UNDOABLE, Guarded, abspath
+
+LABEL_FIELD_GLOB = file_browser_glob()  # from the readers' table of formats
+
+
+class ConversionJob:
+    """A label field converted into the cache step by step; :meth:`cancel` leaves nothing.
+
+    ``step()`` converts one more structure and returns True once the conversion is complete
+    (at once when the cache already holds it). Errors propagate from ``step()``; the
+    converter has then already removed what it wrote. A cache hit counts as a use of its
+    folder; a finished conversion also applies the cache's cap (:func:`cache.record_use`).
+    """
+
+    def __init__(self, source: Path, colors: Path | None = None, smooth: float | None = None):
+        from ....convert.pipeline import ConvertOptions, iter_convert
+
+        self.source = Path(source)
+        self.colors = Path(colors) if colors else None
+        self.smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
+        self.folder = atlas_mod.cache_folder(self.source, self.colors, self.smooth)
+        self.name = atlas_mod.stem(self.source)
+        self.done, self.total, self.what = 0, 0, f"reading {self.source.name}"
+        self._steps = None
+        if not is_atlas_folder(self.folder):
+            options = ConvertOptions(colors=self.colors, smooth=self.smooth, force=True)
+            self._steps = iter_convert(self.source, self.folder, options)
+        else:
+            cache.record_use(self.folder, converted=False)
+
+    @property
+    def finished(self) -> bool:
+        return self._steps is None
+
+    @property
+    def fraction(self) -> float:
+        return 1.0 if self.finished else self.done / max(self.total, 1)
+
+    def step(self) -> bool:
+        if self._steps is None:
+            return True
+        try:
+            self.done, self.total, self.what = next(self._steps)
+        except StopIteration:
+            self._steps = None
+            cache.record_use(self.folder, converted=True)
+            return True
+        except BaseException:
+            self._steps = None
+            raise
+        return False
+
+    def run(self) -> Path:
+        """Convert to completion; returns the atlas folder."""
+        while not self.step():
+            pass
+        return self.folder
+
+    def cancel(self) -> None:
+        """Stop converting: the converter removes everything it wrote."""
+        if self._steps is not None:
+            self._steps.close()
+            self._steps = None
+
+
+def after_load(context: Any, atlas: atlas_mod.Atlas) -> None:
+    """Fill the new atlas's settings in, make it the panel's atlas, give the scene a camera;
+    a scene new to Label Volumes gets the panel's preset now, so that Cycles settings changed
+    before the first render stay the user's."""
+    from ...render.settings import preset_pending
+    from ...scene.build import panel_render_settings, prepare_render
+
+    props.populate(atlas.root, atlas.manifest)
+    scene = context.scene
+    scene.label_volumes.atlas = atlas.root
+    wanted = panel_render_settings(scene, atlas.root)
+    if preset_pending(scene, wanted):
+        prepare_render(scene, wanted, apply_preset=True, keep_world=True)
+    if bpy.data.filepath:
+        sync.make_paths_relative(os.path.dirname(bpy.data.filepath))
+    if scene.camera is None:
+        lo, hi = atlas.bounds_mm()
+        camera.frame_bounds_camera(scene, lo, hi, atlas.atlas_to_world)
+
+
+class LABEL_VOLUMES_OT_import_label_field(Guarded, bpy.types.Operator):
+    """Convert a label field into per-structure volumes (cached) and load it as an atlas"""
+
+    bl_idname = "label_volumes.import_label_field"
+    bl_label = "Import Label Field"
+    bl_options = UNDOABLE
+
+    filepath: StringProperty(name="Label Field", subtype="FILE_PATH")
+    filter_glob: StringProperty(default=LABEL_FIELD_GLOB, options={"HIDDEN"})
+    color_table: StringProperty(
+        name="Colour Table",
+        description="Optional colour table (index,name,R,G,B lines or Slicer's format)",
+        subtype="FILE_PATH",
+    )
+    smooth: FloatProperty(
+        name="Smoothing",
+        description="Anti-aliasing sigma in voxels, 0 for hard edges",
+        min=0.0,
+        soft_max=3.0,
+        default=DEFAULT_SMOOTH,
+    )
+    modal: BoolProperty(
+        name="Modal",
+        description="Convert in steps with progress and Esc to cancel (set by the file browser)",
+        default=False,
+        options={"HIDDEN", "SKIP_SAVE"},
+    )
+
+    _job = None  # the ConversionJob of a modal run
+    _timer = None
+
+    def draw(self, context: Any) -> None:
+        layout = self.layout
+        layout.prop(self, "color_table")
+        layout.prop(self, "smooth")
+
+    def invoke(self, context: Any, event: Any) -> set[str]:
+        self.modal = True
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _job_from_props(self) -> ConversionJob:
+        source = abspath(self.filepath, "label field")
+        colors = abspath(self.color_table, "colour table") if self.color_table else None
+        # The property is a 32-bit float: 0.6 reads back as 0.6000000238..., which would give
+        # another cache key than the converter's 0.6. Six significant digits undo that.
+        smooth = float(f"{self.smooth:.6g}") if self.properties.is_property_set("smooth") else None
+        return ConversionJob(source, colors, smooth)
+
+    def run(self, context: Any) -> set[str]:
+        job = self._job_from_props()
+        interactive = self.modal and context.window is not None and not bpy.app.background
+        if job.finished or not interactive:
+            job.run()
+            return self._load(context, job)
+        self._job = job
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        self._status(context)
+        return {"RUNNING_MODAL"}
+
+    def _load(self, context: Any, job: ConversionJob) -> set[str]:
+        atlas = atlas_mod.load_atlas(
+            job.folder, scene=context.scene, name=job.name, source=job.source
+        )
+        after_load(context, atlas)
+        self.report({"INFO"}, f"loaded {len(atlas.structures)} structures from {job.source.name}")
+        return {"FINISHED"}
+
+    def _status(self, context: Any) -> None:
+        job = self._job
+        text = f"Label Volumes: converting {job.source.name}: {job.what}"
+        if job.total:
+            text += f" ({job.done}/{job.total})"
+        context.workspace.status_text_set(text + "   Esc: cancel")
+        context.window_manager.progress_update(int(1000 * job.fraction))
+
+    def _end(self, context: Any) -> None:
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+    def modal(self, context: Any, event: Any) -> set[str]:
+        job = self._job
+        if event.type == "ESC":
+            job.cancel()
+            self._end(context)
+            self.report({"WARNING"}, f"conversion of {job.source.name} cancelled")
+            return {"CANCELLED"}
+        if event.type != "TIMER" or event.timer is not self._timer:
+            return {"PASS_THROUGH"}
+        try:
+            if not job.step():
+                self._status(context)
+                return {"RUNNING_MODAL"}
+            self._end(context)
+            return self._load(context, job)
+        except ERRORS as exc:
+            job.cancel()
+            self._end(context)
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+
+    def cancel(self, context: Any) -> None:
+        """Blender ends the operator (file closed, window gone): stop converting."""
+        if self._job is not None:
+            self._job.cancel()
+            self._end(context)
+
+
+class LABEL_VOLUMES_OT_load_atlas(Guarded, bpy.types.Operator):
+    """Load a converted atlas folder (atlas.json + structures/), or a BrainGlobe atlas or
+    OME-Zarr label image folder (converted into the cache first)"""
+
+    bl_idname = "label_volumes.load_atlas"
+    bl_label = "Load Atlas Folder"
+    bl_options = UNDOABLE
+
+    directory: StringProperty(name="Atlas Folder", subtype="DIR_PATH")
+    filter_folder: BoolProperty(default=True, options={"HIDDEN"})
+
+    def invoke(self, context: Any, event: Any) -> set[str]:
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def run(self, context: Any) -> set[str]:
+        from ....convert.readers import format_of
+
+        folder = abspath(self.directory, "atlas folder")
+        if not is_atlas_folder(folder) and format_of(folder) is not None:
+            atlas = atlas_mod.load(folder, scene=context.scene)  # BrainGlobe, OME-Zarr
+        else:
+            atlas = atlas_mod.load_atlas(folder, scene=context.scene)
+        after_load(context, atlas)
+        self.report({"INFO"}, f"loaded {len(atlas.structures)} structures from {folder}")
+        return {"FINISHED"}
+
+
+classes = (LABEL_VOLUMES_OT_import_label_field, LABEL_VOLUMES_OT_load_atlas)

@@ -1,0 +1,1 @@
+"""Density grids: label voxels to sparse, smoothed OpenVDB grids, in memory or chunk by chunk."""
