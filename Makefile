@@ -53,9 +53,13 @@ test-all:
 	@if $(FIND_PYTHON) 3.13 >/dev/null; then $(MAKE) --no-print-directory test PY_VERSION=3.13; \
 	else echo "SKIPPED: the Blender 5.2 suite (Python 3.13 not found on PATH or in pyenv)"; fi
 
+# lint-imports checks the layers in pyproject.toml's [tool.importlinter] on the package that the
+# editable install of $(STAMP) maps to this folder (grimp finds it with importlib); no cache
+# folder is written into the package.
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/lint-imports --no-cache --no-logo
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format .

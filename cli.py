@@ -136,21 +136,32 @@ def _mesh_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_mesh)
 
 
+def _labels(args: argparse.Namespace) -> set[int] | None:
+    """The labels ``--labels`` asks for (ArgumentError, exit 2, when unreadable), or None."""
+    from .convert.pipeline import parse_label_list
+
+    return parse_label_list(args.labels) if args.labels is not None else None
+
+
+def _warn(message: str) -> None:
+    """A warning of ``convert`` or ``mesh``, as one line on stderr."""
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def _run_mesh(args: argparse.Namespace) -> int:
     from .convert.mesh.export import MeshOptions, make_meshes
-    from .convert.pipeline import parse_label_list
 
     options = MeshOptions(args.format, args.mesh_smoothing, args.decimate)
     result = make_meshes(
         args.input,
         args.output,
         colors=args.colors,
-        labels=parse_label_list(args.labels) if args.labels is not None else None,
+        labels=_labels(args),
         options=options,
         force=args.force,
         treat_as_labels=args.treat_as_labels,
         progress=lambda step: print(f"meshes: {step}", file=sys.stderr),
-        warn=lambda message: print(f"warning: {message}", file=sys.stderr),
+        warn=_warn,
     )
     print(result.summary())
     return 0
@@ -158,7 +169,7 @@ def _run_mesh(args: argparse.Namespace) -> int:
 
 def _run_convert(args: argparse.Namespace) -> int:
     from .convert.mesh.export import MeshOptions
-    from .convert.pipeline import ConvertOptions, convert, parse_label_list
+    from .convert.pipeline import ConvertOptions, convert
     from .convert.progress import terminal_progress
 
     options = ConvertOptions(
@@ -166,7 +177,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         smooth=args.smooth,
         combined=args.combined,
         half=args.half,
-        labels=parse_label_list(args.labels) if args.labels is not None else None,
+        labels=_labels(args),
         force=args.force,
         treat_as_labels=args.treat_as_labels,
         level=args.level,
@@ -180,7 +191,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         args.output,
         options,
         progress=terminal_progress("converting"),
-        warn=lambda message: print(f"warning: {message}", file=sys.stderr),
+        warn=_warn,
         info=lambda message: print(message, file=sys.stderr),
     )
     print(result.summary())

@@ -71,7 +71,7 @@ def one_task(folder: Path, text: str, env: dict[str, str]) -> float:
     (folder / "scene.toml").write_text(text)
     code = (
         "import sys, time\nfrom pathlib import Path\n"
-        "from label_volumes.addon.render.farm import render_task\n"
+        "from label_volumes.addon.render.dask_farm import render_task\n"
         "from label_volumes.addon.plan.frames import batch_frames\n"
         "from label_volumes.addon.render.cli import add_render_parser, jobs_from_args\n"
         "import argparse\np = argparse.ArgumentParser()\nadd_render_parser(p.add_subparsers())\n"

@@ -29,8 +29,9 @@ def worker(spec: dict) -> None:
     import bpy
 
     from label_volumes.addon.plan.jobs import RenderJob, RenderSettings
+    from label_volumes.addon.render.job_scene import build_scene
     from label_volumes.addon.render.settings import render_still
-    from label_volumes.addon.scene.build import build_scene, job_camera, place_camera
+    from label_volumes.addon.scene.build import job_camera, place_camera
 
     size = int(spec.get("size", 200))
     job = RenderJob(

@@ -26,6 +26,7 @@ from pathlib import Path
 from .errors import ArgumentError, InputError
 from .grids.smoothing import DEFAULT_SMOOTH
 from .manifest import MANIFEST_NAME, SCHEMA_VERSION, is_atlas_folder
+from .progress import Say, terminal_progress
 
 CACHE_ENV = "LABEL_VOLUMES_CACHE"
 CAP_ENV = "LABEL_VOLUMES_CACHE_MAX_GB"
@@ -100,6 +101,16 @@ def cached_conversion(
         kwargs = {"progress": progress} if progress is not None else {}
         convert(source, folder, options, **kwargs)
     record_use(folder, converted=converted)
+    return folder
+
+
+def convert_into_cache(source: Path, colors: Path | None, say: Say) -> Path:
+    """The cache folder of the label field ``source``, converted first where it is not there
+    yet (once per file), saying so in one line, with a progress bar on a terminal."""
+    folder = cache_folder(source, colors)
+    if not is_atlas_folder(folder):
+        say(f"converting {source.name} into the cache {folder} (once per file)")
+        cached_conversion(source, colors, progress=terminal_progress("converting"))
     return folder
 
 

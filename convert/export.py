@@ -5,7 +5,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from .errors import InputError, OutputError
+from .errors import InputError
 from .manifest import (
     COMBINED_NAME,
     GRID_NAME,
@@ -14,7 +14,7 @@ from .manifest import (
     read_manifest,
     write_manifest,
 )
-from .output import atomic_folder
+from .output import atomic_folder, check_not_onto_itself
 from .vdb import openvdb
 
 
@@ -40,8 +40,7 @@ def export_atlas(folder: Path, out: Path, *, overwrite: bool = False) -> Path:
     """
     folder, out = Path(folder).resolve(), Path(out).absolute()
     manifest = read_manifest(folder)
-    if out.resolve() == folder:
-        raise OutputError(f"cannot export the atlas onto itself: {out}")
+    check_not_onto_itself(out, folder)
     vdb = openvdb()
     with atomic_folder(out, overwrite, "export folder") as tmp:
         (tmp / STRUCTURES_DIR).mkdir()

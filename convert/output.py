@@ -16,8 +16,16 @@ def check_output(out: Path, force: bool, what: str = "output folder") -> None:
     """Refuse an output path that exists and is not an empty folder (unless forced)."""
     if out.exists() and not out.is_dir():
         raise OutputError(f"{what} exists and is not a folder: {out}")
+    check_not_empty(out, force, what)
+
+
+def check_not_empty(
+    out: Path, force: bool, what: str = "output folder", hint: str = "use --force to replace it"
+) -> None:
+    """Refuse a folder that holds anything, unless ``force``; ``hint`` says how to force it
+    (the add-on's export names its Overwrite option)."""
     if out.is_dir() and any(out.iterdir()) and not force:
-        raise OutputError(f"{what} is not empty: {out} (use --force to replace it)")
+        raise OutputError(f"{what} is not empty: {out} ({hint})")
 
 
 def check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> None:
@@ -30,6 +38,20 @@ def check_output_keeps_inputs(out: Path, source: Path, colors: Path | None) -> N
                 f"-o {out}: the output folder holds the {what} {path}, which replacing it would "
                 "delete; choose another output folder"
             )
+
+
+def check_output_folder(out: Path, force: bool, source: Path, colors: Path | None) -> None:
+    """The guard of an output folder made from a label field (``convert``, ``mesh``), before
+    the long read: refuse one that is or holds the label field or the colour table (exit 2),
+    then one that exists and is not an empty folder, unless ``force`` (exit 1)."""
+    check_output_keeps_inputs(out, source, colors)
+    check_output(out, force)
+
+
+def check_not_onto_itself(out: Path, folder: Path) -> None:
+    """Refuse exporting the atlas in ``folder`` to ``out`` when both are the same folder."""
+    if Path(out).absolute().resolve() == Path(folder).resolve():
+        raise OutputError(f"cannot export the atlas onto itself: {out}")
 
 
 def check_output_file(out: Path, force: bool) -> None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import re
 import time
 from collections import deque
 from collections.abc import Callable, Generator, Iterator
@@ -27,8 +26,9 @@ from .labelcheck import check_label_field
 from .labelfield import LabelField
 from .manifest import COMBINED_NAME, STRUCTURES_DIR, Group, Manifest, Structure, write_manifest
 from .mesh.export import MeshOptions, record_meshes, structure_rows, write_meshes
-from .output import atomic_folder, check_output, check_output_keeps_inputs
+from .output import atomic_folder, check_output_folder
 from .progress import Progress, no_progress
+from .ranges import parse_range
 from .readers import read_label_field
 from .structures import resolve_structures, safe_name, select_labels
 from .vdb import openvdb
@@ -85,11 +85,10 @@ def parse_label_list(text: str) -> set[int]:
         raise ArgumentError("--labels: empty list (give labels like 1,4,10-20)")
     labels: set[int] = set()
     for part in text.split(","):
-        match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
-        if match is None:
+        bounds = parse_range(part)
+        if bounds is None:
             raise ArgumentError(f"--labels: '{part.strip()}' is not a label or a range like 10-20")
-        lo = int(match[1])
-        hi = int(match[2]) if match[2] else lo
+        lo, hi = bounds
         if lo > hi:
             raise ArgumentError(f"--labels: the range '{part.strip()}' runs backwards")
         if hi - lo >= MAX_LABEL_RANGE:
@@ -156,8 +155,7 @@ def iter_convert(
     check_smooth(options.smooth)
     if options.meshes is not None:
         options.meshes.check()
-    check_output_keeps_inputs(out, source, options.colors)
-    check_output(out, options.force)  # before the long read: fail fast
+    check_output_folder(out, options.force, source, options.colors)  # before the long read
     table = read_color_table(options.colors) if options.colors is not None else None
     field_ = read_label_field(source, level=options.level, voxel_size=options.voxel_size)
     for line in field_.notes:

@@ -1,10 +1,18 @@
-"""Progress reporting: a bar on a terminal, silence elsewhere."""
+"""Progress reporting: a bar on a terminal, silence elsewhere; lines said along the way."""
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Protocol, TextIO
+
+#: Receives the lines long work says (``converting ... into the cache``), one call a line.
+Say = Callable[[str], None]
+
+
+def say_nothing(line: str) -> None:
+    """A Say that shows nothing."""
 
 
 class Progress(Protocol):

@@ -44,11 +44,15 @@ def _segment_parts(value) -> tuple[str | None, tuple[float, float, float] | None
     return name, color
 
 
+#: A structure's name and sRGB colour in 0..1.
+Named = tuple[str, tuple[float, float, float]]
+
+
 def resolve_structures(
     present: Iterable[int],
     table: ColorTable | None,
     segments: dict[int, tuple[str, tuple | None]] | None = None,
-) -> tuple[dict[int, tuple[str, tuple[float, float, float]]], list[str]]:
+) -> tuple[dict[int, Named], list[str]]:
     """Name and colour every label present in the volume: ``({label: (name, srgb)}, warnings)``.
 
     * Label 0 (background) is never included.
@@ -64,69 +68,100 @@ def resolve_structures(
     """
     labels = sorted({int(v) for v in present} - {0})
     segments = segments or {}
+    result, generated = _name_labels(labels, table, segments)
     warnings: list[str] = []
-    result: dict[int, tuple[str, tuple[float, float, float]]] = {}
-    needs_color: list[int] = []
-    names: dict[int, str] = {}
-    avoid: list[tuple[float, float, float]] = []
-
     if table is not None:
-        avoid.extend(e.color for e in table.entries.values())
-    for _, color in (_segment_parts(v) for v in segments.values()):
-        if color is not None:
-            avoid.append(color)
+        warnings += _not_in_table_warnings(labels, table, result, generated)
+        warnings += _unused_entries_warnings(labels, table)
+    elif segments:
+        warnings += _unnamed_segments_warnings(labels, segments)
+    return result, warnings
 
-    not_in_table: list[int] = []
+
+def _name_labels(
+    labels: list[int], table: ColorTable | None, segments: dict
+) -> tuple[dict[int, Named], list[int]]:
+    """Each label's name and colour: the table's entry, else the segment's name and colour,
+    else ``label_<n>``; a label left without a colour gets a generated one, distinct from the
+    table's and the segments' colours. Returns ``({label: (name, srgb)}, the labels whose
+    colour was generated)``, the result in label order."""
+    result: dict[int, Named] = {}
+    needs_color: list[int] = []
     for label in labels:
         entry = table.entries.get(label) if table is not None else None
         if entry is not None:
             result[label] = (entry.name, tuple(entry.color))
             continue
         seg_name, seg_color = _segment_parts(segments.get(label))
-        names[label] = seg_name or f"label_{label}"
-        if table is not None:
-            not_in_table.append(label)
+        name = seg_name or f"label_{label}"
         if seg_color is not None:
-            result[label] = (names[label], seg_color)
+            result[label] = (name, seg_color)
         else:
             needs_color.append(label)
-            result[label] = (names[label], (0.0, 0.0, 0.0))  # placeholder keeps label order
+            result[label] = (name, (0.0, 0.0, 0.0))  # placeholder keeps label order
+    colors = distinct_colors(len(needs_color), _colors_in_use(table, segments))
+    for label, color in zip(needs_color, colors, strict=True):
+        result[label] = (result[label][0], color)
+    return result, needs_color
 
-    for label, color in zip(needs_color, distinct_colors(len(needs_color), avoid), strict=True):
-        result[label] = (names[label], color)
 
+def _colors_in_use(table: ColorTable | None, segments: dict) -> list[tuple[float, float, float]]:
+    """The colours a generated colour must stay distinct from: the table's, then the
+    segments'."""
+    avoid: list[tuple[float, float, float]] = []
     if table is not None:
-        table_name = table.path.name
-        for label in not_in_table[:_MAX_LISTED]:
-            warnings.append(
-                f"label {label} is in the volume but not in colour table {table_name}; "
-                f"named {names[label]!r} with a generated colour"
-                if label in needs_color
-                else f"label {label} is in the volume but not in colour table {table_name}; "
-                f"named {names[label]!r} with the colour the image gives it"
-            )
-        if len(not_in_table) > _MAX_LISTED:
-            rest = not_in_table[_MAX_LISTED:]
-            warnings.append(
-                f"{len(rest)} more labels are in the volume but not in colour table "
-                f"{table_name} ({_list_labels(rest)}); named label_<n> with generated colours"
-            )
-        present_set = set(labels)
-        unused = sorted(lab for lab in table.entries if lab != 0 and lab not in present_set)
-        if unused:
-            warnings.append(
-                f"{len(unused)} colour table entr{'y is' if len(unused) == 1 else 'ies are'} "
-                f"not in the volume (labels {_list_labels(unused)}); skipped"
-            )
-    elif segments:
-        unnamed = [label for label in labels if _segment_parts(segments.get(label))[0] is None]
-        if unnamed:
-            warnings.append(
-                f"{len(unnamed)} label{'s' if len(unnamed) != 1 else ''} in the volume "
-                f"{'have' if len(unnamed) != 1 else 'has'} no name in the image "
-                f"({_list_labels(unnamed)}); named label_<n>"
-            )
-    return result, warnings
+        avoid.extend(e.color for e in table.entries.values())
+    for _, color in (_segment_parts(v) for v in segments.values()):
+        if color is not None:
+            avoid.append(color)
+    return avoid
+
+
+def _not_in_table_warnings(
+    labels: list[int], table: ColorTable, result: dict[int, Named], generated: list[int]
+) -> list[str]:
+    """One warning for each of the first present labels missing from the table (saying where
+    its colour came from), one summing up the rest."""
+    table_name = table.path.name
+    not_in_table = [label for label in labels if table.entries.get(label) is None]
+    warnings = []
+    for label in not_in_table[:_MAX_LISTED]:
+        how = "a generated colour" if label in generated else "the colour the image gives it"
+        warnings.append(
+            f"label {label} is in the volume but not in colour table {table_name}; "
+            f"named {result[label][0]!r} with {how}"
+        )
+    if len(not_in_table) > _MAX_LISTED:
+        rest = not_in_table[_MAX_LISTED:]
+        warnings.append(
+            f"{len(rest)} more labels are in the volume but not in colour table "
+            f"{table_name} ({_list_labels(rest)}); named label_<n> with generated colours"
+        )
+    return warnings
+
+
+def _unused_entries_warnings(labels: list[int], table: ColorTable) -> list[str]:
+    """The one warning about the table's entries (but 0) absent from the volume, if any."""
+    present_set = set(labels)
+    unused = sorted(lab for lab in table.entries if lab != 0 and lab not in present_set)
+    if not unused:
+        return []
+    return [
+        f"{len(unused)} colour table entr{'y is' if len(unused) == 1 else 'ies are'} "
+        f"not in the volume (labels {_list_labels(unused)}); skipped"
+    ]
+
+
+def _unnamed_segments_warnings(labels: list[int], segments: dict) -> list[str]:
+    """The one warning about the labels the image's segments give no name, if any."""
+    unnamed = [label for label in labels if _segment_parts(segments.get(label))[0] is None]
+    if not unnamed:
+        return []
+    return [
+        f"{len(unnamed)} label{'s' if len(unnamed) != 1 else ''} in the volume "
+        f"{'have' if len(unnamed) != 1 else 'has'} no name in the image "
+        f"({_list_labels(unnamed)}); named label_<n>"
+    ]
 
 
 # --------------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from label_volumes.addon.plan.frames import (
     select_frames,
     settings_hash,
 )
-from label_volumes.addon.plan.jobs import job_from_values
+from label_volumes.addon.plan.values import job_from_values
 from label_volumes.convert.errors import ArgumentError
 
 from helpers import COLORS, SAMPLE, read_png, run

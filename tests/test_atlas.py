@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
 import pytest
 
 from label_volumes.addon.scene import atlas as atlas_mod
-from label_volumes.addon.scene import volume_material as materials
+from label_volumes.addon.scene.look import set_structure_look
+from label_volumes.convert.colors import srgb_to_linear
 from label_volumes.convert.errors import InputError
 from label_volumes.convert.pipeline import ConvertOptions, convert
 
@@ -32,10 +34,11 @@ def test_one_volume_object_per_structure_under_a_millimetre_root(blender, sample
     assert obj.parent == a.root and tuple(a.root.scale) == pytest.approx((0.001,) * 3)
     assert {o.data.materials[0] for o in a.structures.values()} == {a.material}
     assert set(a.collection.objects) == {a.root, *a.structures.values()}
-    # colour from the table, scene-linear in the shader property
-    r, g, b = obj["lv_color_srgb"]
-    s = a.manifest.structure(300)
-    assert (r, g, b) == pytest.approx(s.color)
+    # colour from the table (data/sample_colors.txt: 300,corpus_callosum,250,222,96),
+    # scene-linear in the shader property
+    table = (250 / 255, 222 / 255, 96 / 255)
+    assert tuple(obj["lv_color_srgb"]) == pytest.approx(table)
+    assert tuple(obj["lv_color"]) == pytest.approx(srgb_to_linear(table))
     assert obj["lv_extinction"] == pytest.approx(-np.log(0.75))  # seed's 0.25 per 1 mm
 
 
@@ -98,7 +101,7 @@ def test_missing_grid_file_leaves_nothing_half_built(blender, sample_folder, tmp
     shutil.copytree(sample_folder, broken)
     victim = sorted((broken / "structures").iterdir())[-1]
     victim.unlink()
-    with pytest.raises(InputError, match="cannot load"):
+    with pytest.raises(InputError, match=rf"^cannot load {re.escape(str(victim))}: "):
         atlas_mod.load_atlas(broken)
     assert len(blender.data.objects) == 0 and len(blender.data.volumes) == 0
     assert len(blender.data.collections) == 0 and len(blender.data.materials) == 0
@@ -121,6 +124,6 @@ def test_structure_look_edits_change_properties_not_nodes(blender, sample_folder
 
     a = atlas_mod.load_atlas(sample_folder)
     before = tree_snapshot(a.material.node_tree)
-    materials.set_structure_look(a.structures[2], alpha=0.5, unit_distance_mm=2.0)
+    set_structure_look(a.structures[2], alpha=0.5, unit_distance_mm=2.0)
     assert a.structures[2]["lv_extinction"] == pytest.approx(-np.log(0.5) / 2.0)
     assert tree_snapshot(a.material.node_tree) == before

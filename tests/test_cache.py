@@ -50,7 +50,8 @@ def test_the_cap_removes_least_recently_used_first_and_keeps_what_is_asked(root)
     removed = cache.prune(limit=2 * (1000 + manifest_size), keep=[a])
     assert [e.folder.name for e in removed] == ["b"]  # a is kept although it is older
     assert sorted(p.name for p in root.iterdir()) == ["a", "c"]
-    assert cache.prune(limit=0, keep=[c]) and sorted(p.name for p in root.iterdir()) == ["c"]
+    assert [e.folder.name for e in cache.prune(limit=0, keep=[c])] == ["a"]
+    assert sorted(p.name for p in root.iterdir()) == ["c"]
 
 
 def test_a_cached_conversion_applies_the_cap_but_never_to_the_folder_it_made(root, monkeypatch):

@@ -9,15 +9,14 @@ import numpy as np
 import pytest
 
 from label_volumes.addon.plan.views import standard_view
-from label_volumes.addon.scene.camera import (
+from label_volumes.addon.plan.vtk_camera import (
     SEED_CAMERA,
     VtkCamera,
     camera_problem,
-    frame_bounds_camera,
     project_vtk,
-    set_vtk_camera,
     vtk_view_basis,
 )
+from label_volumes.addon.scene.camera import frame_bounds_camera, set_vtk_camera
 
 vtk = pytest.importorskip("vtk")
 

@@ -10,6 +10,8 @@ import math
 
 import pytest
 
+from label_volumes.addon.scene.look import set_structure_look
+
 try:  # tests/ is on sys.path (no __init__.py): pytest's default import mode
     from test_materials import Scene, check_snapshot
 except ImportError:  # pragma: no cover - if tests/ ever becomes a package
@@ -34,7 +36,6 @@ def counts(s: Scene) -> tuple[int, int]:
 
 def test_plane_hides_the_blob_its_normal_points_away_from(two):
     from label_volumes.addon.scene import clip
-    from label_volumes.addon.scene import volume_material as materials
     from label_volumes.addon.scene.nodes import tree_snapshot
 
     s, _, right = two
@@ -59,12 +60,12 @@ def test_plane_hides_the_blob_its_normal_points_away_from(two):
     assert 0.4 * green < green3 < 0.65 * green
     assert tree_snapshot(clip.clip_group(s.root)) == group_before  # nothing was rebuilt
 
-    materials.set_structure_look(right, clipped=False)  # exempt: stays whole
+    set_structure_look(right, clipped=False)  # exempt: stays whole
     assert counts(s) == (red, green)
 
     clip.remove_clip(plane)
     assert clip.clip_objects(s.root) == []
-    materials.set_structure_look(right, clipped=True)
+    set_structure_look(right, clipped=True)
     assert counts(s) == (red, green)
 
 

@@ -24,8 +24,10 @@ def test_srgb_known_values():
     assert srgb_to_linear(0.04045) == pytest.approx(0.04045 / 12.92)
     assert linear_to_srgb(0.21404114) == pytest.approx(0.5, abs=1e-6)
     assert linear_to_srgb(0.0031308) == pytest.approx(0.0031308 * 12.92)
-    assert isinstance(srgb_to_linear(0.5), float)
-    assert isinstance(linear_to_srgb(np.float32(0.5)), float)
+    # a float gives a Python float (not numpy's float64, which isinstance(.., float) also takes)
+    assert type(srgb_to_linear(0.5)) is float
+    assert type(srgb_to_linear(np.float64(0.5))) is float
+    assert type(linear_to_srgb(np.float32(0.5))) is float
 
 
 def test_srgb_round_trip_arrays():
@@ -36,12 +38,15 @@ def test_srgb_round_trip_arrays():
     np.testing.assert_allclose(linear_to_srgb(linear), values, atol=1e-12)
     grid = values.reshape(7, 11, 13)
     assert srgb_to_linear(grid).shape == (7, 11, 13)
-    assert srgb_to_linear((0.5, 1.0)) == pytest.approx((0.21404114, 1.0))
+    pair = srgb_to_linear((0.5, 1.0))
+    assert type(pair) is tuple and [type(v) for v in pair] == [float, float]
+    assert pair == pytest.approx((0.21404114, 1.0))
 
 
 def test_rgb255_to_unit():
     assert rgb255_to_unit(255, 0, 51) == (1.0, 0.0, 0.2)
-    assert all(isinstance(v, float) for v in rgb255_to_unit(1, 2, 3))
+    assert [type(v) for v in rgb255_to_unit(1, 2, 3)] == [float, float, float]
+    assert rgb255_to_unit(1, 2, 3) == pytest.approx((1 / 255, 2 / 255, 3 / 255), rel=1e-12)
 
 
 def min_pairwise(colors) -> float:

@@ -27,12 +27,14 @@ def assert_error(path: Path, line: int | None, *words: str) -> str:
     with pytest.raises(ColorTableError) as info:
         read_color_table(path)
     message = str(info.value)
-    assert path.name in message
-    if line is not None:
-        assert f"{path}:{line}:" in message, message
+    assert message.startswith(f"{path}:{line if line is not None else ''}"), message
     assert "\n" not in message
+    # the words are looked for in the reason only, after "path:line: ": the file's own name
+    # ("noname.csv", "negative.csv") must not supply them
+    where, reason = message[len(str(path)) + 1 :].split(": ", 1)
+    assert where.isdigit(), message
     for word in words:
-        assert word.lower() in message.lower(), message
+        assert word.lower() in reason.lower(), message
     return message
 
 
@@ -84,11 +86,12 @@ ITKSNAP_TEXT = """\
 
 def test_seed_csv(tmp_path):
     table = read_color_table(write(tmp_path, "colors.txt", SEED_TEXT))
-    assert isinstance(table, ColorTable)
-    assert table.dialect == "seed"
-    assert sorted(table.entries) == [0, 1, 2]
-    entry = table.entries[2]
-    assert entry == TableEntry(2, "left_lateral_ventricle", srgb(88, 106, 215), 3)
+    assert type(table) is ColorTable and table.dialect == "seed"
+    assert table.entries == {
+        0: TableEntry(0, "background", (0.0, 0.0, 0.0), 1),
+        1: TableEntry(1, "white_matter", srgb(245, 245, 245), 2),
+        2: TableEntry(2, "left_lateral_ventricle", srgb(88, 106, 215), 3),
+    }
 
 
 @pytest.mark.parametrize(
@@ -188,15 +191,16 @@ def test_seed_real_file():
 
 def test_missing_file(tmp_path):
     path = tmp_path / "nope.txt"
-    with pytest.raises(ColorTableError, match="colour table not found") as info:
+    with pytest.raises(ColorTableError) as info:
         read_color_table(path)
-    assert str(path) in str(info.value)
-    assert isinstance(info.value, LabelVolumesError)
+    assert str(info.value) == f"colour table not found: {path}"
+    assert isinstance(info.value, LabelVolumesError) and info.value.exit_code == 1
 
 
 def test_directory(tmp_path):
-    with pytest.raises(ColorTableError, match="not a file"):
+    with pytest.raises(ColorTableError) as info:
         read_color_table(tmp_path)
+    assert str(info.value) == f"{tmp_path}: colour table is not a file"
 
 
 @pytest.mark.parametrize("text", ["", "\n\n   \n", "# only\n# comments\n"])

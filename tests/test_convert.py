@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -87,7 +88,8 @@ def test_grids_are_sparse_fog_volumes_with_metadata(converted):
     assert grid.gridClass == openvdb().GridClass.FOG_VOLUME
     assert grid["label"] == 300
     assert grid["structure_name"] == "corpus_callosum" == s.name
-    assert grid["color"] == pytest.approx(s.color)
+    table = (250 / 255, 222 / 255, 96 / 255)  # data/sample_colors.txt: 300,corpus_callosum,...
+    assert grid["color"] == pytest.approx(table) and s.color == pytest.approx(table)
     assert grid["source"] == "sample_labels.mha"
     values, _ = dense(grid)
     active = grid.activeVoxelCount()
@@ -124,7 +126,7 @@ def test_manifest_records_geometry_and_provenance(converted, sample_truth):
     assert data["units"] == "mm"
     assert data["dims"] == [96, 80, 64]
     assert data["spacing"] == pytest.approx([0.8, 0.8, 1.2])
-    assert len(data["source"]["sha256"]) == 64
+    assert data["source"]["sha256"] == hashlib.sha256(SAMPLE_LABELS.read_bytes()).hexdigest()
     assert data["source"]["path"].endswith("sample_labels.mha")
     file_m = np.asarray(data["file_index_to_world"])
     assert file_m[:3, 3] == pytest.approx(geometry["origin"])
@@ -144,6 +146,7 @@ def test_manifest_records_geometry_and_provenance(converted, sample_truth):
     # a flat label field: no hierarchy, no groups
     assert (first["acronym"], first["parent"], first["id_path"]) == (None, None, None)
     assert data["groups"] == []
+    assert first["name"] == "left_cerebral_cortex"  # data/sample_colors.txt, label 2
     assert read_manifest(converted.out).structure(2).name == first["name"]
 
 
@@ -208,8 +211,9 @@ def test_output_folder_not_empty_is_refused_and_left_alone(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    with pytest.raises(OutputError, match="not empty"):
+    with pytest.raises(OutputError) as info:
         convert(SAMPLE_LABELS, out)
+    assert str(info.value) == f"output folder is not empty: {out} (use --force to replace it)"
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
     convert(SAMPLE_LABELS, out, ConvertOptions(force=True, labels={1024}))
     assert sorted(p.name for p in out.iterdir()) == ["atlas.json", "structures"]
@@ -241,8 +245,9 @@ def test_all_background_field_is_refused(tmp_path):
 
     path = tmp_path / "empty.mha"
     sitk.WriteImage(sitk.Image([5, 4, 3], sitk.sitkInt16), str(path))
-    with pytest.raises(InputError, match="background"):
+    with pytest.raises(InputError) as info:
         convert(path, tmp_path / "out")
+    assert str(info.value) == f"{path}: every voxel is background (0): no labels to convert"
     assert not (tmp_path / "out").exists()
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -36,7 +37,7 @@ def _manifest(folder: Path) -> dict:
 
 
 def test_export_as_converted_ignores_the_edits(edited, tmp_path):
-    from label_volumes.addon.scene.atlas import atlas_folder
+    from label_volumes.addon.scene.objects import atlas_folder
 
     bpy, root = edited
     out = tmp_path / "as_converted"
@@ -56,8 +57,6 @@ def test_export_as_converted_ignores_the_edits(edited, tmp_path):
 
 
 def test_export_with_the_edited_look(edited, tmp_path):
-    from label_volumes.addon.plan.transfer import extinction_per_mm
-
     bpy, _ = edited
     out = tmp_path / "edited"
     assert bpy.ops.label_volumes.export_vdb(directory=str(out), edited_look=True) == {"FINISHED"}
@@ -70,7 +69,8 @@ def test_export_with_the_edited_look(edited, tmp_path):
     grid = read_grids(out / structures[13]["file"])[0]
     assert grid["opacity"] == pytest.approx(0.6, abs=1e-6)
     assert grid["unit_distance_mm"] == pytest.approx(1.0)
-    assert grid["extinction_per_mm"] == pytest.approx(extinction_per_mm(0.6, 1.0), rel=1e-5)
+    # VTK's opacity per unit distance: transmittance 1 - 0.6 per 1 mm, so -ln(0.4) per mm
+    assert grid["extinction_per_mm"] == pytest.approx(-math.log(1 - 0.6) / 1.0, rel=1e-5)
     assert tuple(read_grids(out / structures[300]["file"])[0]["color_srgb"]) == pytest.approx(
         (0.0, 0.3, 1.0), abs=1e-6
     )

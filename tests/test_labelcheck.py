@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +45,15 @@ def test_intensity_image_is_refused_before_the_heavy_work(tmp_path, no_grouping,
     with pytest.raises(InputError) as info:
         convert(path, tmp_path / "out")
     message = str(info.value)
-    assert message.startswith(f"{path}: this looks like an intensity image")
-    assert "--labels" in message and "--treat-as-labels" in message
-    assert "\n" not in message
+    # both ways out are named: "--labels" alone (the substring of "--treat-as-labels" would do)
+    assert re.fullmatch(
+        rf"{re.escape(str(path))}: this looks like an intensity image \(MRI/CT\), not a label "
+        r"field: \d+ distinct values, and only \d+\.\d % of labelled voxels repeat their "
+        r"neighbour's value \(label fields: over 30 %\)\. Choose the values with --labels, or "
+        r"insist with --treat-as-labels \(label-volumes convert or mesh; then render the "
+        r"converted folder\)",
+        message,
+    ), message
     assert not (tmp_path / "out").exists()
 
 

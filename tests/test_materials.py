@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from label_volumes.addon.plan.transfer import MAX_ALPHA, extinction_per_mm, opacity_per_unit
+from label_volumes.addon.scene.look import set_structure_look
 from label_volumes.convert.colors import linear_to_srgb
 
 from helpers import UPDATE_SNAPSHOTS_ENV, check_snapshot
@@ -100,7 +101,7 @@ class Scene:
         self.scene.collection.objects.link(obj)
         obj.parent = self.root
         materials.assign_material(obj, self.material)
-        materials.set_structure_look(obj, **look)
+        set_structure_look(obj, **look)
         return obj
 
     def render(self) -> np.ndarray:
@@ -192,21 +193,20 @@ def test_atlas_material_snapshot(scene):
 
 
 def test_set_structure_look_properties(scene):
-    from label_volumes.addon.scene import volume_material as materials
 
     obj = scene.structure("s", 4, color_srgb=(0.2, 0.6, 0.9), alpha=0.25, unit_distance_mm=2.0)
     assert obj["lv_extinction"] == pytest.approx(-math.log(0.75) / 2.0)
     assert list(obj["lv_color"]) == pytest.approx([0.0331, 0.3185, 0.7874], abs=1e-4)
     assert obj["lv_clipped"] == 1.0
-    materials.set_structure_look(obj, alpha=0.5)  # keeps colour and unit distance
+    set_structure_look(obj, alpha=0.5)  # keeps colour and unit distance
     assert obj["lv_extinction"] == pytest.approx(-math.log(0.5) / 2.0)
     assert list(obj["lv_color_srgb"]) == pytest.approx([0.2, 0.6, 0.9])
-    materials.set_structure_look(obj, visible=False, clipped=False)
+    set_structure_look(obj, visible=False, clipped=False)
     assert obj.hide_render and obj.hide_viewport and obj["lv_clipped"] == 0.0
     with pytest.raises(ValueError, match=r"^opacity must be in \[0, 1\], got 2.0$"):
-        materials.set_structure_look(obj, alpha=2.0)
+        set_structure_look(obj, alpha=2.0)
     with pytest.raises(ValueError, match=r"^color_srgb must be 3 values in 0..1, got \(1.0, 0.0\)"):
-        materials.set_structure_look(obj, color_srgb=(1.0, 0.0))
+        set_structure_look(obj, color_srgb=(1.0, 0.0))
     assert obj["lv_alpha"] == 0.5  # nothing written by the failed calls
 
 
@@ -220,7 +220,6 @@ def test_slab_and_opaque_colour_are_exact_and_edits_need_no_rebuild(scene):
     0.98 ** 40; alpha 1 on black shows the table colour exactly; a hidden structure nothing.
     Every edit is a property the shared material reads: its node tree never changes.
     """
-    from label_volumes.addon.scene import volume_material as materials
     from label_volumes.addon.scene.nodes import tree_snapshot
 
     obj = scene.structure("cube", 40, color_srgb=(1.0, 0.0, 0.0), alpha=0.05, unit_distance_mm=1)
@@ -230,13 +229,13 @@ def test_slab_and_opaque_colour_are_exact_and_edits_need_no_rebuild(scene):
     assert r == pytest.approx(1.0, abs=TOL)
     assert g == pytest.approx(expected, abs=TOL)
     assert b == pytest.approx(expected, abs=TOL)
-    materials.set_structure_look(obj, alpha=0.02)
+    set_structure_look(obj, alpha=0.02)
     assert centre(scene.render())[1] == pytest.approx(linear_to_srgb(0.98**40), abs=TOL)  # 0.70
     scene.background((0.0, 0.0, 0.0))
     color = (0.2, 0.6, 0.9)
-    materials.set_structure_look(obj, color_srgb=color, alpha=1.0)
+    set_structure_look(obj, color_srgb=color, alpha=1.0)
     assert centre(scene.render()) == pytest.approx(color, abs=TOL)
-    materials.set_structure_look(obj, visible=False)
+    set_structure_look(obj, visible=False)
     assert centre(scene.render()) == pytest.approx((0.0, 0.0, 0.0), abs=TOL)
     assert tree_snapshot(scene.material.node_tree) == before  # nothing was rebuilt
 

@@ -6,6 +6,7 @@ input or options fail cleanly.
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -101,22 +102,27 @@ def test_mesh_command_writes_one_glb(tmp_path, capsys):
     assert code == 0, err
     assert stdout.startswith("wrote 12 meshes, ")
     assert len(read_mesh_file(out)) == 12
-    assert oct(out.stat().st_mode & 0o777) != oct(0o600)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert oct(out.stat().st_mode & 0o777) == oct(0o666 & ~umask)  # an ordinary file, not 0600
     assert [p.name for p in tmp_path.iterdir()] == ["brain.glb"]  # no partial file left
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--mesh-smoothing", "-1"], "--mesh-smoothing must be an iteration count"),
-        (["--decimate", "0"], "--decimate is the fraction of triangles to keep"),
-        (["--decimate", "1.5"], "--decimate is the fraction of triangles to keep"),
+        (["--mesh-smoothing", "-1"], "--mesh-smoothing must be an iteration count from 0 to 200, "
+         "got -1"),
+        (["--decimate", "0"], "--decimate is the fraction of triangles to keep, in (0, 1], "
+         "got 0.0"),
+        (["--decimate", "1.5"], "--decimate is the fraction of triangles to keep, in (0, 1], "
+         "got 1.5"),
     ],
-)
+)  # fmt: skip
 def test_bad_mesh_options_exit_2(tmp_path, capsys, args, message):
     code, _, err = run(capsys, "mesh", str(SAMPLE), "-o", str(tmp_path / "m"), *args)
     assert code == 2
-    assert message in err.strip().splitlines()[-1]
+    assert err.strip().splitlines() == [f"label-volumes: error: {message}"]
     assert not (tmp_path / "m").exists()
 
 
@@ -158,7 +164,8 @@ def test_mesh_refuses_an_intensity_image_and_a_single_ply(tmp_path, capsys):
     nib.save(nib.Nifti1Image(fields.intensity_image(n=48), np.eye(4)), str(t1))
     code, _, err = run(capsys, "mesh", str(t1), "-o", str(tmp_path / "t1.glb"))
     assert code == 1
-    assert f"{t1}: this looks like an intensity image" in err
+    (line,) = err.strip().splitlines()
+    assert line.startswith(f"label-volumes: error: {t1}: this looks like an intensity image")
     assert list(tmp_path.iterdir()) == [t1]
     small = tmp_path / "ct.nii"
     nib.save(nib.Nifti1Image(fields.intensity_image(n=16, dtype=np.uint8), np.eye(4)), str(small))
@@ -168,7 +175,10 @@ def test_mesh_refuses_an_intensity_image_and_a_single_ply(tmp_path, capsys):
     assert out.startswith("wrote ") and (tmp_path / "ct.glb").is_file()
     code, _, err = run(capsys, "mesh", str(SAMPLE), "-o", str(tmp_path / "x.ply"))
     assert code == 2
-    assert "-o " in err and ".ply meshes are one file per structure: give a folder" in err
+    assert err.strip().splitlines() == [
+        f"label-volumes: error: -o {tmp_path / 'x.ply'}: .ply meshes are one file per structure: "
+        "give a folder (with --format ply), or a .glb file for all of them in one"
+    ]
     assert not (tmp_path / "x.ply").exists()
 
 
@@ -182,10 +192,13 @@ def test_mesh_never_replaces_a_folder_holding_its_input_and_warns_of_absent_labe
     field.write_bytes(SAMPLE.read_bytes())
     code, _, err = run(capsys, "mesh", str(field), "-o", str(work), "--force")
     assert code == 2
-    assert "the output folder holds the label field" in err
+    assert err.strip().splitlines() == [
+        f"label-volumes: error: -o {work}: the output folder holds the label field {field}, "
+        "which replacing it would delete; choose another output folder"
+    ]
     assert sorted(p.name for p in work.iterdir()) == ["labels.mha"]
     code, out, err = run(capsys, "mesh", str(SAMPLE), "-o", str(tmp_path / "m.glb"),
                          "--labels", "40,41,999")  # fmt: skip
     assert code == 0, err
     assert out.startswith("wrote 2 meshes, ")
-    assert "warning: 1 labels asked for do not occur in the volume: 999" in err
+    assert "warning: 1 labels asked for do not occur in the volume: 999" in err.splitlines()

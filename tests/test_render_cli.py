@@ -179,7 +179,7 @@ def test_colors_with_a_converted_folder_exit_2(tmp_path, capsys):
 
 def test_colors_with_a_brainglobe_folder_are_accepted(tmp_path):
     """A BrainGlobe (or OME-Zarr) folder is a label field: a table may rename and recolour."""
-    from label_volumes.addon.plan.jobs import check_job
+    from label_volumes.addon.plan.checks import check_job
 
     from zarr_fixtures import write_brainglobe_classic
 

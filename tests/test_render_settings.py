@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from label_volumes.addon.plan import looks
 from label_volumes.addon.plan.jobs import RenderSettings
 from label_volumes.addon.plan.presets import DEFAULT_PRESET, PRESET_NAMES, preset_items
+from label_volumes.addon.plan.vtk_camera import VtkCamera
 from label_volumes.addon.render import settings as rs
 from label_volumes.addon.render.settings import (
     PRESETS,
@@ -20,7 +22,7 @@ from label_volumes.addon.render.settings import (
     preset_pending,
     render_still,
 )
-from label_volumes.addon.scene.camera import VtkCamera, set_vtk_camera
+from label_volumes.addon.scene.camera import set_vtk_camera
 from label_volumes.convert.colors import srgb_to_linear
 from label_volumes.convert.errors import ArgumentError
 
@@ -44,8 +46,30 @@ def _scene_with_camera(bpy):
     return scene
 
 
+def cycles_offers_oidn(bpy) -> bool:
+    """Whether Cycles itself offers OpenImageDenoise: a scene's denoiser choice (an enum Cycles
+    fills with the denoisers its build has) takes it. Asked of Cycles, not of
+    settings.denoising_available(), the function under test."""
+    scene = bpy.data.scenes.new("denoiser probe")
+    try:
+        scene.cycles.denoiser = "OPENIMAGEDENOISE"
+    except TypeError as exc:  # enum "OPENIMAGEDENOISE" not found in (...)
+        assert "not found" in str(exc), exc
+        return False
+    else:
+        return scene.cycles.denoiser == "OPENIMAGEDENOISE"
+    finally:
+        bpy.data.scenes.remove(scene)
+
+
+@pytest.fixture
+def oidn(blender) -> bool:
+    """Whether this Cycles has OpenImageDenoise (see cycles_offers_oidn)."""
+    return cycles_offers_oidn(blender)
+
+
 @pytest.mark.parametrize("preset", sorted(PRESETS))
-def test_preset_values_are_applied(blender, preset: str) -> None:
+def test_preset_values_are_applied(blender, oidn, preset: str) -> None:
     scene = blender.data.scenes[0]
     p = cfg(scene, preset=preset, size=(64, 48), background=(1, 1, 1))
     assert p == PRESETS[preset]
@@ -56,7 +80,7 @@ def test_preset_values_are_applied(blender, preset: str) -> None:
     assert cy.volume_biased is True
     assert math.isclose(cy.volume_step_rate, p.volume_step_rate, rel_tol=1e-6)
     assert cy.volume_max_steps == p.volume_max_steps
-    assert cy.use_denoising == (p.use_denoising and rs.denoising_available())
+    assert cy.use_denoising == (p.use_denoising and oidn)
     assert cy.pixel_filter_type == p.pixel_filter_type
     assert math.isclose(cy.filter_width, p.filter_width, rel_tol=1e-6)
     assert cy.volume_bounces == 0 and cy.max_bounces == 0  # emission-absorption
@@ -110,10 +134,9 @@ def test_defaults_come_from_their_one_definition() -> None:
 
     from label_volumes.addon.plan.jobs import RenderJob
     from label_volumes.addon.plan.presets import DEFAULT_BACKGROUND, DEFAULT_SIZE
+    from label_volumes.addon.plan.vtk_camera import DEFAULT_VIEW_ANGLE_DEG
     from label_volumes.addon.properties import groups as properties
     from label_volumes.addon.render.cli import add_render_parser
-    from label_volumes.addon.scene import volume_material as materials
-    from label_volumes.addon.scene.camera import DEFAULT_VIEW_ANGLE_DEG
     from label_volumes.addon.ui.operators import edit as operators_edit
 
     def default(cls, name):
@@ -128,9 +151,9 @@ def test_defaults_come_from_their_one_definition() -> None:
     assert job.background == RenderSettings().background == tuple(default(scene, "background"))
     assert job.background == DEFAULT_BACKGROUND == (1.0, 1.0, 1.0)
     assert job.opacity == default(atlas, "opacity") == default(atlas, "selection_opacity")
-    assert job.opacity == default(op, "opacity") == materials.DEFAULT_ALPHA == 0.25
+    assert job.opacity == default(op, "opacity") == looks.DEFAULT_ALPHA == 0.25
     assert job.unit_distance == default(atlas, "unit_distance")
-    assert job.unit_distance == materials.DEFAULT_UNIT_DISTANCE_MM == 1.0
+    assert job.unit_distance == looks.DEFAULT_UNIT_DISTANCE_MM == 1.0
     assert job.camera_view_angle == VtkCamera((0, 0, 1), (0, 0, 0), (0, 1, 0)).view_angle_deg
     assert job.camera_view_angle == DEFAULT_VIEW_ANGLE_DEG == 30.0
     sub = argparse.ArgumentParser().add_subparsers()
@@ -142,7 +165,7 @@ def test_defaults_come_from_their_one_definition() -> None:
     ]  # fmt: skip
 
 
-def test_overrides_and_options(blender) -> None:
+def test_overrides_and_options(blender, oidn) -> None:
     scene = blender.data.scenes[0]
     cfg(scene, preset="final", samples=3, threads=1, transparent=True, lit=True)
     assert scene.cycles.samples == 3
@@ -151,7 +174,7 @@ def test_overrides_and_options(blender) -> None:
     assert scene.render.image_settings.color_mode == "RGBA"
     assert scene.cycles.volume_bounces > 0
     cfg(scene, preset="draft", denoise=True)
-    assert scene.cycles.use_denoising == rs.denoising_available()
+    assert scene.cycles.use_denoising == oidn
     assert scene.render.threads_mode == "AUTO"
 
 
@@ -194,9 +217,11 @@ def test_world_colour_is_scene_linear(blender) -> None:
     )
 
 
-def test_denoiser_is_in_this_build() -> None:
-    pytest.importorskip("bpy")
-    assert rs.denoising_available()
+def test_denoiser_is_in_this_build(blender) -> None:
+    """Blender's own builds for every platform of the manifest (linux-x64, windows-x64,
+    macos-arm64), the bpy wheels among them, ship Cycles with OpenImageDenoise."""
+    assert cycles_offers_oidn(blender) is True
+    assert rs.denoising_available() is True
 
 
 @pytest.mark.render
@@ -290,11 +315,11 @@ def test_a_failed_render_leaves_nothing_behind(blender, tmp_path: Path, monkeypa
     assert dest.read_bytes() == b"previous image"
 
 
-def test_lit_shading_takes_more_samples_and_denoises(blender) -> None:
+def test_lit_shading_takes_more_samples_and_denoises(blender, oidn) -> None:
     scene = blender.data.scenes[0]
     applied = cfg(scene, preset="draft", lit=True)
     assert scene.cycles.samples == PRESETS["draft"].lit_samples == applied.samples > 1
-    assert scene.cycles.use_denoising == rs.denoising_available()
+    assert scene.cycles.use_denoising == oidn
     assert scene.cycles.volume_bounces > 0
     cfg(scene, preset="draft", lit=False)
     assert scene.cycles.samples == PRESETS["draft"].samples and not scene.cycles.use_denoising

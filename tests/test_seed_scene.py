@@ -69,7 +69,7 @@ def seed_job(source: Path, colors: Path, output: Path):
 
 
 def test_seed_scene_matches_reference(seed_atlas, blender, tmp_path, monkeypatch):
-    from label_volumes.addon.scene.build import render_jobs
+    from label_volumes.addon.render.frame_loop import render_jobs
 
     reference = SEED_REFERENCE / "4-gpu-raycast-clipped.png"
     if not reference.is_file():
@@ -91,7 +91,7 @@ def test_display_compositing_comes_closer_to_vtk(seed_atlas, blender, tmp_path, 
     """VTK 5 blended display values: with ``compositing="display"`` our mean colour inside the
     silhouette moves onto the reference's (measured: 132/159/150 against 137/147/141, where
     linear blending gives 151/171/160) and the mean difference drops from 25.6 to 22.8."""
-    from label_volumes.addon.scene.build import render_jobs
+    from label_volumes.addon.render.frame_loop import render_jobs
 
     reference = SEED_REFERENCE / "4-gpu-raycast-clipped.png"
     if not reference.is_file():

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from label_volumes.addon.scene.look import set_structure_look
 from label_volumes.convert.colors import linear_to_srgb, srgb_to_linear
 
 from helpers import COLORS, SAMPLE, check_snapshot, run
@@ -67,8 +68,8 @@ class View:
 
     def __init__(self, bpy, folder: Path, tmp: Path, background=(1.0, 1.0, 1.0)):
         from label_volumes.addon.plan.jobs import RenderSettings
+        from label_volumes.addon.render.job_scene import prepare_render
         from label_volumes.addon.scene import atlas
-        from label_volumes.addon.scene.build import prepare_render
 
         self.bpy, self.tmp, self.count = bpy, tmp, 0
         self.scene = bpy.data.scenes[0]
@@ -87,10 +88,9 @@ class View:
     def look(self, **look) -> None:
         """set_structure_look on both cubes, then surfaces made where asked for."""
         from label_volumes.addon.scene import surfaces
-        from label_volumes.addon.scene import volume_material as materials
 
         for obj in (self.left, self.right):
-            materials.set_structure_look(obj, **look)
+            set_structure_look(obj, **look)
         surfaces.ensure_surfaces(self.atlas.root)
 
     def render(self) -> np.ndarray:
@@ -153,8 +153,8 @@ def test_opaque_flat_surface_is_its_table_colour_and_half_alpha_blends_over_whit
 def test_display_compositing_blends_display_values(blender, cubes, tmp_path):
     """Under ``--compositing display`` (the volumes' VTK 5 blend) surfaces blend the same way."""
     from label_volumes.addon.plan.jobs import RenderSettings
+    from label_volumes.addon.render.job_scene import prepare_render
     from label_volumes.addon.scene import volume_material as materials
-    from label_volumes.addon.scene.build import prepare_render
 
     view = View(blender, cubes, tmp_path)
     materials.set_compositing(view.atlas.material, "display")
@@ -182,13 +182,13 @@ def test_surface_edits_are_live_and_need_no_rebuild(blender, cubes, tmp_path):
     volume_before = tree_snapshot(view.atlas.material.node_tree)
     assert not view.left.hide_render  # both: the volume stays
 
-    materials.set_structure_look(view.left, color_srgb=(0.1, 0.3, 0.9))
+    set_structure_look(view.left, color_srgb=(0.1, 0.3, 0.9))
     assert at_mm(view.render(), -20.0) == pytest.approx((0.1, 0.3, 0.9), abs=TOL)
     view.scene.world.node_tree.nodes["Background"].inputs["Color"].default_value = (1, 1, 1, 1)
-    materials.set_structure_look(view.left, display="surface", surface_alpha=0.5)
+    set_structure_look(view.left, display="surface", surface_alpha=0.5)
     blend = [float(linear_to_srgb(0.5 * float(srgb_to_linear(c)) + 0.5)) for c in (0.1, 0.3, 0.9)]
     assert at_mm(view.render(), -20.0) == pytest.approx(blend, abs=TOL)
-    materials.set_structure_look(view.left, visible=False)
+    set_structure_look(view.left, visible=False)
     assert at_mm(view.render(), -20.0) == pytest.approx((1.0, 1.0, 1.0), abs=TOL)
     assert not surfaces.structure_visible(view.left)
     materials.set_shading(view.atlas.material, "lit")  # the surfaces follow: Principled BSDF
@@ -203,7 +203,6 @@ def test_surface_edits_are_live_and_need_no_rebuild(blender, cubes, tmp_path):
 def test_clip_plane_cuts_surfaces_exactly_like_volumes(blender, cubes, tmp_path):
     """The clip test of test_clip.py, once with volumes and once with surfaces."""
     from label_volumes.addon.scene import clip
-    from label_volumes.addon.scene import volume_material as materials
 
     view = View(blender, cubes, tmp_path, background=(0.0, 0.0, 0.0))
     seen = {}
@@ -216,9 +215,9 @@ def test_clip_plane_cuts_surfaces_exactly_like_volumes(blender, cubes, tmp_path)
         px = view.render()
         half = counts(px)
         green_cols = np.flatnonzero(((px[..., 1] > 0.5) & (px[..., 0] < 0.5)).any(axis=0))
-        materials.set_structure_look(view.right, clipped=False)  # exempt
+        set_structure_look(view.right, clipped=False)  # exempt
         exempt = counts(view.render())
-        materials.set_structure_look(view.right, clipped=True)
+        set_structure_look(view.right, clipped=True)
         clip.remove_clip(plane)
         seen[mode] = (full, cut, half, exempt, int(green_cols[0]))
     for full, cut, half, exempt, _ in seen.values():
@@ -245,7 +244,7 @@ def test_meshes_are_made_on_demand_into_the_folder_or_the_cache(blender, tmp_pat
     lines = []
     for obj in loaded.structures.values():
         surfaces.set_surface_look(obj, display="surface")
-    made = surfaces.ensure_surfaces(loaded.root, progress=lines.append)
+    made = surfaces.ensure_surfaces(loaded.root, say=lines.append)
     assert len(made) == 2 and lines[0].startswith("making meshes of 2 structures from cubes.mha")
     assert (folder / "meshes" / "atlas.glb").is_file()
     assert {s.mesh_file for s in read_manifest(folder).structures} == {"meshes/atlas.glb"}
@@ -297,7 +296,8 @@ def test_render_cli_look_surface_makes_meshes_once(tmp_path, monkeypatch, capsys
 
 
 def test_spec_items_and_toml_keys_for_surfaces(tmp_path):
-    from label_volumes.addon.plan.jobs import job_from_values, parse_structure_spec
+    from label_volumes.addon.plan.jobs import parse_structure_spec
+    from label_volumes.addon.plan.values import job_from_values
     from label_volumes.convert.errors import ArgumentError
 
     spec = parse_structure_spec("cortex*=surface:0.3,#ff0000")

@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from test_clip import delete_like_a_user
 
+from label_volumes.addon.scene.look import set_structure_look
+
 import helpers
 from helpers import FakeLayout
 from helpers import render_pixels as _render_pixels
@@ -35,7 +37,7 @@ def test_a_structure_deleted_by_hand_leaves_the_list(loaded):
     import bpy
 
     from label_volumes.addon.properties import groups as properties
-    from label_volumes.addon.scene import atlas
+    from label_volumes.addon.scene import objects
     from label_volumes.addon.ui import panel
     from label_volumes.addon.ui.operators import render as operators_render
 
@@ -45,7 +47,7 @@ def test_a_structure_deleted_by_hand_leaves_the_list(loaded):
     assert "corpus_callosum" in bpy.data.objects  # still in bpy.data, parented to the root
     assert "corpus_callosum" not in _shown_names(settings)
     assert len(_shown_names(settings)) == 11
-    assert 300 not in atlas.structure_objects(loaded)
+    assert 300 not in objects.structure_objects(loaded)
     bpy.ops.label_volumes.select_structures(action="ALL")
     assert not _items(loaded)[300].selected
     assert sum(it.selected for it in settings.structures) == 11
@@ -57,7 +59,6 @@ def test_a_structure_deleted_by_hand_leaves_the_list(loaded):
 
 
 def test_hiding_in_the_outliner_shows_in_the_list(loaded):
-    from label_volumes.addon.scene import volume_material as materials
 
     item = _items(loaded)[2]
     obj = item.object
@@ -65,7 +66,7 @@ def test_hiding_in_the_outliner_shows_in_the_list(loaded):
     assert item.visible is False
     item.visible = True  # the list's eye writes the object
     assert obj.hide_render is False and obj.hide_viewport is False
-    materials.set_structure_look(obj, color_srgb=(0.1, 0.2, 0.3), alpha=0.7, clipped=False)
+    set_structure_look(obj, color_srgb=(0.1, 0.2, 0.3), alpha=0.7, clipped=False)
     assert tuple(item.color) == pytest.approx((0.1, 0.2, 0.3), abs=1e-6)
     assert item.opacity == pytest.approx(0.7) and item.clipped is False
 
@@ -109,7 +110,7 @@ def test_undoing_a_clip_deletion_brings_its_cut_back(loaded):
 def test_a_blend_copied_elsewhere_finds_its_atlas_or_says_why(loaded, tmp_path):
     import bpy
 
-    from label_volumes.addon.scene import atlas
+    from label_volumes.addon.scene import objects
     from label_volumes.convert.errors import InputError
 
     scene = bpy.context.scene
@@ -140,7 +141,7 @@ def test_a_blend_copied_elsewhere_finds_its_atlas_or_says_why(loaded, tmp_path):
         bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "third.png"))
     assert not (tmp_path / "third.png").exists()
     with pytest.raises(InputError, match=r"copy the atlas folder along with the \.blend"):
-        atlas.resolve_grid_paths(bpy.context.scene.label_volumes.atlas)
+        objects.resolve_grid_paths(bpy.context.scene.label_volumes.atlas)
 
 
 @pytest.mark.render

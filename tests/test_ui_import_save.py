@@ -26,15 +26,15 @@ loaded = helpers.loaded
 def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels, sample_colors):
     import bpy
 
-    from label_volumes.addon.scene import atlas
+    from label_volumes.convert import cache
     from label_volumes.convert.manifest import read_manifest
 
     root = loaded
     assert root is not None and root.type == "EMPTY"
     folder = Path(root["lv_atlas"])
     # The import operator converted into the cache folder that cached_conversion reuses.
-    assert folder == atlas.cache_folder(sample_labels, sample_colors).resolve()
-    assert atlas.cached_conversion(sample_labels, sample_colors).resolve() == folder
+    assert folder == cache.cache_folder(sample_labels, sample_colors).resolve()
+    assert cache.cached_conversion(sample_labels, sample_colors).resolve() == folder
     manifest = read_manifest(folder)
     items = _items(root)
     assert list(items) == [s.label for s in manifest.structures]
@@ -55,7 +55,7 @@ def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels
     # A smoothing set on the operator (a 32-bit float property) keys the cache like the library.
     bpy.ops.label_volumes.import_label_field(filepath=str(sample_labels), smooth=0.3)
     folder = Path(bpy.context.scene.label_volumes.atlas["lv_atlas"])
-    assert atlas.cached_conversion(sample_labels, smooth=0.3).resolve() == folder
+    assert cache.cached_conversion(sample_labels, smooth=0.3).resolve() == folder
     assert len(list((folder.parent).iterdir())) == 2
 
 
@@ -283,7 +283,7 @@ def test_paths_become_relative_when_loading_into_a_saved_blend(addon, tmp_path, 
         assert vol.grids.is_loaded, vol.grids.error_message
     # The project moved as a whole (the recorded absolute folder is gone): the atlas folder is
     # found from the relative paths, and the views still work.
-    from label_volumes.addon.scene.atlas import atlas_folder
+    from label_volumes.addon.scene.objects import atlas_folder
 
     moved = tmp_path / "moved"
     project.rename(moved)

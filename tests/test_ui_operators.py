@@ -11,6 +11,7 @@ pushes no undo step (Blender's rule for scripts).
 """
 
 import json
+import math
 import shutil
 
 import numpy as np
@@ -26,8 +27,13 @@ loaded = helpers.loaded
 # --- property updates -----------------------------------------------------------------------
 
 
+def extinction(alpha: float, unit_distance_mm: float) -> float:
+    """The extinction per mm of opacity ``alpha`` per ``unit_distance_mm`` (VTK's scalar opacity
+    unit distance): transmittance 1 - alpha over that distance, -ln(1 - alpha) / distance."""
+    return -math.log(1.0 - alpha) / unit_distance_mm
+
+
 def test_property_updates_change_the_values_the_shader_reads(loaded):
-    from label_volumes.addon.plan.transfer import extinction_per_mm
     from label_volumes.addon.scene import volume_material as materials
     from label_volumes.convert.colors import srgb_to_linear
 
@@ -43,7 +49,7 @@ def test_property_updates_change_the_values_the_shader_reads(loaded):
     assert tuple(obj["lv_color"]) == pytest.approx(srgb_to_linear((0.2, 0.4, 0.6)), abs=1e-6)
     item.opacity = 0.6
     assert obj["lv_alpha"] == pytest.approx(0.6)
-    assert obj["lv_extinction"] == pytest.approx(extinction_per_mm(0.6, 1.0))
+    assert obj["lv_extinction"] == pytest.approx(extinction(0.6, 1.0))
     item.visible = False
     assert obj.hide_render and obj.hide_viewport
     item.visible = True
@@ -54,12 +60,12 @@ def test_property_updates_change_the_values_the_shader_reads(loaded):
     settings.unit_distance = 2.0
     for it in settings.structures:
         assert it.object["lv_unit_distance_mm"] == 2.0
-        assert it.object["lv_extinction"] == pytest.approx(extinction_per_mm(it.opacity, 2.0))
+        assert it.object["lv_extinction"] == pytest.approx(extinction(it.opacity, 2.0))
     settings.opacity = 0.1
     for it in settings.structures:
         assert it.opacity == pytest.approx(0.1)
         assert it.object["lv_alpha"] == pytest.approx(0.1)
-        assert it.object["lv_extinction"] == pytest.approx(extinction_per_mm(0.1, 2.0))
+        assert it.object["lv_extinction"] == pytest.approx(extinction(0.1, 2.0))
     assert obj["lv_clipped"] == 0.0  # atlas-wide opacity keeps per-structure toggles
 
     settings.shading = "lit"
@@ -153,13 +159,14 @@ def test_clip_operators(loaded):
     clips = clip.clip_objects(root)
     assert [c["lv_clip_kind"] for c in clips] == ["box", "box", "plane"]
     box = clips[1]
-    assert tuple(box.location) == pytest.approx((0.0, 0.0, 50.0)) and box["lv_clip_invert"]
+    assert tuple(box.location) == pytest.approx((0.0, 0.0, 50.0)) and box["lv_clip_invert"] is True
+    assert clips[0]["lv_clip_invert"] is False and clips[2]["lv_clip_invert"] is False
     plane = clips[2]
     assert bpy.context.view_layer.objects.active == box
     bpy.ops.label_volumes.invert_clip(name=plane.name)
-    assert plane["lv_clip_invert"] is True or plane["lv_clip_invert"] == 1
+    assert plane["lv_clip_invert"] is True
     bpy.ops.label_volumes.invert_clip(name=plane.name)
-    assert not plane["lv_clip_invert"]
+    assert plane["lv_clip_invert"] is False
     bpy.ops.label_volumes.remove_clip(name=plane.name)
     assert len(clip.clip_objects(root)) == 2
     with pytest.raises(RuntimeError, match="is not a clip object"):
@@ -192,7 +199,7 @@ def test_standard_views_follow_the_atlas_orientation(loaded):
 def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     import bpy
 
-    from label_volumes.addon.scene.atlas import atlas_folder
+    from label_volumes.addon.scene.objects import atlas_folder
     from label_volumes.convert.manifest import read_manifest
     from label_volumes.convert.vdb import openvdb
 
@@ -214,8 +221,9 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     with pytest.raises(RuntimeError, match="export folder is not empty"):
         bpy.ops.label_volumes.export_vdb(directory=str(out))
     assert bpy.ops.label_volumes.export_vdb(directory=str(out), overwrite=True) == {"FINISHED"}
-    with pytest.raises(RuntimeError, match="onto itself"):
+    with pytest.raises(RuntimeError) as error:
         bpy.ops.label_volumes.export_vdb(directory=str(src))
+    assert str(error.value) == f"Error: cannot export the atlas onto itself: {src}\n"
     # A failure (a grid file gone) leaves no partial folder and no output.
     broken = tmp_path / "broken"
     shutil.copytree(src, broken)

@@ -28,6 +28,14 @@ ADDON_TYPES = (
 # --- registration ---------------------------------------------------------------------------
 
 
+#: The application handlers the add-on installs, one each (addon/properties/sync.py): paths made
+#: relative before saving, clip objects followed through deletions, undo/redo and loading, and
+#: the surfaces prepared before rendering.
+HANDLER_KINDS = (
+    "save_pre", "depsgraph_update_post", "undo_post", "redo_post", "load_post", "render_pre",
+)  # fmt: skip
+
+
 def _registration_state(bpy):
     from label_volumes.addon.properties import groups as properties
     from label_volumes.addon.ui import operators, panel
@@ -39,7 +47,7 @@ def _registration_state(bpy):
          if "label_volumes" in name.lower() or name.startswith("LabelVolumes")},
         hasattr(bpy.types.Object, "label_volumes"),
         hasattr(bpy.types.Scene, "label_volumes"),
-        len(bpy.app.handlers.save_pre),
+        tuple(len(getattr(bpy.app.handlers, kind)) for kind in HANDLER_KINDS),
         set(dir(bpy.ops.label_volumes)),
     )  # fmt: skip
 
@@ -49,14 +57,16 @@ def test_register_unregister_twice_leaves_nothing_behind(blender):
 
     bpy = blender
     before = _registration_state(bpy)
-    assert before[0] == set() and not before[2] and not before[3]
+    assert before[0] == set() and before[1] == set() and before[5] == set()
+    assert not before[2] and not before[3]
     for _ in range(2):
         label_volumes.register()
         registered, types, on_object, on_scene, handlers, ops = _registration_state(bpy)
         assert len(registered) == 24  # 24: Load Surfaces (issue 10)
         assert set(ADDON_TYPES) <= types
         assert {"import_label_field", "load_atlas", "export_vdb", "render_still"} <= ops
-        assert on_object and on_scene and handlers == before[3] + 1
+        assert on_object and on_scene
+        assert handlers == tuple(n + 1 for n in before[4])  # one of each kind, not two
         assert hasattr(bpy.types, "LABEL_VOLUMES_OT_render_still")
         label_volumes.unregister()
         assert _registration_state(bpy) == before
@@ -73,7 +83,11 @@ def test_panels_live_in_the_sidebar_tab(addon):
         panel = getattr(bpy.types, name)
         assert panel.bl_category == "Label Volumes"
         assert panel.bl_parent_id == "VIEW3D_PT_label_volumes"
+        assert panel.poll(bpy.context) is False, name  # no atlas loaded yet: hidden
     assert issubclass(bpy.types.LABEL_VOLUMES_UL_structures, bpy.types.UIList)
+    calls = []
+    main.draw(SimpleNamespace(layout=FakeLayout(calls)), bpy.context)
+    assert ("label", "No atlas loaded") in calls
 
 
 def test_panels_draw_existing_properties_and_operators(loaded):
@@ -84,9 +98,14 @@ def test_panels_draw_existing_properties_and_operators(loaded):
     bpy.ops.label_volumes.add_clip_plane()
     bpy.ops.label_volumes.add_clip_box()
     calls = []
+    main, *subpanels = panel.classes[1:]
+    assert main is bpy.types.VIEW3D_PT_label_volumes and not hasattr(main, "poll")  # always shown
+    assert [cls.__name__ for cls in subpanels] == list(ADDON_TYPES[2:7])
     for cls in panel.classes[1:]:
-        assert cls.poll(bpy.context) if hasattr(cls, "poll") else True
+        if cls is not main:
+            assert cls.poll(bpy.context) is True, cls.__name__  # an atlas is loaded: shown
         cls.draw(SimpleNamespace(layout=FakeLayout(calls)), bpy.context)
+    assert ("label", "No atlas loaded") not in calls
     drawn = {name for kind, name in calls if kind == "operator"}
     assert drawn == {o.bl_idname for o in operators.classes}
     assert ("list", "structures") in calls

@@ -14,12 +14,12 @@ Numbers interpolate along a cubic Hermite spline through the keys with Catmull-R
 inside and flat tangents at the first and last key (ease in and out; two keys give the
 smoothstep curve); before the first key and after the last the end values hold. Everything
 here is a pure function of the keys and the frame number, so any process renders any frame
-identically. No bpy; :mod:`.frames` turns a job and a frame number into a still job.
+identically. No bpy; :mod:`.frames` turns a job and a frame number into a still job, and
+:mod:`.checks` checks an animated job as a whole.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from ...convert.errors import ArgumentError
+from .numbers import is_number, vector
 
 __all__ = [
     "ANIMATION_KEYS",
@@ -79,16 +80,6 @@ ANIMATION_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 
-def _number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _vec(v: Any, n: int, what: str) -> tuple[float, ...]:
-    if not isinstance(v, list | tuple) or len(v) != n or not all(_number(x) for x in v):
-        raise ArgumentError(f"{what} needs {n} numbers, got {v!r}")
-    return tuple(float(x) for x in v)
-
-
 def parse_keys(key: str, value: Any, where: str) -> tuple[Any, ...]:
     """The keyframes of ``key`` (one of :data:`ANIMATION_KEYS`) from TOML tables, in frame
     order (structure keys in the order given); ArgumentError for anything else (unknown
@@ -122,20 +113,20 @@ def _parse_key(key: str, table: dict[str, Any], what: str) -> Any:
             if name not in table:
                 raise ArgumentError(f"{what}: a camera key needs a {name}")
         angle = table.get("view_angle", 30.0)
-        if not (_number(angle) and 0.0 < angle < 180.0):
+        if not (is_number(angle) and 0.0 < angle < 180.0):
             raise ArgumentError(f"{what}: view_angle must be in (0, 180) degrees, got {angle!r}")
         return CameraKey(
             frame,
-            _vec(table["position"], 3, f"{what}: position"),
-            _vec(table["focal_point"], 3, f"{what}: focal_point"),
-            _vec(table.get("view_up", (0.0, 0.0, 1.0)), 3, f"{what}: view_up"),
+            vector(table["position"], 3, f"{what}: position"),
+            vector(table["focal_point"], 3, f"{what}: focal_point"),
+            vector(table.get("view_up", (0.0, 0.0, 1.0)), 3, f"{what}: view_up"),
             float(angle),
         )
     if key in ("clip_plane_path", "clip_box_path"):
         name = ANIMATION_KEYS[key][0]
         if name not in table:
             raise ArgumentError(f"{what}: a key needs its {name}")
-        values = _vec(table[name], 6, f"{what}: {name}")
+        values = vector(table[name], 6, f"{what}: {name}")
         if name == "plane" and not any(values[3:]):
             raise ArgumentError(f"{what}: clip plane normal must not be zero")
         if name == "box" and not all(values[n] < values[n + 1] for n in (0, 2, 4)):
@@ -151,7 +142,7 @@ def _structure_key(table: dict[str, Any], frame: int, what: str) -> StructureKey
     opacity, visible = table.get("opacity"), table.get("visible")
     if opacity is None and visible is None:
         raise ArgumentError(f"{what}: a structure key needs an opacity or visible")
-    if opacity is not None and not (_number(opacity) and 0.0 <= opacity <= 1.0):
+    if opacity is not None and not (is_number(opacity) and 0.0 <= opacity <= 1.0):
         raise ArgumentError(f"{what}: opacity must be in 0..1, got {opacity!r}")
     if visible is not None and not isinstance(visible, bool):
         raise ArgumentError(f"{what}: visible must be true or false, got {visible!r}")
@@ -230,41 +221,3 @@ def frame_count(job: Any) -> int:
         return job.turntable
     last = [k.frame for name in ANIMATION_KEYS for k in getattr(job, name)]
     return max(last) + 1 if last else 1
-
-
-def check_animation(job: Any, where: str) -> None:
-    """Refuse (one line) animation values that contradict each other or the job."""
-    if job.frames < 0:
-        raise ArgumentError(f"{where}: frames must be >= 0")
-    if job.turntable and job.frames and job.turntable != job.frames:
-        raise ArgumentError(
-            f"{where}: turntable = {job.turntable} is one revolution in {job.turntable} frames; "
-            f"frames = {job.frames} disagrees (give one of them)"
-        )
-    if job.camera_path and (job.turntable or job.view or job.camera_position is not None):
-        raise ArgumentError(
-            f"{where}: camera_path moves the camera itself; it excludes turntable, view and "
-            "camera_position"
-        )
-    if job.clip_box_path and job.clip_box is not None:
-        raise ArgumentError(f"{where}: clip_box_path and clip_box exclude each other")
-    n = frame_count(job)
-    for name in ANIMATION_KEYS:
-        late = [k.frame for k in getattr(job, name) if k.frame >= n]
-        if late:
-            raise ArgumentError(
-                f"{where}: {name} has a key on frame {late[0]}, past the last frame {n - 1}"
-            )
-    if job.fps is not None and not (0 < job.fps <= 1000):
-        raise ArgumentError(f"{where}: fps must be in (0, 1000], got {job.fps}")
-    if job.movie is not None:
-        if job.movie.suffix.lower() != ".mp4":
-            raise ArgumentError(f"{where}: movie {job.movie}: the file must end in .mp4")
-        if any(v % 2 for v in job.size):
-            raise ArgumentError(
-                f"{where}: movie {job.movie.name}: H.264 needs an even width and height, "
-                f"got {job.size[0]}x{job.size[1]}"
-            )
-    from .frames import check_frames  # frames builds on jobs, which builds on this module
-
-    check_frames(job, where)

@@ -26,18 +26,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ... import __version__
 from ...convert.errors import ArgumentError
-from ..scene.camera import camera_problem
 from .animation import ANIMATION_KEYS, frame_count, interpolate, is_animated, structure_values
 from .jobs import RenderJob, StructureSpec, image_paths
 
 __all__ = [
     "Frame",
     "batch_frames",
-    "check_frames",
     "frame_of",
     "is_done",
     "parse_frame_range",
@@ -117,22 +113,6 @@ def _interpolated(keys: Sequence[Any], frame: int) -> tuple[float, ...]:
     return tuple(float(x) for x in value)
 
 
-def check_frames(job: RenderJob, where: str) -> None:
-    """Refuse a job whose interpolated cameras or clip planes degenerate on some frame."""
-    if not (job.camera_path or job.clip_plane_path):
-        return
-    for n in range(frame_count(job)):
-        still = frame_of(job, n).job
-        if job.camera_path:
-            problem = camera_problem(
-                still.camera_position, still.camera_focal_point, still.camera_view_up
-            )
-            if problem is not None:
-                raise ArgumentError(f"{where}: camera_path on frame {n}: {problem}")
-        if job.clip_plane_path and np.linalg.norm(still.clip_planes[-1][3:]) < 1e-9:
-            raise ArgumentError(f"{where}: clip_plane_path on frame {n}: the normal is zero")
-
-
 def batch_frames(jobs: Sequence[RenderJob]) -> list[Frame]:
     """Every image of the batch, numbered in job order."""
     out: list[Frame] = []
@@ -144,16 +124,15 @@ def batch_frames(jobs: Sequence[RenderJob]) -> list[Frame]:
 
 # ---------------------------------------------------------------------------- selections
 
-_RANGE = re.compile(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?")
-
 
 def parse_frame_range(text: str) -> tuple[int, int]:
     """``A-B`` (or ``A``) as the inclusive range (A, B) of image numbers, 0-based."""
-    m = _RANGE.fullmatch(text)
-    if m is None:
+    from ...convert.ranges import parse_range
+
+    bounds = parse_range(text)
+    if bounds is None:
         raise ArgumentError(f"--frames {text!r}: expected A-B (image numbers from 0), e.g. 0-23")
-    a = int(m[1])
-    b = int(m[2]) if m[2] is not None else a
+    a, b = bounds
     if b < a:
         raise ArgumentError(f"--frames {text!r}: the last image comes before the first")
     return a, b

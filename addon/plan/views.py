@@ -1,7 +1,7 @@
 """Standard anatomical views: a VTK camera looking at the atlas from one side of the subject.
 
 The sides are named in patient terms and mapped to world axes by the atlas's space (RAS or
-LPS); the box is framed like the default camera (:func:`.camera.framing_distance`).
+LPS); the box is framed like the default camera (:func:`.vtk_camera.framing_distance`).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..scene.camera import DEFAULT_VIEW_ANGLE_DEG, VtkCamera, framing_distance
+from .vtk_camera import DEFAULT_VIEW_ANGLE_DEG, VtkCamera, framing_distance
 
 Vec3 = tuple[float, float, float]
 

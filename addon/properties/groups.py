@@ -9,7 +9,7 @@ its settings along. The Scene only holds what is not per atlas (``Scene.label_vo
 :class:`LabelVolumesSceneSettings`): which atlas the panel shows, render and export settings.
 
 Every property is an RNA property, so edits are undoable and saved with the .blend. The update
-callbacks write the structure objects' custom properties (:func:`.materials.set_structure_look`)
+callbacks write the structure objects' custom properties (:func:`..scene.look.set_structure_look`)
 or the shared material's value nodes (:func:`.materials.set_shading`,
 :func:`.materials.set_edge_emphasis`): no node tree is ever rebuilt.
 
@@ -18,8 +18,6 @@ Paths: a ``save_pre`` handler makes the atlas volumes' file paths relative to th
 move.
 """
 
-import contextlib
-from collections.abc import Iterator
 from typing import Any
 
 import bpy
@@ -36,13 +34,14 @@ from bpy.props import (
 )
 
 from ...convert.manifest import Manifest
+from ..plan import looks
 from ..plan.presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, preset_items
 from ..plan.transfer import MAX_ALPHA
-from ..scene import atlas as atlas_mod
-from ..scene import surfaces
+from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from . import surface as surface_props
 from . import sync
+from .updates import set_look, set_look_of_all, suspended, updates_suspended
 
 SHADING_ITEMS = [
     ("emission", "Emission", "Colour is emitted, light only absorbed (VTK with shading off)"),
@@ -50,26 +49,12 @@ SHADING_ITEMS = [
 ]
 PRESET_ITEMS = preset_items()  # names and tooltips from the one preset table
 
-_suspended = 0  # > 0 while settings are filled in from the objects: updates do nothing
-
-
-@contextlib.contextmanager
-def updates_suspended() -> Iterator[None]:
-    """Within this block, property updates do not write to objects or materials."""
-    global _suspended
-    _suspended += 1
-    try:
-        yield
-    finally:
-        _suspended -= 1
-
-
 # --- lookups --------------------------------------------------------------------------------
 
 
 def is_atlas_root(obj: Any) -> bool:
     """Whether ``obj`` is the root empty of a loaded atlas."""
-    return obj is not None and obj.type == "EMPTY" and atlas_mod.ATLAS_PROP in obj
+    return obj is not None and obj.type == "EMPTY" and objects.ATLAS_PROP in obj
 
 
 def name_matches(name: str, pattern: str) -> bool:
@@ -88,7 +73,7 @@ def name_matches(name: str, pattern: str) -> bool:
 def present_items(settings: Any) -> list[Any]:
     """The structure list's items whose object is still in a scene (not deleted by hand);
     groups (hierarchy rows without voxels) are not among them."""
-    linked = atlas_mod.objects_in_scenes()
+    linked = objects.objects_in_scenes()
     return [
         item for item in settings.structures
         if item.object is not None and item.object.as_pointer() in linked
@@ -114,32 +99,25 @@ def active_root(context: Any) -> Any | None:
 # --- update callbacks -----------------------------------------------------------------------
 
 
-def _look(item: Any, **look: Any) -> None:
-    """Write one look value to the item's object (nothing when the object is gone)."""
-    obj = item.object
-    if obj is not None and not _suspended:
-        materials.set_structure_look(obj, **look)
-
-
 def _get_color(self: Any) -> tuple[float, ...]:
     obj = self.object
     if obj is None:
-        return materials.DEFAULT_COLOR_SRGB
-    return tuple(obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB))
+        return looks.DEFAULT_COLOR_SRGB
+    return tuple(obj.get(materials.COLOR_SRGB_PROP, looks.DEFAULT_COLOR_SRGB))
 
 
 def _set_color(self: Any, value: Any) -> None:
-    _look(self, color_srgb=tuple(value))
+    set_look(self, color_srgb=tuple(value))
 
 
 def _get_opacity(self: Any) -> float:
     obj = self.object
-    alpha = materials.DEFAULT_ALPHA if obj is None else obj.get(materials.ALPHA_PROP)
-    return min(float(materials.DEFAULT_ALPHA if alpha is None else alpha), MAX_ALPHA)
+    alpha = looks.DEFAULT_ALPHA if obj is None else obj.get(materials.ALPHA_PROP)
+    return min(float(looks.DEFAULT_ALPHA if alpha is None else alpha), MAX_ALPHA)
 
 
 def _set_opacity(self: Any, value: float) -> None:
-    _look(self, alpha=float(value))
+    set_look(self, alpha=float(value))
 
 
 def _get_visible(self: Any) -> bool:
@@ -148,7 +126,7 @@ def _get_visible(self: Any) -> bool:
 
 
 def _set_visible(self: Any, value: bool) -> None:
-    _look(self, visible=bool(value))
+    set_look(self, visible=bool(value))
 
 
 def _get_clipped(self: Any) -> bool:
@@ -157,36 +135,30 @@ def _get_clipped(self: Any) -> bool:
 
 
 def _set_clipped(self: Any, value: bool) -> None:
-    _look(self, clipped=bool(value))
+    set_look(self, clipped=bool(value))
 
 
 def _update_opacity(self: Any, context: Any) -> None:
-    if _suspended:
-        return
-    for item in self.structures:
-        _look(item, alpha=self.opacity, unit_distance_mm=self.unit_distance)
+    set_look_of_all(self.structures, alpha=self.opacity, unit_distance_mm=self.unit_distance)
 
 
 def _update_unit_distance(self: Any, context: Any) -> None:
-    if _suspended:
-        return
-    for item in self.structures:
-        _look(item, unit_distance_mm=self.unit_distance)
+    set_look_of_all(self.structures, unit_distance_mm=self.unit_distance)
 
 
 def _update_shading(self: Any, context: Any) -> None:
-    if _suspended:
+    if suspended():
         return
-    material = atlas_mod.atlas_material_of(self.id_data)
+    material = objects.atlas_material_of(self.id_data)
     if material is not None:
         materials.set_shading(material, self.shading)
         surface_props.update_shading(self.id_data)
 
 
 def _update_edge(self: Any, context: Any) -> None:
-    if _suspended:
+    if suspended():
         return
-    material = atlas_mod.atlas_material_of(self.id_data)
+    material = objects.atlas_material_of(self.id_data)
     if material is not None:
         materials.set_edge_emphasis(material, self.edge_emphasis)
 
@@ -234,7 +206,7 @@ class LabelVolumesStructure(bpy.types.PropertyGroup):
         size=3,
         min=0.0,
         max=1.0,
-        default=materials.DEFAULT_COLOR_SRGB,
+        default=looks.DEFAULT_COLOR_SRGB,
         get=_get_color,
         set=_set_color,
     )
@@ -243,7 +215,7 @@ class LabelVolumesStructure(bpy.types.PropertyGroup):
         description="Opacity per unit distance (VTK's scalar opacity)",
         min=0.0,
         max=MAX_ALPHA,
-        default=materials.DEFAULT_ALPHA,
+        default=looks.DEFAULT_ALPHA,
         get=_get_opacity,
         set=_set_opacity,
     )
@@ -285,7 +257,7 @@ class LabelVolumesAtlasSettings(bpy.types.PropertyGroup):
         description="Atlas-wide opacity per unit distance: sets every structure's opacity",
         min=0.0,
         max=MAX_ALPHA,
-        default=materials.DEFAULT_ALPHA,
+        default=looks.DEFAULT_ALPHA,
         update=_update_opacity,
     )
     selection_opacity: FloatProperty(
@@ -293,14 +265,14 @@ class LabelVolumesAtlasSettings(bpy.types.PropertyGroup):
         description="The opacity 'apply opacity to selected' gives the selected structures",
         min=0.0,
         max=MAX_ALPHA,
-        default=materials.DEFAULT_ALPHA,
+        default=looks.DEFAULT_ALPHA,
     )
     unit_distance: FloatProperty(
         name="Unit Distance",
         description="The distance (mm) over which a structure's opacity applies",
         min=1e-4,
         soft_max=100.0,
-        default=materials.DEFAULT_UNIT_DISTANCE_MM,
+        default=looks.DEFAULT_UNIT_DISTANCE_MM,
         unit="NONE",
         update=_update_unit_distance,
     )
@@ -366,19 +338,19 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
     """
     from .tree import fill_items
 
-    objects = atlas_mod.structure_objects(root)
+    structures = objects.structure_objects(root)
     settings = root.label_volumes
     with updates_suspended():
-        fill_items(settings.structures, objects, manifest)  # the tree where there is one
-        first = next(iter(objects.values()), None)
+        fill_items(settings.structures, structures, manifest)  # the tree where there is one
+        first = next(iter(structures.values()), None)
         if first is not None:
-            alpha = first.get(materials.ALPHA_PROP, materials.DEFAULT_ALPHA)
+            alpha = first.get(materials.ALPHA_PROP, looks.DEFAULT_ALPHA)
             settings.opacity = min(float(alpha), MAX_ALPHA)
             settings.unit_distance = float(
-                first.get(materials.UNIT_DISTANCE_PROP, materials.DEFAULT_UNIT_DISTANCE_MM)
+                first.get(materials.UNIT_DISTANCE_PROP, looks.DEFAULT_UNIT_DISTANCE_MM)
             )
         surface_props.populate(settings, first)
-        material = atlas_mod.atlas_material_of(root)
+        material = objects.atlas_material_of(root)
         if material is not None:
             settings.shading = materials.shading(material)
             settings.edge_emphasis = float(material.get(materials.EDGE_PROP, 0.0))

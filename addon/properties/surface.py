@@ -1,10 +1,10 @@
-"""The panel's surface properties (issue 10), declared in :mod:`.properties` from these makers.
+"""The panel's surface properties (issue 10), declared in :mod:`.groups` from these makers.
 
 Per structure ``display`` (volume, surface, both) and ``surface_opacity`` read and write the
-volume object's properties (:func:`.materials.set_structure_look`); the atlas-wide ``look`` and
+volume object's properties (:func:`..scene.look.set_structure_look`); the atlas-wide ``look`` and
 ``surface_opacity`` set every structure. Choosing surface or both loads the meshes (made from
 the label field where the atlas folder has none, saying so on the console); the
-*Load Surfaces* operator (:mod:`.operators_surfaces`) does the same with a report.
+*Load Surfaces* operator (:mod:`..ui.operators.surfaces`) does the same with a report.
 """
 
 from __future__ import annotations
@@ -13,7 +13,10 @@ from typing import Any
 
 from bpy.props import EnumProperty, FloatProperty
 
+from ..plan.looks import DEFAULT_DISPLAY, DEFAULT_SURFACE_ALPHA, DISPLAY_MODES
 from ..scene import surfaces
+from ..scene.look import set_structure_look
+from .updates import set_look, set_look_of_all, suspended
 
 DISPLAY_ITEMS = [
     ("volume", "Volume", "The structure's volume (its grid)"),
@@ -27,66 +30,44 @@ def console(line: str) -> None:
     print(f"Label Volumes: {line}")
 
 
-def _suspended() -> bool:
-    from . import groups as properties
-
-    return bool(properties._suspended)
-
-
 def load_surfaces(root: Any) -> None:
     """Surface objects for every structure shown as surface or both (meshes made if needed)."""
     if root is not None:
-        surfaces.ensure_surfaces(root, progress=console)
+        surfaces.ensure_surfaces(root, say=console)
 
 
 def _get_display(self: Any) -> int:
     obj = self.object
-    mode = surfaces.DEFAULT_DISPLAY if obj is None else surfaces.display_of(obj)
-    return surfaces.DISPLAY_MODES.index(mode)
+    mode = DEFAULT_DISPLAY if obj is None else surfaces.display_of(obj)
+    return DISPLAY_MODES.index(mode)
 
 
 def _set_display(self: Any, value: int) -> None:
-    from ..scene import volume_material as materials
-
     obj = self.object
-    if obj is None or _suspended():
+    if obj is None or suspended():
         return
-    materials.set_structure_look(obj, display=DISPLAY_ITEMS[value][0])
+    set_structure_look(obj, display=DISPLAY_ITEMS[value][0])
     load_surfaces(obj.parent)
 
 
 def _get_surface_opacity(self: Any) -> float:
     obj = self.object
-    return surfaces.DEFAULT_SURFACE_ALPHA if obj is None else surfaces.surface_alpha_of(obj)
+    return DEFAULT_SURFACE_ALPHA if obj is None else surfaces.surface_alpha_of(obj)
 
 
 def _set_surface_opacity(self: Any, value: float) -> None:
-    from ..scene import volume_material as materials
-
-    obj = self.object
-    if obj is not None and not _suspended():
-        materials.set_structure_look(obj, surface_alpha=float(value))
+    set_look(self, surface_alpha=float(value))
 
 
 def _update_look(self: Any, context: Any) -> None:
-    from ..scene import volume_material as materials
-
-    if _suspended():
+    if suspended():
         return
-    for item in self.structures:
-        if item.object is not None:
-            materials.set_structure_look(item.object, display=self.look)
+    set_look_of_all(self.structures, display=self.look)
     load_surfaces(self.id_data)
 
 
 def _update_surface_opacity(self: Any, context: Any) -> None:
-    from ..scene import volume_material as materials
-
-    if _suspended():
-        return
-    for item in self.structures:
-        if item.object is not None:
-            materials.set_structure_look(item.object, surface_alpha=self.surface_opacity)
+    set_look_of_all(self.structures, surface_alpha=self.surface_opacity)
 
 
 def structure_display() -> Any:
@@ -101,7 +82,7 @@ def structure_surface_opacity() -> Any:
     """The per-structure surface opacity (reads and writes the volume object)."""
     return FloatProperty(
         name="Surface Opacity", description="The structure's surface opacity (one layer)",
-        min=0.0, max=1.0, default=surfaces.DEFAULT_SURFACE_ALPHA, subtype="FACTOR",
+        min=0.0, max=1.0, default=DEFAULT_SURFACE_ALPHA, subtype="FACTOR",
         get=_get_surface_opacity, set=_set_surface_opacity,
     )  # fmt: skip
 
@@ -118,7 +99,7 @@ def atlas_surface_opacity() -> Any:
     """The atlas-wide surface opacity: sets every structure's."""
     return FloatProperty(
         name="Surface Opacity", description="Every structure's surface opacity (one layer)",
-        min=0.0, max=1.0, default=surfaces.DEFAULT_SURFACE_ALPHA, subtype="FACTOR",
+        min=0.0, max=1.0, default=DEFAULT_SURFACE_ALPHA, subtype="FACTOR",
         update=_update_surface_opacity,
     )  # fmt: skip
 

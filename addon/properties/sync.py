@@ -9,7 +9,7 @@
 - Before saving, atlas volume paths become relative to the .blend (:func:`make_paths_relative`).
 - After loading a file, structure volumes whose grid files no longer resolve (a .blend copied
   to another folder) are re-pointed at the atlas folder recorded on the root
-  (:func:`.atlas.resolve_grid_paths`); where that is gone too, rendering reports the error.
+  (:func:`..scene.objects.resolve_grid_paths`); where that is gone too, rendering reports the error.
 
 :func:`install` and :func:`uninstall` are called by :mod:`.properties` on (un)registering.
 """
@@ -24,13 +24,12 @@ import bpy
 from bpy.app.handlers import persistent
 
 from ...convert.errors import InputError
-from ..scene import atlas as atlas_mod
-from ..scene import clip, surfaces
+from ..scene import clip, objects, surfaces
 
 
 def atlas_roots() -> list[Any]:
     """Every atlas root empty in the file (linked into a scene or not)."""
-    return [o for o in bpy.data.objects if o.type == "EMPTY" and atlas_mod.ATLAS_PROP in o]
+    return [o for o in bpy.data.objects if o.type == "EMPTY" and objects.ATLAS_PROP in o]
 
 
 def sync_all_clips() -> int:
@@ -67,7 +66,7 @@ def _on_load(*args: Any) -> None:
     for root in atlas_roots():
         clip.sync_clip_group(root)
         try:
-            atlas_mod.resolve_grid_paths(root)
+            objects.resolve_grid_paths(root)
         except InputError as exc:
             print(f"Label Volumes: {exc}")  # rendering reports it; nothing else can here
 
@@ -91,7 +90,7 @@ def make_paths_relative(base_dir: str) -> int:
     """
     changed = 0
     for obj in bpy.data.objects:
-        if obj.type != "VOLUME" or atlas_mod.LABEL_PROP not in obj or obj.library is not None:
+        if obj.type != "VOLUME" or objects.LABEL_PROP not in obj or obj.library is not None:
             continue
         volume = obj.data
         if volume.library is not None or volume.filepath.startswith("//"):

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from ...convert.manifest import Manifest
-from ..scene import atlas as atlas_mod
+from ..scene import objects
 
 
 def item_label(item: Any) -> int:
@@ -69,6 +69,6 @@ def _add(collection: Any, label: int, obj: Any, path: list[int] | None, name: st
     if obj is None:
         item.name = name
     else:
-        item.name = str(obj.get(atlas_mod.NAME_PROP, obj.name))
+        item.name = str(obj.get(objects.NAME_PROP, obj.name))
         item.object = obj  # colour, opacity, visible and clipped are read from it
     return item

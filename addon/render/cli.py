@@ -5,31 +5,35 @@ the same names (``camera_position = [x, y, z]``, ``structure = {"left_*" = "0.05
 several ``[[render]]`` tables that each override them: views, clip positions, turntables, all
 rendered in one process. Paths on the command line are relative to the current folder, paths in
 the scene file relative to the scene file's folder. The jobs themselves and their checks are
-plain data in :mod:`.jobs`; this module only reads arguments and TOML, and runs the batch.
+plain data in :mod:`..plan.jobs`; this module only reads arguments and TOML, and runs the
+batch (:mod:`.batch`).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
-import tempfile
 import tomllib
-from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 from ...convert.errors import ArgumentError
-from ..plan.jobs import COMPOSITINGS, KEYS, SHADINGS, VIEWS, RenderJob, image_paths, job_from_values
+from ..plan.frames import parse_frame_range, parse_shard
+from ..plan.jobs import COMPOSITINGS, SHADINGS, VIEWS, RenderJob, image_paths
+from ..plan.looks import (
+    DEFAULT_ALPHA,
+    DEFAULT_SURFACE_ALPHA,
+    DEFAULT_UNIT_DISTANCE_MM,
+    DISPLAY_MODES,
+)
 from ..plan.output_paths import image_suffixes
 from ..plan.presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
-from ..scene.camera import DEFAULT_VIEW_ANGLE_DEG
-from ..scene.surfaces import DEFAULT_SURFACE_ALPHA, DISPLAY_MODES
-from ..scene.volume_material import DEFAULT_ALPHA, DEFAULT_UNIT_DISTANCE_MM
-from .farm_cli import add_farm_arguments, run_batch_command
+from ..plan.values import KEYS, job_from_values
+from ..plan.vtk_camera import DEFAULT_VIEW_ANGLE_DEG
+from .batch import BatchOptions, run_batch
 
-__all__ = ["add_render_parser", "hidden_output", "jobs_from_args", "run_render"]
+__all__ = ["add_render_parser", "batch_options", "jobs_from_args", "run_render"]
 
 
 def add_render_parser(sub: argparse._SubParsersAction) -> None:
@@ -130,6 +134,30 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_render, parser=p)
 
 
+def add_farm_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the movie and work-splitting options to the ``render`` parser."""
+    g = p.add_argument_group("movies and splitting the work")
+    g.add_argument("--movie", type=Path, metavar="OUT.mp4", help="also assemble an H.264 movie")
+    g.add_argument("--fps", type=float, metavar="F", help="the movie's frame rate (24)")
+    g.add_argument(
+        "--frames", dest="frame_range", metavar="A-B",
+        help="render only images A to B of the batch (numbered from 0 over every [[render]])",
+    )  # fmt: skip
+    g.add_argument(
+        "--shard", metavar="K/N", help="render only the K-th of N equal parts (K from 1)"
+    )
+    g.add_argument("--workers", type=int, default=1, metavar="N", help="N Blender processes")
+    g.add_argument(
+        "--dask", metavar="ADDRESS", help="render on a Dask cluster (tcp://host:8786 or local:N)"
+    )
+    g.add_argument(
+        "--rerender", action="store_true", help="render frames again even where already rendered"
+    )
+    g.add_argument(
+        "--task-frames", type=int, metavar="N", help="frames per Dask task (about 2 per worker)"
+    )
+
+
 def jobs_from_args(args: argparse.Namespace) -> list[RenderJob]:
     """The render jobs the command line (and its --scene file) asks for, all checked.
 
@@ -201,63 +229,30 @@ def _check_distinct(jobs: list[RenderJob]) -> None:
 # ---------------------------------------------------------------------------- running
 
 
+def batch_options(args: argparse.Namespace) -> BatchOptions:
+    """How the command line asks the batch to run, checked (ArgumentError) before any job is
+    read or planned."""
+    options = BatchOptions(
+        frames=parse_frame_range(args.frame_range) if args.frame_range is not None else None,
+        shard=parse_shard(args.shard) if args.shard is not None else None,
+        workers=args.workers,
+        dask=args.dask,
+        task_frames=args.task_frames,
+        verbose=args.verbose,
+        rerender=args.rerender,
+    )
+    options.check()
+    return options
+
+
 def run_render(args: argparse.Namespace) -> int:
-    """Entry point of ``label-volumes render``: progress on stderr, one summary line."""
-    return run_batch_command(args, jobs_from_args(args))  # see .farm_cli
+    """Entry point of ``label-volumes render``: progress on stderr, the summary line on
+    stdout."""
+    options = batch_options(args)
+    jobs = jobs_from_args(args)
+    print(run_batch(jobs, options, _say_on_stderr))
+    return 0
 
 
-@contextlib.contextmanager
-def hidden_output(hide: bool = True) -> Iterator[None]:
-    """Within the block, what Blender itself prints (render log lines, ``Saved: ...``, library
-    warnings) goes nowhere, at the level of the process's file descriptors 1 and 2; Python's
-    ``sys.stdout`` and ``sys.stderr`` keep writing where they wrote before."""
-    if not hide:
-        yield
-        return
-    for stream in (sys.stdout, sys.stderr):
-        stream.flush()
-    saved = {fd: os.dup(fd) for fd in (1, 2)}
-    swapped: dict[str, TextIO] = {}
-    try:
-        for fd, name in ((1, "stdout"), (2, "stderr")):
-            stream = getattr(sys, name)
-            if _writes_to(stream, fd):
-                swapped[name] = stream
-                setattr(sys, name, _reopen(stream, saved[fd]))
-        with tempfile.TemporaryFile() as sink:
-            _flush_c_streams()
-            for fd in saved:
-                os.dup2(sink.fileno(), fd)
-            try:
-                yield
-            finally:
-                _flush_c_streams()
-                for fd, copy in saved.items():
-                    os.dup2(copy, fd)
-    finally:
-        for name, stream in swapped.items():
-            getattr(sys, name).close()
-            setattr(sys, name, stream)
-        for copy in saved.values():
-            os.close(copy)
-
-
-def _writes_to(stream: Any, fd: int) -> bool:
-    try:
-        return stream.fileno() == fd
-    except (AttributeError, OSError, ValueError):
-        return False
-
-
-def _reopen(stream: TextIO, fd: int) -> TextIO:
-    """A line-buffered text stream like ``stream`` on a copy of ``fd``."""
-    encoding = getattr(stream, "encoding", None) or "utf-8"
-    return open(os.dup(fd), "w", encoding=encoding, errors="backslashreplace", buffering=1)
-
-
-def _flush_c_streams() -> None:
-    """Flush C's stdio buffers (Blender prints through them) before file descriptors move."""
-    with contextlib.suppress(OSError, AttributeError, TypeError):
-        import ctypes
-
-        ctypes.CDLL(None).fflush(None)
+def _say_on_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)

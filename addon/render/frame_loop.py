@@ -1,25 +1,31 @@
-"""Render a list of :class:`.frames.Frame` in this process's Blender session.
+"""Render a list of :class:`..plan.frames.Frame` in this process's Blender session.
 
 The one render loop of the command line, its ``--workers`` processes and its Dask tasks: each
 frame's still job is built into the scene (atlas loaded once per source, then its looks, clips
 and render settings set anew, so a frame never depends on the frame rendered before it), the
 camera placed (a turntable's orbit applied to the job's camera), the image rendered and its
-sidecar written. Uses bpy.data, except :func:`.render_settings.render_still` and saving a
+sidecar written. Uses bpy.data, except :func:`.still.render_still` and saving a
 ``--save-blend`` scene.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from ...convert.progress import Say, say_nothing
+from ..plan.frames import Frame, batch_frames, is_done, write_sidecar
+from ..plan.jobs import RenderJob
+from ..plan.vtk_camera import orbit_camera
+from ..properties.panel_state import panel_properties, store_panel_state
+from ..scene.build import job_camera, place_camera
+from ..scene.camera import camera_as_vtk
+from .job_scene import build_scene
 
-from ..plan.frames import Frame, is_done, write_sidecar
-from ..scene.camera import VtkCamera
-
-__all__ = ["orbit_camera", "render_frames"]
+__all__ = ["OnFrame", "render_frames", "render_jobs", "save_blend"]
 
 #: Told of each frame: (frame, "start"), then (frame, "done"); or (frame, "skipped") where it
 #: was rendered before with the same settings.
@@ -30,28 +36,16 @@ def _nothing(frame: Frame, what: str) -> None:
     """An OnFrame that does nothing."""
 
 
-def orbit_camera(cam: VtkCamera, degrees: float) -> VtkCamera:
-    """``cam`` turned by ``degrees`` about its view-up axis through the focal point."""
-    p = np.asarray(cam.position, float)
-    f = np.asarray(cam.focal_point, float)
-    up = np.asarray(cam.view_up, float)
-    up = up / np.linalg.norm(up)
-    a = np.radians(degrees)
-    v = p - f
-    r = v * np.cos(a) + np.cross(up, v) * np.sin(a) + up * np.dot(up, v) * (1 - np.cos(a))
-    return VtkCamera(tuple((f + r).tolist()), cam.focal_point, cam.view_up, cam.view_angle_deg)
-
-
 def render_frames(
     frames: Sequence[Frame],
-    report: Callable[[str], None] | None = None,
+    say: Say = say_nothing,
     on_frame: OnFrame = _nothing,
     skip_done: bool = True,
 ) -> list[Path]:
     """Render ``frames`` (skipping those already rendered with the same settings); returns
     the images written. Blender is reset first, unless every frame is already done.
 
-    ``report`` gets the lines of the scene build (a label field converted into the cache).
+    ``say`` gets the lines of the scene build (a label field converted into the cache).
     """
     todo = []
     for f in frames:
@@ -63,17 +57,6 @@ def render_frames(
         return []
     import bpy
 
-    from ..scene.build import (
-        build_scene,
-        camera_as_vtk,
-        job_camera,
-        panel_properties,
-        place_camera,
-        save_blend,
-        store_panel_state,
-    )
-
-    say = report or (lambda line: None)
     bpy.ops.wm.read_factory_settings(use_empty=True)
     scene = bpy.data.scenes[0]
     loaded: dict = {}
@@ -107,3 +90,26 @@ def _render(scene: Any, frame: Frame) -> Path:
     path = render_still(scene, frame.path)
     write_sidecar(frame)
     return path
+
+
+def render_jobs(jobs: list[RenderJob], say: Say = say_nothing) -> list[Path]:
+    """Render every image of every job in this Blender session; returns the images written.
+
+    Each job's scene holds its own atlas only; ``--save-blend`` files open with the panel's
+    state (see :func:`..properties.panel_state.store_panel_state`). The one render loop is
+    :func:`render_frames` (animation frames rendered before with the same
+    settings are skipped).
+    """
+    return render_frames(batch_frames(jobs), say=say)
+
+
+def save_blend(path: Path) -> None:
+    """Save the open file as ``path`` without Blender's ``Info: Saved as ...`` line.
+
+    Blender prints an operator's reports through Python's ``sys.stdout``, which
+    :func:`.blender_output.hidden_output` leaves writing; callers say what they save themselves.
+    """
+    import bpy
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        bpy.ops.wm.save_as_mainfile(filepath=str(Path(path).resolve()), check_existing=False)

@@ -28,7 +28,10 @@ from ...convert.manifest import (
 )
 from ...convert.output import atomic_folder
 from ...convert.vdb import openvdb
+from ..plan import looks
 from ..plan.transfer import extinction_per_mm
+from . import objects
+from . import volume_material as materials
 
 #: Grid metadata keys an edited-look export writes on every structure's grid.
 LOOK_METADATA = ("color_srgb", "opacity", "unit_distance_mm", "extinction_per_mm")
@@ -46,22 +49,19 @@ class StructureLook:
 
 def scene_looks(root: Any) -> dict[int, StructureLook]:
     """The look of every structure of the atlas of ``root`` still in a scene, by label."""
-    from . import atlas as atlas_mod
-    from . import volume_material as materials
-
-    looks = {}
-    for label, obj in atlas_mod.structure_objects(root).items():
-        looks[label] = StructureLook(
+    shown = {}
+    for label, obj in objects.structure_objects(root).items():
+        shown[label] = StructureLook(
             color_srgb=tuple(
-                float(c) for c in obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB)
+                float(c) for c in obj.get(materials.COLOR_SRGB_PROP, looks.DEFAULT_COLOR_SRGB)
             ),
-            opacity=float(obj.get(materials.ALPHA_PROP, materials.DEFAULT_ALPHA)),
+            opacity=float(obj.get(materials.ALPHA_PROP, looks.DEFAULT_ALPHA)),
             unit_distance_mm=float(
-                obj.get(materials.UNIT_DISTANCE_PROP, materials.DEFAULT_UNIT_DISTANCE_MM)
+                obj.get(materials.UNIT_DISTANCE_PROP, looks.DEFAULT_UNIT_DISTANCE_MM)
             ),
             visible=not obj.hide_render,
         )
-    return looks
+    return shown
 
 
 def export_edited(
@@ -115,10 +115,9 @@ def export_root(
     A folder that is not empty is refused unless ``overwrite`` (the operator's Overwrite
     option); OutputError then says so.
     """
-    from . import atlas as atlas_mod
 
     out = Path(out)
-    folder = atlas_mod.atlas_folder(root)
+    folder = objects.atlas_folder(root)
     if out.absolute().resolve() == folder.resolve():
         raise OutputError(f"cannot export the atlas onto itself: {out}")
     if out.is_dir() and any(out.iterdir()) and not overwrite:

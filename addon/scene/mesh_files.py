@@ -14,20 +14,15 @@ import hashlib
 import json
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from pathlib import Path
 
 from ...convert.errors import InputError
 from ...convert.manifest import Manifest, read_manifest, write_manifest
 from ...convert.mesh.extract import Mesh
+from ...convert.progress import Say, say_nothing
 
 MESH_INDEX = "meshes.json"
-
-Progress = Callable[[str], None]
-
-
-def _quiet(line: str) -> None:
-    """A progress report that shows nothing."""
 
 
 def cached_mesh_folder(folder: Path, manifest: Manifest) -> Path:
@@ -59,7 +54,7 @@ def recorded_files(folder: Path, manifest: Manifest) -> dict[int, Path]:
     }
 
 
-def make_mesh_files(folder: Path, progress: Progress = _quiet) -> dict[int, Path]:
+def make_mesh_files(folder: Path, say: Say = say_nothing) -> dict[int, Path]:
     """Make the meshes of every structure of the atlas in ``folder`` from its label field;
     returns each label's mesh file. InputError where the label field is gone."""
     from ...convert.mesh.export import MeshOptions, record_meshes, structure_rows, write_meshes
@@ -75,7 +70,7 @@ def make_mesh_files(folder: Path, progress: Progress = _quiet) -> dict[int, Path
         )
     writable = os.access(folder, os.W_OK)
     target = folder if writable else cached_mesh_folder(folder, manifest)
-    progress(
+    say(
         f"making meshes of {len(manifest.structures)} structures from {source.name} into "
         f"{target} (once)"
     )
@@ -94,24 +89,24 @@ def make_mesh_files(folder: Path, progress: Progress = _quiet) -> dict[int, Path
         index = {"folder": str(folder), "files": {str(k): w.file for k, w in written.items()}}
         (target / MESH_INDEX).write_text(json.dumps(index, indent=1) + "\n", encoding="utf-8")
         files = {label: target / w.file for label, w in written.items()}
-    progress(f"made {len(files)} meshes in {time.perf_counter() - start:.1f} s")
+    say(f"made {len(files)} meshes in {time.perf_counter() - start:.1f} s")
     return files
 
 
-def mesh_files(folder: Path, progress: Progress = _quiet) -> dict[int, Path]:
+def mesh_files(folder: Path, say: Say = say_nothing) -> dict[int, Path]:
     """Each structure's mesh file, made first where the atlas has none."""
     files = recorded_files(folder, read_manifest(folder))
-    return files or make_mesh_files(folder, progress)
+    return files or make_mesh_files(folder, say)
 
 
 def read_meshes(
-    folder: Path, labels: Iterable[int], names: dict[int, str], progress: Progress = _quiet
+    folder: Path, labels: Iterable[int], names: dict[int, str], say: Say = say_nothing
 ) -> dict[int, Mesh]:
     """The meshes (world mm) of ``labels`` (``names``: each label's structure name, the node
     names of a .glb); made on demand. Labels without a mesh (no boundary) are left out."""
     from ...convert.mesh.files import read_mesh_file
 
-    files = mesh_files(Path(folder), progress)
+    files = mesh_files(Path(folder), say)
     wanted = [label for label in labels if label in files]
     by_file: dict[Path, list[int]] = {}
     for label in wanted:

@@ -120,7 +120,7 @@ def surface_material(root: Any, name: str | None = None) -> Any:
 def follow_volume_look(root: Any) -> None:
     """Give the surface material the shading (flat or lit) and compositing of the atlas's
     volume material: two value changes, no rebuild."""
-    from .atlas import atlas_material_of
+    from .objects import atlas_material_of
 
     material = root.get(MATERIAL_PROP)
     volume = atlas_material_of(root)

@@ -16,15 +16,21 @@ mode uses (:func:`show`); :func:`structure_visible` reads it back from them.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any
 
+from ...convert.progress import Say, say_nothing
+from ..plan import looks
+from ..plan.looks import (
+    DEFAULT_DISPLAY,
+    DEFAULT_SURFACE_ALPHA,
+    DISPLAY_MODES,
+    check_display,
+    check_surface_alpha,
+)
 from . import volume_material as materials
 from .surface_material import SURFACE_ALPHA_PROP, follow_volume_look, surface_material
 
-DISPLAY_MODES = ("volume", "surface", "both")
-DEFAULT_DISPLAY = "volume"
-DEFAULT_SURFACE_ALPHA = 1.0
 DISPLAY_PROP = "lv_display"
 VISIBLE_PROP = "lv_visible"  # the wish, where the surface that would show it is not made yet
 SURFACE_OBJECT_PROP = "lv_surface_object"  # on the volume object: its surface object
@@ -33,46 +39,6 @@ SURFACE_PROP = "lv_surface"  # on a surface object: True
 MIN_TRANSPARENT_BOUNCES = 64
 
 _MIRRORED = (materials.COLOR_PROP, materials.COLOR_SRGB_PROP, materials.CLIPPED_PROP)
-
-
-def _quiet(line: str) -> None:
-    """A progress report that shows nothing."""
-
-
-def check_display(mode: str) -> str:
-    """``mode`` if it is a display mode, else ValueError."""
-    if mode not in DISPLAY_MODES:
-        raise ValueError(f"display must be one of {', '.join(DISPLAY_MODES)}, got {mode!r}")
-    return mode
-
-
-def check_surface_alpha(alpha: float) -> float:
-    """``alpha`` as a float if it is in 0..1, else ValueError."""
-    a = float(alpha)
-    if not 0.0 <= a <= 1.0:
-        raise ValueError(f"surface opacity must be in 0..1, got {alpha!r}")
-    return a
-
-
-def parse_display_item(item: str, where: str) -> tuple[str, float | None]:
-    """A SPEC item ``volume``, ``surface``, ``both`` or ``surface:A``/``both:A`` (with the
-    surface's opacity A) as (mode, alpha or None); ArgumentError where it is none of them."""
-    from ...convert.errors import ArgumentError
-
-    mode, _, text = item.partition(":")
-    if mode not in DISPLAY_MODES:
-        raise ArgumentError(f"{where}: {item!r} is not volume, surface[:A] or both[:A]")
-    if not text:
-        return mode, None
-    try:
-        alpha = float(text)
-    except ValueError:
-        raise ArgumentError(f"{where}: {text!r} is not a surface opacity") from None
-    if mode == "volume" or not 0.0 <= alpha <= 1.0:
-        raise ArgumentError(
-            f"{where}: {item!r}: a surface opacity in 0..1 goes with surface or both"
-        )
-    return mode, alpha
 
 
 def display_of(obj: Any) -> str:
@@ -148,7 +114,7 @@ def follow(obj: Any) -> None:
     alpha = surface_alpha_of(obj)
     if surface.get(SURFACE_ALPHA_PROP) != alpha:
         surface[SURFACE_ALPHA_PROP] = alpha
-    srgb = tuple(obj.get(materials.COLOR_SRGB_PROP, materials.DEFAULT_COLOR_SRGB))
+    srgb = tuple(obj.get(materials.COLOR_SRGB_PROP, looks.DEFAULT_COLOR_SRGB))
     surface.color = (*srgb, 1.0)  # the Solid viewport's object colour
     surface.update_tag()
 
@@ -184,7 +150,7 @@ def mesh_data(name: str, mesh: Any) -> Any:
 def _surface_object(vol: Any, mesh: Any, root: Any, material: Any) -> Any:
     import bpy
 
-    from .atlas import LABEL_PROP, NAME_PROP
+    from .objects import LABEL_PROP, NAME_PROP
 
     name = str(vol.get(NAME_PROP, vol.name))
     data = mesh_data(f"{name} surface", mesh)
@@ -201,15 +167,15 @@ def _surface_object(vol: Any, mesh: Any, root: Any, material: Any) -> Any:
 
 
 def ensure_surfaces(
-    root: Any, labels: Iterable[int] | None = None, progress: Callable[[str], None] = _quiet
+    root: Any, labels: Iterable[int] | None = None, say: Say = say_nothing
 ) -> list[Any]:
     """Make the surface objects of the structures shown as surface or both (or of ``labels``)
     that have none yet, reading (or first making) the atlas's meshes; returns those made.
 
     Nothing is read where every such structure has its surface already.
     """
-    from .atlas import LABEL_PROP, NAME_PROP, atlas_folder, structure_objects
     from .mesh_files import read_meshes
+    from .objects import LABEL_PROP, NAME_PROP, atlas_folder, structure_objects
 
     objects = structure_objects(root)
     chosen = set(objects) if labels is None else {int(v) for v in labels}
@@ -224,7 +190,7 @@ def ensure_surfaces(
         return []
     visible = {o.name: structure_visible(o) for o in missing}
     names = {int(o[LABEL_PROP]): str(o.get(NAME_PROP, o.name)) for o in missing}
-    meshes = read_meshes(atlas_folder(root), list(names), names, progress)
+    meshes = read_meshes(atlas_folder(root), list(names), names, say)
     material = surface_material(root)
     made = []
     for obj in missing:
@@ -239,14 +205,14 @@ def ensure_surfaces(
 
 def structure_labels(root: Any) -> list[int]:
     """The labels of the atlas's structures (volume objects linked into a scene)."""
-    from .atlas import structure_objects
+    from .objects import structure_objects
 
     return list(structure_objects(root))
 
 
 def surface_objects(root: Any) -> dict[int, Any]:
     """The atlas's surface objects by label (linked into a scene)."""
-    from .atlas import LABEL_PROP
+    from .objects import LABEL_PROP
 
     return {
         int(c[LABEL_PROP]): c

@@ -40,12 +40,13 @@ and is not needed for the monotone profile above.)
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Sequence
 from typing import Any
 
 from ...convert.manifest import GRID_NAME
-from ..plan.transfer import extinction_per_mm
+from ..plan.looks import (
+    COMPOSITING_MODES,
+    SHADING_MODES,
+)
 from . import nodes as nd
 from .clip import MASK_SOCKET, clip_group
 
@@ -58,11 +59,7 @@ UNIT_DISTANCE_PROP = "lv_unit_distance_mm"
 
 SHADING_PROP = "lv_shading"
 EDGE_PROP = "lv_edge_strength"
-SHADING_MODES = ("emission", "lit")
 
-DEFAULT_COLOR_SRGB = (1.0, 1.0, 1.0)
-DEFAULT_ALPHA = 0.25  # the seed's scalar opacity ...
-DEFAULT_UNIT_DISTANCE_MM = 1.0  # ... per VTK's default unit distance (1 mm here)
 
 LIT_NODE = "Lit"
 EDGE_NODE = "Edge Strength"
@@ -207,7 +204,6 @@ def set_shading(material: Any, mode: str) -> None:
     material.node_tree.nodes[LIT_NODE].outputs[0].default_value = 1.0 if mode == "lit" else 0.0
 
 
-COMPOSITING_MODES = ("linear", "display")
 COMPOSITING_PROP = "lv_compositing"
 
 
@@ -249,80 +245,3 @@ def assign_material(obj: Any, material: Any) -> None:
         mats[0] = material
         while len(mats) > 1:
             mats.pop()
-
-
-def set_structure_look(
-    obj: Any,
-    *,
-    color_srgb: Sequence[float] | None = None,
-    alpha: float | None = None,
-    unit_distance_mm: float | None = None,
-    visible: bool | None = None,
-    clipped: bool | None = None,
-    display: str | None = None,
-    surface_alpha: float | None = None,
-) -> None:
-    """Set a structure's transfer function through its custom properties (no rebuild).
-
-    ``color_srgb`` is 0..1 sRGB (as in colour tables) and stored scene-linear in ``lv_color``;
-    ``alpha`` is the opacity per ``unit_distance_mm`` (VTK's scalar opacity), stored as
-    ``lv_extinction`` = -ln(1 - alpha) / d. Arguments left None keep their current value;
-    properties missing on ``obj`` get defaults (white, alpha 0.25 per 1 mm, clipped).
-    ``visible`` drives hide_render and hide_viewport (of the volume, the surface or both:
-    ``display`` is volume, surface or both, ``surface_alpha`` the surface's opacity 0..1; see
-    :mod:`.surfaces`, whose surface objects follow every change).
-    """
-    from ...convert.colors import srgb_to_linear
-    from . import surfaces
-
-    if display is not None:
-        surfaces.check_display(display)
-    if surface_alpha is not None:
-        surfaces.check_surface_alpha(surface_alpha)
-    was_visible = surfaces.structure_visible(obj)
-
-    if color_srgb is not None:
-        rgb = tuple(float(c) for c in color_srgb)
-        if len(rgb) != 3 or not all(0.0 <= c <= 1.0 for c in rgb):
-            raise ValueError(f"color_srgb must be 3 values in 0..1, got {color_srgb}")
-    else:
-        rgb = tuple(obj.get(COLOR_SRGB_PROP, DEFAULT_COLOR_SRGB))
-    a = float(alpha) if alpha is not None else float(obj.get(ALPHA_PROP, DEFAULT_ALPHA))
-    d = (
-        float(unit_distance_mm)
-        if unit_distance_mm is not None
-        else float(obj.get(UNIT_DISTANCE_PROP, DEFAULT_UNIT_DISTANCE_MM))
-    )
-    sigma = extinction_per_mm(a, d)  # validates alpha and d before anything is written
-
-    obj[COLOR_SRGB_PROP] = list(rgb)
-    obj[COLOR_PROP] = [float(c) for c in srgb_to_linear(rgb)]
-    obj[ALPHA_PROP] = a
-    obj[UNIT_DISTANCE_PROP] = d
-    obj[EXTINCTION_PROP] = sigma
-    if clipped is not None:
-        obj[CLIPPED_PROP] = 1.0 if clipped else 0.0
-    elif CLIPPED_PROP not in obj:
-        obj[CLIPPED_PROP] = 1.0
-    _describe_properties(obj)
-    if display is not None or surface_alpha is not None:
-        surfaces.set_surface_look(obj, display=display, surface_alpha=surface_alpha)
-    if visible is not None or display is not None:
-        surfaces.show(obj, was_visible if visible is None else visible)
-    surfaces.follow(obj)
-    obj.update_tag()
-
-
-def _describe_properties(obj: Any) -> None:
-    """UI hints for the custom properties (colour pickers, ranges), best effort."""
-    hints = {
-        COLOR_SRGB_PROP: {"subtype": "COLOR_GAMMA", "min": 0.0, "max": 1.0},
-        COLOR_PROP: {"subtype": "COLOR", "min": 0.0},
-        ALPHA_PROP: {"min": 0.0, "max": 1.0},
-        UNIT_DISTANCE_PROP: {"min": 1e-6},
-        EXTINCTION_PROP: {"min": 0.0},
-        CLIPPED_PROP: {"min": 0.0, "max": 1.0},
-    }
-    for key, hint in hints.items():
-        with contextlib.suppress(TypeError, KeyError, AttributeError):
-            obj.id_properties_ui(key).update(**hint)

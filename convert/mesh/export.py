@@ -136,13 +136,7 @@ def make_meshes(
     """``label-volumes mesh``: meshes alone, into OUT (a folder, or a .glb file), atomically."""
     from ..colortables import read_color_table
     from ..labelcheck import check_label_field
-    from ..output import (
-        atomic_file,
-        atomic_folder,
-        check_output,
-        check_output_file,
-        check_output_keeps_inputs,
-    )
+    from ..output import atomic_file, atomic_folder, check_output_file, check_output_folder
     from ..readers import read_label_field
     from ..structures import resolve_structures, select_labels
 
@@ -161,8 +155,7 @@ def make_meshes(
     if single:
         check_output_file(out, force)  # before the long read: fail fast
     else:
-        check_output_keeps_inputs(out, Path(source), colors)
-        check_output(out, force)
+        check_output_folder(out, force, Path(source), colors)
     table = read_color_table(colors) if colors is not None else None
     field = read_label_field(source)
     if labels is None and not treat_as_labels:

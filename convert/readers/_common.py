@@ -68,6 +68,14 @@ def read_voxels(stream: BinaryIO, dtype: np.dtype, count: int, path: Path) -> np
     return out
 
 
+def check_data_size(path: Path, offset: int, count: int, dtype: np.dtype) -> None:
+    """Refuse an uncompressed file too short to hold ``count`` voxels of ``dtype`` from byte
+    ``offset`` on, before the volume is allocated (:func:`read_voxels` finds out only after)."""
+    needed, available = offset + count * dtype.itemsize, path.stat().st_size
+    if available < needed:
+        raise InputError(f"{path}: the voxel data is truncated ({available} of {needed} bytes)")
+
+
 def fortran_volume(flat: np.ndarray, dims: tuple[int, int, int]) -> np.ndarray:
     """A flat buffer whose first index runs fastest, as a zero-copy [i, j, k] array."""
     nx, ny, nz = dims
@@ -117,6 +125,17 @@ def float_to_int(data: np.ndarray, path: Path) -> np.ndarray:
         if info.min <= lo and hi <= info.max:
             return data.astype(dtype, order="K")
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def spacing_and_direction(
+    matrix: np.ndarray, path: Path, zero_column: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """A 3x3 index-to-world matrix as the voxel spacing (its column lengths) and the direction
+    cosines (its columns made unit); InputError ``{path}: {zero_column}`` for a zero column."""
+    spacing = np.linalg.norm(matrix, axis=0)
+    if np.any(spacing == 0):
+        raise InputError(f"{path}: {zero_column}")
+    return spacing, matrix / spacing
 
 
 def geometry(

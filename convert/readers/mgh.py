@@ -25,7 +25,7 @@ from typing import BinaryIO
 import numpy as np
 
 from ..errors import InputError
-from ._common import Raw, fortran_volume, read_voxels
+from ._common import Raw, check_data_size, fortran_volume, read_voxels
 
 DATA_OFFSET = 284
 #: version, width, height, depth, nframes, type, dof, goodRASFlag, delta (3), Mdc (9), c_ras (3)
@@ -100,11 +100,7 @@ def read_mgh(path: Path) -> Raw:
             dims, dtype, good_ras = _check_header(fields, path)
             count = dims[0] * dims[1] * dims[2]
             if not isinstance(f, gzip.GzipFile):  # refuse before allocating the volume
-                needed, available = DATA_OFFSET + count * dtype.itemsize, path.stat().st_size
-                if available < needed:
-                    raise InputError(
-                        f"{path}: the voxel data is truncated ({available} of {needed} bytes)"
-                    )
+                check_data_size(path, DATA_OFFSET, count, dtype)
             flat = read_voxels(f, dtype, count, path)
             while f.read(1 << 16):  # the footer: reading to the end checks a gzip stream's CRC
                 pass

@@ -16,7 +16,14 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ..errors import InputError
-from ._common import WIDE_INTEGERS, Raw, fortran_volume, read_voxels
+from ._common import (
+    WIDE_INTEGERS,
+    Raw,
+    check_data_size,
+    fortran_volume,
+    read_voxels,
+    spacing_and_direction,
+)
 
 _NIFTI_LAYOUT = {
     1: {
@@ -137,10 +144,9 @@ def _transform(hdr: dict[str, Any], path: Path) -> tuple[np.ndarray, np.ndarray,
     if hdr["sform_code"] > 0:
         srow = np.array(hdr["srow"], dtype=float).reshape(3, 4)
         matrix = srow[:, :3]
-        spacing = np.linalg.norm(matrix, axis=0)
-        if np.any(spacing == 0):
-            raise InputError(f"{path}: the NIfTI sform has a zero column")
-        direction = matrix / spacing
+        spacing, direction = spacing_and_direction(
+            matrix, path, "the NIfTI sform has a zero column"
+        )
         origin = srow[:, 3]
     elif hdr["qform_code"] > 0:
         b, c, d, qx, qy, qz = hdr["quatern"]
@@ -188,11 +194,7 @@ def read_nifti(path: Path) -> Raw:
         offset = _data_offset(hdr, path)
         count = dims[0] * dims[1] * dims[2]
         if not path.name.lower().endswith(".gz"):  # refuse before allocating the volume
-            needed, available = offset + count * dtype.itemsize, path.stat().st_size
-            if available < needed:
-                raise InputError(
-                    f"{path}: the voxel data is truncated ({available} of {needed} bytes)"
-                )
+            check_data_size(path, offset, count, dtype)
         f.seek(offset)
         flat = read_voxels(f, dtype, count, path)
     data = fortran_volume(flat, dims)

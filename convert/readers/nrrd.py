@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..labelfield import Segment
-from ._common import WIDE_INTEGERS, Raw, floats, read_voxels
+from ._common import WIDE_INTEGERS, Raw, floats, read_voxels, spacing_and_direction
 
 _NRRD_TYPES = {
     **dict.fromkeys(("signed char", "int8", "int8_t"), "i1"),
@@ -204,10 +204,8 @@ def _nrrd_geometry(
     if "space directions" in fields:
         vectors = _nrrd_vectors(fields["space directions"], path)
         matrix = np.array([vectors[a] for a in spatial], dtype=float).T
-        spacing = np.linalg.norm(matrix, axis=0)
-        if np.any(spacing == 0):
-            raise InputError(f"{path}: a NRRD space direction is the zero vector")
-        direction = matrix / spacing
+        zero = "a NRRD space direction is the zero vector"
+        spacing, direction = spacing_and_direction(matrix, path, zero)
     else:
         spacing = np.ones(3)
         if "spacings" in fields:

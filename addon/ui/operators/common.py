@@ -11,9 +11,8 @@ from typing import Any
 
 import bpy
 
-from ....convert.errors import InputError, LabelVolumesError
+from ....convert.errors import InputError, LabelVolumesError, RenderError
 from ...properties import groups as props
-from ...render.settings import RenderError
 from ...scene import atlas as atlas_mod
 
 UNDOABLE = {"REGISTER", "UNDO"}  # operators that change data

@@ -13,9 +13,9 @@ from bpy.props import (
 )
 
 from ....convert.errors import InputError
+from ...plan import looks
 from ...properties import groups as props
 from ...scene import clip
-from ...scene import volume_material as materials
 from .common import UNDOABLE, Guarded, NeedsAtlas, bounds, root_or_error
 
 # --- structure list -------------------------------------------------------------------------
@@ -54,7 +54,7 @@ class LABEL_VOLUMES_OT_apply_opacity_selected(Guarded, NeedsAtlas, bpy.types.Ope
     bl_options = UNDOABLE
 
     opacity: FloatProperty(
-        name="Opacity", min=0.0, max=props.MAX_ALPHA, default=materials.DEFAULT_ALPHA
+        name="Opacity", min=0.0, max=props.MAX_ALPHA, default=looks.DEFAULT_ALPHA
     )
 
     def run(self, context: Any) -> set[str]:

@@ -40,7 +40,7 @@ class ConversionJob:
         self.source = Path(source)
         self.colors = Path(colors) if colors else None
         self.smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
-        self.folder = atlas_mod.cache_folder(self.source, self.colors, self.smooth)
+        self.folder = cache.cache_folder(self.source, self.colors, self.smooth)
         self.name = atlas_mod.stem(self.source)
         self.done, self.total, self.what = 0, 0, f"reading {self.source.name}"
         self._steps = None
@@ -89,8 +89,8 @@ def after_load(context: Any, atlas: atlas_mod.Atlas) -> None:
     """Fill the new atlas's settings in, make it the panel's atlas, give the scene a camera;
     a scene new to Label Volumes gets the panel's preset now, so that Cycles settings changed
     before the first render stay the user's."""
+    from ...render.job_scene import panel_render_settings, prepare_render
     from ...render.settings import preset_pending
-    from ...scene.build import panel_render_settings, prepare_render
 
     props.populate(atlas.root, atlas.manifest)
     scene = context.scene

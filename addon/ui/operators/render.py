@@ -8,8 +8,7 @@ from bpy.props import BoolProperty, StringProperty
 from ...plan.output_paths import check_writable
 from ...properties import groups as props
 from ...render.settings import preset_pending, render_still
-from ...scene import atlas as atlas_mod
-from ...scene import camera
+from ...scene import camera, objects
 from ...scene.export import export_root
 from .common import (
     REGISTER_ONLY,
@@ -44,19 +43,19 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
     )
 
     def run(self, context: Any) -> set[str]:
-        from ...scene.build import panel_render_settings, prepare_render
+        from ...render.job_scene import panel_render_settings, prepare_render
 
         scene = context.scene
         settings = scene.label_volumes
         path, note = render_output_path(self.filepath or settings.render_path)
-        atlas_mod.resolve_scene_grid_paths(scene)  # a copied .blend: re-point or refuse
+        objects.resolve_scene_grid_paths(scene)  # a copied .blend: re-point or refuse
         root = props.active_root(context)
         wanted = panel_render_settings(scene, root)
         apply = self.apply_preset or preset_pending(scene, wanted)
         prepare_render(scene, wanted, apply_preset=apply, keep_world=True)
         if scene.camera is None and root is not None:
             lo, hi = bounds(root)
-            camera.frame_bounds_camera(scene, lo, hi, atlas_mod.world_matrix(root))
+            camera.frame_bounds_camera(scene, lo, hi, objects.world_matrix(root))
         check_writable(path, "image")  # a file where a folder should be, named as such
         path.parent.mkdir(parents=True, exist_ok=True)
         written = render_still(scene, path)

@@ -26,7 +26,7 @@ class LABEL_VOLUMES_OT_load_surfaces(Guarded, NeedsAtlas, bpy.types.Operator):
         lines: list[str] = []
         start = time.perf_counter()
         made = surfaces.ensure_surfaces(
-            root, labels=surfaces.structure_labels(root), progress=lines.append
+            root, labels=surfaces.structure_labels(root), say=lines.append
         )
         for line in lines:
             self.report({"INFO"}, line)

@@ -7,7 +7,7 @@ from bpy.props import EnumProperty
 
 from ...plan import views
 from ...scene import atlas as atlas_mod
-from ...scene import camera
+from ...scene import camera, objects
 from .common import UNDOABLE, Guarded, NeedsAtlas, bounds, root_or_error, show_camera
 
 VIEW_ITEMS = [
@@ -28,7 +28,7 @@ class LABEL_VOLUMES_OT_frame_atlas(Guarded, NeedsAtlas, bpy.types.Operator):
     def run(self, context: Any) -> set[str]:
         root = root_or_error(context)
         lo, hi = bounds(root)
-        camera.frame_bounds_camera(context.scene, lo, hi, atlas_mod.world_matrix(root))
+        camera.frame_bounds_camera(context.scene, lo, hi, objects.world_matrix(root))
         show_camera(context)
         return {"FINISHED"}
 
@@ -51,7 +51,7 @@ class LABEL_VOLUMES_OT_standard_view(Guarded, NeedsAtlas, bpy.types.Operator):
         aspect = (r.resolution_x * r.pixel_aspect_x) / (r.resolution_y * r.pixel_aspect_y)
         space = atlas.manifest.space
         cam = views.standard_view(self.view, lo, hi, space, aspect=aspect)
-        camera.set_vtk_camera(scene, cam, atlas_mod.world_matrix(root), bounds_mm=(lo, hi))
+        camera.set_vtk_camera(scene, cam, objects.world_matrix(root), bounds_mm=(lo, hi))
         if space.strip().upper() not in ("RAS", "LPS"):
             self.report({"WARNING"}, "the atlas's orientation is unknown: views assume RAS")
         show_camera(context)

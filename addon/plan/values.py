@@ -1,0 +1,121 @@
+"""Render jobs from plain option values (the command line's, a TOML table's, the panel's), each
+value checked for its kind, the job as a whole by :func:`.checks.check_job`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from ...convert.errors import ArgumentError
+from .animation import ANIMATION_KEYS, parse_keys
+from .checks import check_job
+from .jobs import COMPOSITINGS, MAX_SIZE, SHADINGS, VIEWS, RenderJob, parse_structure_spec
+from .looks import DISPLAY_MODES
+from .numbers import is_number, is_whole, vector
+from .presets import PRESET_NAMES
+
+__all__ = ["KEYS", "job_from_values"]
+
+
+#: Every option a job takes and the kind of value it needs.
+KEYS: dict[str, str] = {
+    "source": "path", "output": "path", "colors": "path", "save_blend": "path",
+    "size": "size", "samples": "int", "turntable": "int",
+    "preset": "choice", "shading": "choice", "compositing": "choice", "view": "choice",
+    "opacity": "float", "unit_distance": "float", "edge": "float", "camera_view_angle": "float",
+    "structure": "structures", "clip_plane": "planes", "clip_box": "vec6",
+    "clip_box_invert": "bool", "transparent": "bool",
+    "camera_position": "vec3", "camera_focal_point": "vec3", "camera_view_up": "vec3",
+    "background": "vec3",
+}  # fmt: skip
+#: Animation and movie keys (issue 12; see .animation).
+KEYS.update({"frames": "int", "movie": "path", "fps": "float"})
+KEYS.update(dict.fromkeys(ANIMATION_KEYS, "keys"))
+#: Surfaces (issue 10): ``look = "surface"``, ``surface_opacity = 0.5``.
+KEYS.update({"look": "choice", "surface_opacity": "float"})
+
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "preset": PRESET_NAMES, "shading": SHADINGS, "compositing": COMPOSITINGS, "view": VIEWS,
+}  # fmt: skip
+_CHOICES["look"] = DISPLAY_MODES
+
+
+def _vector(key: str, v: Any, n: int, where: str) -> tuple[float, ...]:
+    name = f"--{key.replace('_', '-')}" if where == "command line" else key
+    return vector(v, n, f"{where}: {name}")
+
+
+def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
+    """``v`` as the kind of value ``key`` takes; ArgumentError where it is of another kind."""
+    kind = KEYS[key]
+    if kind == "path":
+        if not isinstance(v, str | Path) or not str(v):
+            raise ArgumentError(f"{where}: {key} must be a file name, got {v!r}")
+        p = Path(v).expanduser()
+        return Path(os.path.abspath(p if p.is_absolute() else base_dir / p))
+    if kind == "keys":
+        return parse_keys(key, v, where)
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise ArgumentError(f"{where}: {key} must be true or false, got {v!r}")
+        return v
+    if kind == "int":
+        if not is_whole(v):
+            raise ArgumentError(f"{where}: {key} must be a whole number, got {v!r}")
+        return v
+    if kind == "float":
+        if not is_number(v):
+            raise ArgumentError(f"{where}: {key} must be a number, got {v!r}")
+        return float(v)
+    if kind == "choice":
+        if v not in _CHOICES[key]:
+            raise ArgumentError(
+                f"{where}: {key} must be one of {', '.join(_CHOICES[key])}, got {v!r}"
+            )
+        return v
+    if kind == "size":
+        if not (isinstance(v, list | tuple) and len(v) == 2 and all(is_whole(x) for x in v)):
+            raise ArgumentError(f"{where}: size must be two whole numbers, got {v!r}")
+        if not all(1 <= x <= MAX_SIZE for x in v):
+            raise ArgumentError(f"{where}: size must be two whole numbers 1..{MAX_SIZE}")
+        return (int(v[0]), int(v[1]))
+    if kind in ("vec3", "vec6"):
+        return _vector(key, v, 3 if kind == "vec3" else 6, where)
+    if kind == "planes":
+        planes = v if v and isinstance(v[0], list | tuple) else [v]
+        out = [_vector(key, p, 6, where) for p in planes]
+        if any(not any(p[3:]) for p in out):
+            raise ArgumentError(f"{where}: clip plane normal must not be zero")
+        return out
+    # structures: TOML's {"left_*" = "0.05"} or the command line's ["left_*=0.05", ...]
+    items = [f"{k}={s}" for k, s in v.items()] if isinstance(v, dict) else v
+    if not isinstance(items, list | tuple) or not all(isinstance(s, str) for s in items):
+        raise ArgumentError(f"{where}: structure must be SELECTOR=SPEC texts, got {v!r}")
+    return [parse_structure_spec(s) for s in items]
+
+
+_FIELDS = {"structure": "structures", "clip_plane": "clip_planes"}
+
+
+def job_from_values(values: dict[str, Any], base_dir: Path, where: str) -> RenderJob:
+    """A checked job from option values; relative paths are taken from ``base_dir``.
+
+    Unknown keys, values of the wrong kind (``transparent = "no"``, ``turntable = 2.7``) and
+    every combination :func:`check_job` refuses raise ArgumentError (exit code 2); a missing
+    source or colour table raises InputError (exit code 1).
+    """
+    unknown = sorted(set(values) - set(KEYS))
+    if unknown:
+        raise ArgumentError(f"{where}: unknown keys {unknown}")
+    given = {k: _value(k, v, where, base_dir) for k, v in values.items() if v is not None}
+    if "source" not in given:
+        raise ArgumentError(f"{where}: SOURCE (a converted folder or label field) is needed")
+    if "output" not in given:
+        raise ArgumentError(f"{where}: -o/--output OUT.png is needed")
+    job = RenderJob(source=given.pop("source"), output=given.pop("output"))
+    for key, value in given.items():
+        setattr(job, _FIELDS.get(key, key), value)
+    check_job(job, where)
+    return job

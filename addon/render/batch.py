@@ -1,0 +1,148 @@
+"""Running a batch's frames: in this process, in ``--workers N`` processes, or as Dask tasks.
+
+Every way ends the same: images (with their sidecars, see :mod:`..plan.frames`) in the output
+folders, frames already rendered with the same settings skipped, the movies assembled once all
+their frames exist (:mod:`.movie`), and one summary line. Worker processes are
+:mod:`.workers`, Dask tasks :mod:`.dask_farm`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ...convert.cache import convert_into_cache
+from ...convert.errors import ArgumentError
+from ...convert.progress import Say
+from ..plan.frames import Frame, batch_frames, is_done, select_frames, sidecar_path
+from ..plan.jobs import RenderJob
+from .blender_output import hidden_output
+from .movie import check_movies, movies_of, ready, write_movie
+
+__all__ = ["BatchOptions", "Progress", "run_batch"]
+
+
+@dataclass
+class BatchOptions:
+    """How to run a batch: which frames, where, and how loudly."""
+
+    frames: tuple[int, int] | None = None
+    shard: tuple[int, int] | None = None
+    workers: int = 1
+    dask: str | None = None
+    task_frames: int | None = None
+    verbose: bool = False
+    rerender: bool = False  # render animation frames even where already rendered
+
+    def check(self) -> None:
+        """Refuse (ArgumentError, one line) options that contradict each other, before any
+        frame is planned."""
+        if self.workers < 1:
+            raise ArgumentError(f"--workers must be at least 1, got {self.workers}")
+        if self.task_frames is not None and self.task_frames < 1:
+            raise ArgumentError(f"--task-frames must be at least 1, got {self.task_frames}")
+        if self.dask is not None and self.workers > 1:
+            raise ArgumentError(
+                "--workers and --dask exclude each other (Dask has its own workers)"
+            )
+
+
+def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str:
+    """Render the selected frames of ``jobs`` and the movies they complete; returns the
+    summary line (``rendered 6 images in 4.2 s: ...``)."""
+    options.check()
+    start = time.perf_counter()
+    everything = batch_frames(jobs)
+    movies = movies_of(jobs, everything)
+    check_movies(jobs, movies)
+    numbers = select_frames(len(everything), options.frames, options.shard)
+    selected = [everything[n] for n in numbers]
+    progress = Progress(len(selected), say)
+    if options.rerender:  # forget what was rendered: sidecars go, images are replaced
+        chosen = set(numbers)
+        stale = [m.path for m in movies if any(f.index in chosen for f in m.frames)]
+        for path in [f.path for f in selected] + stale:
+            with contextlib.suppress(OSError):
+                sidecar_path(path).unlink()
+    todo = []
+    for f in selected:
+        if is_done(f):
+            progress(f, "skipped")
+        else:
+            todo.append(f)
+    if todo and (options.dask is not None or options.workers > 1):
+        _convert_sources(todo, say)
+        if options.dask is not None:
+            from .dask_farm import run_dask  # distributed is optional
+
+            run_dask(todo, options.dask, options.task_frames, options.verbose, progress)
+        else:
+            from .workers import chunks, run_workers
+
+            run_workers(chunks(todo, math.ceil(len(todo) / options.workers)), options.verbose,
+                        progress)  # fmt: skip
+    elif todo:
+        from .frame_loop import render_frames  # bpy: imported where this process renders
+
+        with hidden_output(hide=not options.verbose):
+            render_frames(todo, say=say, on_frame=progress, skip_done=False)
+    made = [m for m in movies if m.ready() and not m.is_current()]
+    for movie in made:
+        say(f"assembling {movie.path} ({len(movie.frames)} frames, {float(movie.rate):g} fps)")
+        write_movie(movie)
+    for movie in (m for m in movies if not m.ready()):
+        missing = sum(not ready(f) for f in movie.frames)
+        say(f"movie {movie.path}: not assembled yet, {missing} of its frames still to render")
+    return progress.summary(time.perf_counter() - start, [m.path for m in made])
+
+
+class Progress:
+    """Combined progress of every process: ``[k/T] rendering ...`` lines, and the tally."""
+
+    def __init__(self, total: int, say: Say) -> None:
+        self.total, self.say = total, say
+        self.rendered: list[Path] = []
+        self.skipped = 0
+        self.lock = threading.Lock()
+
+    def __call__(self, frame: Frame, what: str, where: str = "") -> None:
+        with self.lock:
+            done = len(self.rendered) + self.skipped
+            w, h = frame.job.size
+            if what == "start":
+                self.say(f"[{done + 1}/{self.total}] rendering {frame.path} ({w}x{h}, "
+                         f"{frame.job.preset})")  # fmt: skip
+            elif what == "done":
+                self.rendered.append(frame.path)
+                if where:
+                    self.say(f"[{done + 1}/{self.total}] rendered {frame.path}{where}")
+            elif what == "skipped":
+                self.skipped += 1
+
+    def summary(self, seconds: float, movies: Sequence[Path]) -> str:
+        shown = ", ".join(str(p) for p in self.rendered[:3])
+        shown += " ..." if len(self.rendered) > 3 else ""
+        n = len(self.rendered)
+        line = f"rendered {'1 image' if n == 1 else f'{n} images'} in {seconds:.1f} s"
+        if self.skipped:
+            line += f" ({self.skipped} already rendered)"
+        line += f": {shown}" if shown else ""
+        for movie in movies:
+            line += f"; movie {movie}"
+        return line
+
+
+def _convert_sources(frames: Sequence[Frame], say: Say) -> None:
+    """Convert each label field once, here, before processes that would race for the cache."""
+    seen = set()
+    for f in frames:
+        key = (f.job.source, f.job.colors)
+        if f.job.source.is_dir() or key in seen:
+            continue
+        seen.add(key)
+        convert_into_cache(f.job.source, f.job.colors, say)
