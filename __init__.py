@@ -5,7 +5,9 @@ The repository root is both the Python package ``label_volumes`` and the Blender
 converter and the command line work without Blender; ``register``/``unregister`` load the add-on.
 """
 
-__version__ = "0.1.0"
+from .convert import __version__
+
+__all__ = ["__version__", "register", "unregister"]
 
 
 def register() -> None:

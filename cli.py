@@ -2,6 +2,8 @@
 
 ``label-volumes convert`` needs no Blender; ``label-volumes render`` runs Blender headless
 through the bpy module. Domain errors print one line and exit 1; bad arguments exit 2.
+``convert`` and ``mesh`` run through the Python API (:func:`.api.convert`, :func:`.api.mesh`),
+``render`` through the batch that :func:`.api.render` runs too: one path for both.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from . import __version__
+from . import __version__, api
 from .addon.render.cli import add_render_parser
 from .convert.errors import LabelVolumesError
 from .convert.grids.smoothing import DEFAULT_SMOOTH
@@ -136,65 +138,50 @@ def _mesh_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_mesh)
 
 
-def _labels(args: argparse.Namespace) -> set[int] | None:
-    """The labels ``--labels`` asks for (ArgumentError, exit 2, when unreadable), or None."""
-    from .convert.pipeline import parse_label_list
-
-    return parse_label_list(args.labels) if args.labels is not None else None
-
-
-def _warn(message: str) -> None:
-    """A warning of ``convert`` or ``mesh``, as one line on stderr."""
-    print(f"warning: {message}", file=sys.stderr)
+def _say(line: str) -> None:
+    """A line ``convert`` or ``mesh`` says (a reader's note, ``warning: ...``) on stderr."""
+    print(line, file=sys.stderr)
 
 
 def _run_mesh(args: argparse.Namespace) -> int:
-    from .convert.mesh.export import MeshOptions, make_meshes
-
-    options = MeshOptions(args.format, args.mesh_smoothing, args.decimate)
-    result = make_meshes(
+    result = api.mesh(
         args.input,
         args.output,
         colors=args.colors,
-        labels=_labels(args),
-        options=options,
+        labels=args.labels,
+        format=args.format,
+        mesh_smoothing=args.mesh_smoothing,
+        decimate=args.decimate,
         force=args.force,
         treat_as_labels=args.treat_as_labels,
-        progress=lambda step: print(f"meshes: {step}", file=sys.stderr),
-        warn=_warn,
+        say=_say,
     )
     print(result.summary())
     return 0
 
 
 def _run_convert(args: argparse.Namespace) -> int:
-    from .convert.mesh.export import MeshOptions
-    from .convert.pipeline import ConvertOptions, convert
     from .convert.progress import terminal_progress
 
-    options = ConvertOptions(
+    api.convert(
+        args.input,
+        args.output,
         colors=args.colors,
         smooth=args.smooth,
+        labels=args.labels,
         combined=args.combined,
         half=args.half,
-        labels=_labels(args),
         force=args.force,
         treat_as_labels=args.treat_as_labels,
         level=args.level,
         voxel_size=args.voxel_size,
-        meshes=MeshOptions(args.meshes, args.mesh_smoothing, args.decimate)
-        if args.meshes
-        else None,
-    )
-    result = convert(
-        args.input,
-        args.output,
-        options,
+        meshes=args.meshes,
+        mesh_smoothing=args.mesh_smoothing,
+        decimate=args.decimate,
+        say=_say,
         progress=terminal_progress("converting"),
-        warn=_warn,
-        info=lambda message: print(message, file=sys.stderr),
+        summary=print,
     )
-    print(result.summary())
     return 0
 
 

@@ -30,7 +30,7 @@ def worker(spec: dict) -> None:
 
     from label_volumes.addon.plan.jobs import RenderJob, RenderSettings
     from label_volumes.addon.render.job_scene import build_scene
-    from label_volumes.addon.render.settings import render_still
+    from label_volumes.addon.render.still import render_still
     from label_volumes.addon.scene.build import job_camera, place_camera
 
     size = int(spec.get("size", 200))

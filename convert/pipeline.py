@@ -15,8 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .. import __version__
-from .colortables import read_color_table
+from . import __version__
 from .errors import ArgumentError
 from .export import write_combined
 from .grids.chunked import ChunkedLabels, group_chunked, survey
@@ -30,7 +29,8 @@ from .output import atomic_folder, check_output_folder
 from .progress import Progress, no_progress
 from .ranges import parse_range
 from .readers import read_label_field
-from .structures import resolve_structures, safe_name, select_labels
+from .tables.read import read_color_table
+from .tables.structures import resolve_structures, safe_name, select_labels
 from .vdb import openvdb
 
 WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)

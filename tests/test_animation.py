@@ -99,7 +99,8 @@ def test_camera_path_structure_keys_and_turntable_frames(tmp_path):
         ({"camera_path": [{"frame": 0, "position": [0, 0, 0]}]},
          r"camera_path\[0\]: a camera key needs a focal_point"),
         ({"camera_path": [{"frame": 0, "position": [0, 0, 9], "focal_point": [0, 0, 0]}]},
-         "camera_path on frame 0: "),
+         r"camera_path on frame 0: the camera view up \(0, 0, 1\) is parallel to the view "
+         r"direction \(0, 0, -1\): choose a view up across it$"),
         ({"camera_path": [{"frame": 0, "position": [0, 9, 0], "focal_point": [0, 0, 0]}],
           "view": "left"}, "camera_path moves the camera itself; it excludes turntable, view"),
         ({"structure_keys": [{"structure": "x", "frame": 0}]},

@@ -88,7 +88,7 @@ def test_label_field_is_converted_once_into_the_cache(blender, tmp_path, monkeyp
     b = atlas_mod.load(SAMPLE_LABELS, SAMPLE_COLORS)
     assert b.folder == a.folder and manifest.stat().st_mtime_ns == stamp
     c = atlas_mod.load(SAMPLE_LABELS)  # another table: another cache entry
-    assert c.folder != a.folder and c.structures[300].name.startswith("label_300")
+    assert c.folder != a.folder and c.structures[300].name == "label_300"
 
 
 def test_not_an_atlas_folder(blender, tmp_path):

@@ -283,7 +283,8 @@ def _absorbing_material(bpy, sigma: float):
 @pytest.mark.parametrize("size", [(96, 96), (96, 64)])
 def test_rendered_blob_lands_where_vtk_projects_it(blender, tmp_path: Path, size) -> None:
     from label_volumes.addon.plan.jobs import RenderSettings
-    from label_volumes.addon.render.settings import configure_render, render_still
+    from label_volumes.addon.render.settings import configure_render
+    from label_volumes.addon.render.still import render_still
 
     bpy = blender
     scene = bpy.data.scenes[0]

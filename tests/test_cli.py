@@ -25,7 +25,13 @@ def test_python_m_converts_and_prints_a_summary(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     last = proc.stdout.strip().splitlines()[-1]
-    assert last.startswith("wrote 12 structures, 102386 voxels,") and "MB" in last
+    summary = re.fullmatch(
+        rf"wrote 12 structures, 102386 voxels, (\d+\.\d) MB to {re.escape(str(out))} in \d+\.\d s",
+        last,
+    )
+    assert summary, last
+    on_disk = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6
+    assert float(summary[1]) == pytest.approx(on_disk, abs=0.051)  # what the folder holds
     assert "[" not in proc.stderr  # no progress bar when not on a terminal
     assert (out / "atlas.json").is_file()
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from label_volumes.convert.colortables import ColorTable, TableEntry, read_color_table
 from label_volumes.convert.errors import ColorTableError, LabelVolumesError
+from label_volumes.convert.tables.read import ColorTable, TableEntry, read_color_table
 
 SEED_COLORS = Path(__file__).resolve().parents[2] / "shared/seed/nac_brain_atlas/colorfile.txt"
 

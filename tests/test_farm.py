@@ -65,6 +65,11 @@ def serial(tmp_path_factory) -> Path:
     return folder
 
 
+def lines(err: str) -> list[str]:
+    """stderr's lines (a message must be a whole line, not part of another)."""
+    return err.splitlines()
+
+
 def max_diff(a: Path, b: Path) -> int:
     """The largest difference of two PNGs in 8-bit levels, any channel."""
     return int(np.abs(read_png(a).astype(int) - read_png(b).astype(int)).max())
@@ -104,24 +109,30 @@ def test_a_rerun_renders_nothing_new(serial, tmp_path):
     assert {p.name: p.stat().st_mtime_ns for p in folder.glob("sweep?[!t]*")} == before
     # a new frame rate re-assembles the movie from the same frames, rendering none
     images, err = render(folder, "--fps", "10")
-    assert images == [] and "assembling" in err
+    assert images == [] and f"assembling {folder}/sweep.mp4 (6 frames, 10 fps)" in lines(err)
     import av
 
     with av.open(str(folder / "sweep.mp4")) as container:
         assert container.streams.video[0].average_rate == 10
     assert all((folder / n).stat().st_mtime_ns == before[n] for n in NAMES)
     images, err = render(folder, "--rerender", "--frames", "4-5")
-    assert images == NAMES[4:] and "assembling" in err  # the movie holds the new frames
+    assert images == NAMES[4:]
+    # the movie holds the new frames (at the scene's 12 fps again)
+    assert f"assembling {folder}/sweep.mp4 (6 frames, 12 fps)" in lines(err)
 
 
 @pytest.mark.render
 def test_shards_render_disjoint_parts_of_the_same_frames(serial, tmp_path):
     first, err_first = render(tmp_path, "--shard", "1/2")
-    assert "sweep.mp4: not assembled yet, 3 of its frames still to render" in err_first
+    assert f"movie {tmp_path}/sweep.mp4: not assembled yet, 3 of its frames still to render" in (
+        lines(err_first)
+    )
+    assert not any(line.startswith("assembling") for line in lines(err_first))
     assert not (tmp_path / "sweep.mp4").exists()
     second, err_second = render(tmp_path, "--shard", "2/2")
     assert first == NAMES[:3] and second == NAMES[3:]  # disjoint, and together all six
-    assert "assembling" in err_second and (tmp_path / "sweep.mp4").stat().st_size > 0
+    assert f"assembling {tmp_path}/sweep.mp4 (6 frames, 12 fps)" in lines(err_second)
+    assert (tmp_path / "sweep.mp4").stat().st_size > 0
     assert_same_frames(tmp_path, serial)
 
 

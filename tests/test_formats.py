@@ -47,9 +47,14 @@ def test_file_browser_glob_covers_every_suffix_once() -> None:
 def test_unknown_type_lists_the_table(tmp_path: Path) -> None:
     path = tmp_path / "labels.tif"
     path.write_bytes(b"II*\0")
-    with pytest.raises(InputError, match=r"labels\.tif: unknown label field type") as info:
+    with pytest.raises(InputError) as info:
         readers.read_label_field(path)
-    assert all(s in str(info.value) for s in SUFFIXES)
+    assert str(info.value) == (
+        f"{path}: unknown label field type (expected one of {', '.join(SUFFIXES)})"
+    )
+    assert SUFFIXES == (
+        ".mha", ".mhd", ".nrrd", ".seg.nrrd", ".nii", ".nii.gz", ".mgz", ".mgh", ".vti",
+    )  # fmt: skip
 
 
 def test_cli_help_uses_the_table(capsys: pytest.CaptureFixture[str]) -> None:

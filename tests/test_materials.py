@@ -151,6 +151,7 @@ def test_extinction_per_mm_matches_vtk_opacity():
     assert extinction_per_mm(0.25, 2.0) == pytest.approx(-math.log(0.75) / 2)
     assert extinction_per_mm(0.0, 1.0) == 0.0
     assert opacity_per_unit(extinction_per_mm(0.3, 0.5), 0.5) == pytest.approx(0.3)
+    assert opacity_per_unit(-math.log(0.7) / 0.5, 0.5) == pytest.approx(0.3)  # 1 - exp(-s d)
 
 
 def test_extinction_alpha_one_is_large_and_finite():

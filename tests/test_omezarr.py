@@ -191,7 +191,11 @@ def test_cli_level_labels_and_the_level_message(cells, tmp_path, capsys):
     code, _, err = run(capsys, "convert", str(cells), "-o", str(out), "--level", "0",
                        "--voxel-size", "0.01")  # fmt: skip
     assert code == 2
-    assert "not allowed with argument --level" in err
+    assert err.strip().splitlines() == [
+        "label-volumes convert: error: argument --voxel-size: not allowed with argument --level "
+        "(see label-volumes convert --help)"
+    ]
+    assert [s.label for s in read_manifest(out).structures] == [3, 5]  # left as it was
 
 
 def test_load_atlas_folder_in_blender_converts_an_ome_zarr(cells, blender, tmp_path, monkeypatch):

@@ -83,14 +83,25 @@ def _write(path: Path) -> None:
         writer.Write()
 
 
-@pytest.mark.parametrize(
-    "name", ["raw.mha", "zip.mha", "raw.nrrd", "gz.nrrd", "raw.nii", "raw.nii.gz", "app.vti"]
-)
+#: What each cut file (60 bytes short) is refused with. The volume's 140 voxels are 280 bytes of
+#: int16: 220 of them remain in a raw file, 110 voxels; a .nii has 352 bytes of header first.
+TRUNCATED = {
+    "raw.mha": r"the voxel data is truncated \(220 of 280 bytes in raw\.mha\)",
+    "zip.mha": r"the voxel data is truncated \(\d+ of \d+ bytes in zip\.mha\)",
+    "raw.nrrd": r"the voxel data is truncated \(110 of 140 voxels\)",
+    "gz.nrrd": r"cannot read the file \(Compressed file ended before the end-of-stream marker",
+    "raw.nii": r"the voxel data is truncated \(572 of 632 bytes\)",
+    "raw.nii.gz": r"cannot read the file \(Compressed file ended before the end-of-stream marker",
+    "app.vti": r"cannot read the voxel data \(Error reading extent 2 8 -1 3 0 3 from piece 0\)",
+}
+
+
+@pytest.mark.parametrize("name", list(TRUNCATED))
 def test_truncated_file_is_refused(tmp_path: Path, name: str, capfd) -> None:
     path = tmp_path / name
     _write(path)
     path.write_bytes(path.read_bytes()[:-60])
-    with pytest.raises(InputError, match=rf"{name}: .*(truncated|cannot read)"):
+    with pytest.raises(InputError, match=rf"^{re.escape(str(path))}: {TRUNCATED[name]}"):
         read_label_field(path)
     assert "ERR" not in capfd.readouterr().err  # VTK's error output is captured, not printed
 
@@ -170,7 +181,8 @@ def test_uint32_labels_up_to_2_32_minus_1_are_read(tmp_path: Path) -> None:
     sitk.WriteImage(_sitk_image(a), str(path))
     labels = read_label_field(path).labels
     assert labels.dtype == np.uint32
-    assert {2**31, 2**32 - 1} <= set(np.unique(labels).tolist())
+    np.testing.assert_array_equal(labels, a)  # every voxel, the two widest labels among them
+    assert labels[1, 1, 1] == 2**32 - 1 and labels[2, 2, 2] == 2**31
 
 
 @pytest.mark.parametrize("name", ["empty.mha", "empty.nrrd", "empty.nii", "empty.vti"])

@@ -151,7 +151,11 @@ def test_render_operator_keeps_the_users_world_and_samples(addon, tmp_path, samp
     assert scene.cycles.samples == 64
     assert bg.inputs["Color"].links[0].from_node == sky
     assert bg.inputs["Strength"].default_value == 3.0
-    assert read_png(tmp_path / "b.png")[0, 0].tolist() != [255, 255, 255]  # the sky shows
+    # the sky shows: a blue sky (measured corners 69..159 red, 108..202 blue) in the corners
+    # where a.png had the white background
+    corners = read_png(tmp_path / "b.png")[[0, 0, -1, -1], [0, -1, 0, -1]].astype(int)
+    assert (read_png(tmp_path / "a.png")[[0, 0, -1, -1], [0, -1, 0, -1]] >= 254).all()
+    assert (corners[:, 2] > corners[:, 0] + 20).all() and corners.max() < 230, corners
     scene.label_volumes.render_preset = "final"  # asked for: another preset
     assert bpy.ops.label_volumes.render_still(filepath=str(tmp_path / "c.png")) == {"FINISHED"}
     assert scene.cycles.samples == 1 and scene.cycles.volume_step_rate == 2.0

@@ -15,13 +15,14 @@ from label_volumes.addon.plan.jobs import RenderSettings
 from label_volumes.addon.plan.presets import DEFAULT_PRESET, PRESET_NAMES, preset_items
 from label_volumes.addon.plan.vtk_camera import VtkCamera
 from label_volumes.addon.render import settings as rs
+from label_volumes.addon.render import still
 from label_volumes.addon.render.settings import (
     PRESETS,
     RenderError,
     configure_render,
     preset_pending,
-    render_still,
 )
+from label_volumes.addon.render.still import render_still
 from label_volumes.addon.scene.camera import set_vtk_camera
 from label_volumes.convert.colors import srgb_to_linear
 from label_volumes.convert.errors import ArgumentError
@@ -304,7 +305,7 @@ def test_a_failed_render_leaves_nothing_behind(blender, tmp_path: Path, monkeypa
         Path(sc.render.filepath).write_bytes(b"\x89PNG half")
         raise RuntimeError("Error: out of memory")
 
-    monkeypatch.setattr(rs, "_render_operator", broken)
+    monkeypatch.setattr(still, "_render_operator", broken)
     message = {
         "raises": "rendering .*still.png failed: Error: out of memory$",
         "writes_nothing": r"^Blender wrote no image for .*still.png \(render returned",

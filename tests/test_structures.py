@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from label_volumes.convert.colortables import ColorTable, read_color_table
-from label_volumes.convert.structures import resolve_structures, safe_name
+from label_volumes.convert.tables.read import ColorTable, read_color_table
+from label_volumes.convert.tables.structures import resolve_structures, safe_name
 
 # --------------------------------------------------------------------------------------------
 # resolve_structures
@@ -28,7 +28,7 @@ def table(tmp_path) -> ColorTable:
 def test_resolve_all_in_table(table):
     structures, warnings = resolve_structures(np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]), table)
     assert list(structures) == list(range(1, 11))
-    assert structures[3] == ("structure_3", table.entries[3].color)
+    assert structures[3] == ("structure_3", (60 / 255, 195 / 255, 111 / 255))  # the table's row 3
     assert warnings == []
 
 
@@ -91,7 +91,7 @@ def test_resolve_segments():
 def test_resolve_table_wins_over_segments(table):
     segments = {1: ("Liver", (0.9, 0.1, 0.1)), 50: ("Kidney", (0.2, 0.3, 0.4))}
     structures, _ = resolve_structures([1, 50], table, segments)
-    assert structures[1] == ("structure_1", table.entries[1].color)
+    assert structures[1] == ("structure_1", (20 / 255, 235 / 255, 37 / 255))  # the table's row 1
     assert structures[50] == ("Kidney", (0.2, 0.3, 0.4))
 
 

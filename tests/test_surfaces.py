@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -245,7 +246,8 @@ def test_meshes_are_made_on_demand_into_the_folder_or_the_cache(blender, tmp_pat
     for obj in loaded.structures.values():
         surfaces.set_surface_look(obj, display="surface")
     made = surfaces.ensure_surfaces(loaded.root, say=lines.append)
-    assert len(made) == 2 and lines[0].startswith("making meshes of 2 structures from cubes.mha")
+    assert len(made) == 2
+    assert lines[0] == f"making meshes of 2 structures from cubes.mha into {folder} (once)"
     assert (folder / "meshes" / "atlas.glb").is_file()
     assert {s.mesh_file for s in read_manifest(folder).structures} == {"meshes/atlas.glb"}
     assert len(made[0].data.polygons) == read_manifest(folder).structure(1).triangle_count
@@ -284,7 +286,12 @@ def test_render_cli_look_surface_makes_meshes_once(tmp_path, monkeypatch, capsys
             "--look", "surface", "--surface-opacity", "0.8"]  # fmt: skip
     code, _, err = run(capsys, *args, "-o", str(tmp_path / "a.png"))
     assert code == 0, err
-    assert "making meshes of" in err and "(once)" in err
+    making = [line for line in err.splitlines() if line.startswith("making meshes")]
+    cache = re.escape(str(tmp_path / "cache"))
+    assert len(making) == 1 and re.fullmatch(
+        rf"making meshes of 12 structures from sample_labels\.mha into {cache}/[^/]+ \(once\)",
+        making[0],
+    ), err
     px = np.asarray(__import__("helpers").read_rgb_levels(tmp_path / "a.png"))
     assert (px.min(axis=-1) < 200).sum() > 50  # the sample's surfaces on white
     code, _, err = run(capsys, *args, "-o", str(tmp_path / "b.png"),
@@ -304,17 +311,24 @@ def test_spec_items_and_toml_keys_for_surfaces(tmp_path):
     assert (spec.display, spec.surface_alpha, spec.color) == ("surface", 0.3, (1.0, 0.0, 0.0))
     assert parse_structure_spec("17=both").display == "both"
     assert parse_structure_spec("17=volume,0.1").alpha == 0.1
-    for bad in ("17=surface:2", "17=volume:0.5", "17=surface:x"):
-        with pytest.raises(ArgumentError, match="surface opacity"):
+    for bad, reason in (
+        ("17=surface:2", "'surface:2': a surface opacity in 0..1 goes with surface or both"),
+        ("17=volume:0.5", "'volume:0.5': a surface opacity in 0..1 goes with surface or both"),
+        ("17=surface:x", "'x' is not a surface opacity"),
+    ):
+        with pytest.raises(ArgumentError) as info:
             parse_structure_spec(bad)
+        assert str(info.value) == f"--structure '{bad}': {reason}"
     values = {"source": SAMPLE, "output": "x.png", "look": "both", "surface_opacity": 0.4,
               "structure": {"1": "surface:0.2"}}  # fmt: skip
     job = job_from_values(values, tmp_path, "t.toml")
     assert (job.look, job.surface_opacity, job.structures[0].surface_alpha) == ("both", 0.4, 0.2)
-    with pytest.raises(ArgumentError, match="look must be one of volume, surface, both"):
+    with pytest.raises(ArgumentError) as info:
         job_from_values({**values, "look": "mesh"}, tmp_path, "t.toml")
-    with pytest.raises(ArgumentError, match=r"--surface-opacity must be in 0\.\.1"):
+    assert str(info.value) == "t.toml: look must be one of volume, surface, both, got 'mesh'"
+    with pytest.raises(ArgumentError) as info:
         job_from_values({**values, "surface_opacity": 1.5}, tmp_path, "t.toml")
+    assert str(info.value) == "t.toml: --surface-opacity must be in 0..1"
 
 
 @pytest.fixture

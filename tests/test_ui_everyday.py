@@ -82,9 +82,17 @@ def test_reimporting_with_other_options_replaces_the_atlas(loaded, sample_labels
     atlases = [c for c in bpy.data.collections if "lv_atlas" in c]
     assert [c.name for c in atlases] == ["sample_labels"]
     root = bpy.context.scene.label_volumes.atlas
-    assert Path(root["lv_atlas"]) != first  # the smooth=0 conversion
+    folder = Path(root["lv_atlas"])
+    assert folder != first  # the smooth=0 conversion, in its own cache folder
     assert len(bpy.data.objects) == objects and len(bpy.data.volumes) == 12
     assert len(root.label_volumes.structures) == 12
+    # every volume shows the new conversion, whose grids are hard-edged (0 or 1), not smoothed
+    grid_files = {Path(bpy.path.abspath(v.filepath)) for v in bpy.data.volumes}
+    assert {f.parent for f in grid_files} == {folder / "structures"}
+    cc = next(f for f in grid_files if f.name.startswith("300_"))
+    assert set(np.unique(helpers.dense(helpers.read_grids(cc)[0])[0])) == {0.0, 1.0}
+    soft = helpers.dense(helpers.read_grids(first / "structures" / cc.name)[0])[0]
+    assert ((soft > 0) & (soft < 1)).any()  # the first, default conversion was smoothed
 
 
 def test_undoing_a_clip_deletion_brings_its_cut_back(loaded):

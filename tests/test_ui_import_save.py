@@ -6,6 +6,7 @@ The sample label field (data/) is converted into the test's own cache folder
 ($LABEL_VOLUMES_CACHE, see helpers.addon), so nothing outside tmp_path is touched.
 """
 
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -38,10 +39,14 @@ def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels
     manifest = read_manifest(folder)
     items = _items(root)
     assert list(items) == [s.label for s in manifest.structures]
+    # names and colours as the colour table file says (label,name,R,G,B; row 0 the background)
+    rows = [line.split(",") for line in sample_colors.read_text().splitlines()[1:]]
+    table = {int(r[0]): (r[1], tuple(int(c) / 255 for c in r[2:5])) for r in rows}
+    assert sorted(items) == sorted(table)
     for s in manifest.structures:
         item = items[s.label]
-        assert item.name == s.name
-        assert tuple(item.color) == pytest.approx(s.color, abs=1e-6)
+        assert item.name == s.name == table[s.label][0]
+        assert tuple(item.color) == pytest.approx(table[s.label][1], abs=1e-6)
         assert item.object["lv_label"] == s.label and item.object.parent == root
         assert item.visible and item.clipped and not item.selected
         assert item.opacity == pytest.approx(0.25)
@@ -62,18 +67,23 @@ def test_import_converts_into_the_cache_and_fills_the_list(loaded, sample_labels
 def test_import_errors_are_reported_and_leave_nothing(addon, tmp_path, sample_colors):
     bpy = addon
     cache = tmp_path / "cache"
-    with pytest.raises(RuntimeError, match="label field not found"):
-        bpy.ops.label_volumes.import_label_field(filepath=str(tmp_path / "missing.mha"))
-    with pytest.raises(RuntimeError, match="no label field given"):
+    missing = tmp_path / "missing.mha"
+    with pytest.raises(RuntimeError) as error:
+        bpy.ops.label_volumes.import_label_field(filepath=str(missing))
+    assert str(error.value) == f"Error: label field not found: {missing}\n"
+    with pytest.raises(RuntimeError) as error:
         bpy.ops.label_volumes.import_label_field()
+    assert str(error.value) == "Error: no label field given\n"
     bad = tmp_path / "bad.mha"
     bad.write_text("not a MetaImage\n")
-    with pytest.raises(RuntimeError, match="Error: "):
+    not_metaimage = rf"^Error: {re.escape(str(bad))}: not a MetaImage file \("
+    with pytest.raises(RuntimeError, match=not_metaimage):
         bpy.ops.label_volumes.import_label_field(filepath=str(bad))
-    with pytest.raises(RuntimeError, match="colour table not found"):
+    with pytest.raises(RuntimeError) as error:
         bpy.ops.label_volumes.import_label_field(
             filepath=str(bad), color_table=str(tmp_path / "nope.txt")
         )
+    assert str(error.value) == f"Error: colour table not found: {tmp_path / 'nope.txt'}\n"
     assert not cache.exists() or list(cache.iterdir()) == []  # no half-written cache
     assert len(bpy.data.objects) == 0 and len(bpy.data.volumes) == 0
     assert len(bpy.data.collections) == 0
@@ -181,10 +191,11 @@ def test_modal_import_steps_on_timer_and_esc_cancels(addon, tmp_path, sample_lab
     assert Op.modal(op, context, SimpleNamespace(type="MOUSEMOVE")) == {"PASS_THROUGH"}
     assert Op.modal(op, context, tick) == {"RUNNING_MODAL"}
     assert Op.modal(op, context, tick) == {"RUNNING_MODAL"}
-    assert "Esc: cancel" in status[-1] and "(1/12)" in status[-1]
+    assert re.fullmatch(r"Label Volumes: converting sample_labels\.mha: .+ \(1/12\)   Esc: cancel",
+                        status[-1]), status[-1]  # fmt: skip
     assert Op.modal(op, context, SimpleNamespace(type="ESC")) == {"CANCELLED"}
     assert status[-3:] == ["timer removed", "progress ended", None]
-    assert reports[-1][0] == {"WARNING"} and "cancelled" in reports[-1][1]
+    assert reports[-1] == ({"WARNING"}, "conversion of sample_labels.mha cancelled")
     assert list((tmp_path / "cache").iterdir()) == []  # no half-written cache
     assert len(bpy.data.objects) == 0
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import tomllib
 
 import pytest
 
 from label_volumes.convert import vdb
 from label_volumes.convert.errors import LabelVolumesError
+
+from helpers import ROOT
 
 
 def test_finds_openvdb_12_with_float_grids():
@@ -26,14 +30,33 @@ def test_converter_does_not_import_bpy():
     assert out.stdout.strip() == "False"
 
 
+def _bpy_pin_for_this_python() -> str:
+    """The bpy version pyproject.toml pins for the Python running the suite (the only bpy
+    wheel that installs on it: 5.0.1 is cp311 only, 5.2.3 cp313 only)."""
+    pins = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["project"]
+    for req in pins["optional-dependencies"]["blender"]:
+        version, op, python = re.fullmatch(
+            r"bpy==([\d.]+); python_version ([<>=]+) '(3\.\d+)'", req
+        ).groups()
+        bound = tuple(int(v) for v in python.split("."))
+        if (sys.version_info[:2] < bound) if op == "<" else (sys.version_info[:2] >= bound):
+            return version
+    raise AssertionError(f"pyproject.toml pins no bpy for Python {sys.version_info[:2]}")
+
+
 def test_clear_error_when_no_module_exists(monkeypatch):
     monkeypatch.setattr(vdb, "_try_import", lambda: None)
     monkeypatch.setattr(vdb, "_bundled_in_bpy_wheel", lambda: None)
     monkeypatch.setattr(vdb, "_via_expose_bundled_modules", lambda: None)
     vdb.openvdb.cache_clear()
     try:
-        with pytest.raises(LabelVolumesError, match="pip install bpy"):
+        with pytest.raises(LabelVolumesError) as info:
             vdb.openvdb()
+        # the advice must install on this Python: the bpy pinned for it
+        assert str(info.value) == (
+            "OpenVDB's Python module was not found: install the bpy wheel "
+            f"(pip install bpy=={_bpy_pin_for_this_python()}) or an 'openvdb' Python module"
+        )
     finally:
         monkeypatch.undo()
         vdb.openvdb.cache_clear()

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ... import __version__
+from ...convert import __version__
 from ...convert.errors import ArgumentError
 from .animation import ANIMATION_KEYS, frame_count, interpolate, is_animated, structure_values
 from .jobs import RenderJob, StructureSpec, image_paths

@@ -1,7 +1,7 @@
 """Where renders and scenes go: image formats by extension, writable folders, frame names.
 
 Plain Python (no bpy): the command line checks every output with these before it renders
-anything, and :func:`.render_settings.render_still` picks the file format with
+anything, and :func:`..render.still.render_still` picks the file format with
 :func:`image_format`, for the command line and the add-on's *Render* alike.
 """
 

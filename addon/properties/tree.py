@@ -41,7 +41,7 @@ def hidden_by_collapse(items: Any) -> set[int]:
 def fill_items(collection: Any, objects: dict[int, Any], manifest: Manifest | None) -> None:
     """Fill the structure list: the hierarchy depth first where the atlas has groups, else its
     structures in manifest order; structures whose object is gone are left out."""
-    from ...convert.hierarchy import tree_rows
+    from ...convert.tables.hierarchy import tree_rows
 
     collection.clear()
     if manifest is None or not manifest.groups:

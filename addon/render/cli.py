@@ -44,6 +44,16 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         description="Render a converted atlas folder or a label field headless with Cycles. "
         "Coordinates are world mm of the atlas, as in VTK.",
     )
+    _add_source_and_output(p)
+    _add_look(p)
+    _add_clip_and_camera(p)
+    _add_film_and_files(p)
+    add_farm_arguments(p)
+    p.set_defaults(run=run_render, parser=p)
+
+
+def _add_source_and_output(p: argparse.ArgumentParser) -> None:
+    """What to render and where: the atlas or label field, its table, the image and its size."""
     p.add_argument("source", type=Path, nargs="?", help="converted folder or label field")
     p.add_argument(
         "-o", "--output", type=Path, metavar="OUT.png",
@@ -53,6 +63,10 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--size", type=int, nargs=2, metavar=("W", "H"), help="pixels ({} {})".format(*DEFAULT_SIZE)
     )
+
+
+def _add_look(p: argparse.ArgumentParser) -> None:
+    """How it looks: samples, preset, shading, compositing, opacity, per-structure specs."""
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
     p.add_argument(
         "--preset",
@@ -95,6 +109,10 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         "--surface-opacity", type=float, metavar="A",
         help=f"every surface's opacity 0..1 (default {DEFAULT_SURFACE_ALPHA:g})",
     )  # fmt: skip
+
+
+def _add_clip_and_camera(p: argparse.ArgumentParser) -> None:
+    """Clip planes and box, the VTK camera or a standard view."""
     p.add_argument(
         "--clip-plane",
         type=float,
@@ -119,6 +137,10 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
         choices=VIEWS,
         help="a standard anatomical view instead of camera coordinates",
     )
+
+
+def _add_film_and_files(p: argparse.ArgumentParser) -> None:
+    """The turntable, background or transparent film, the saved scene, TOML jobs, verbosity."""
     p.add_argument("--turntable", type=int, metavar="N", help="N frames around the view up")
     group = p.add_mutually_exclusive_group()
     group.add_argument(
@@ -130,8 +152,6 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--verbose", action="store_true", help="also show Blender's own output (render log)"
     )
-    add_farm_arguments(p)
-    p.set_defaults(run=run_render, parser=p)
 
 
 def add_farm_arguments(p: argparse.ArgumentParser) -> None:

@@ -85,7 +85,7 @@ def render_frames(
 
 
 def _render(scene: Any, frame: Frame) -> Path:
-    from .settings import render_still
+    from .still import render_still
 
     path = render_still(scene, frame.path)
     write_sidecar(frame)

@@ -1,4 +1,4 @@
-"""Cycles render settings for label volumes, and a safe way to render a still.
+"""Cycles render settings for label volumes (a still is rendered by :mod:`.still`).
 
 :func:`configure_render` sets a scene up for Cycles from :class:`.jobs.RenderSettings`: the
 image size, film and neutral colour management (Standard, look None, exposure 0, gamma 1) always;
@@ -6,23 +6,19 @@ the preset's sampling (CPU, biased ray marching, ``volume_biased``: Cycles 5.0's
 null-scattering integrator is far slower and noisier for emission-absorption, bounces, filter)
 only where asked for; the world Background at the requested display colour (converted to
 scene-linear) unless the user's own world is to be kept. Everything is checked before the scene
-is touched. :func:`render_still` renders to a file atomically, in the format its extension
-names. The presets and the measurements behind them live in :mod:`.presets`.
+is touched. The presets and the measurements behind them live in :mod:`..plan.presets`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import os
-import tempfile
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 from ...convert.colors import srgb_to_linear
 from ...convert.errors import RenderError
 from ..plan.jobs import RenderSettings
-from ..plan.output_paths import ImageFormat, image_format
+from ..plan.output_paths import image_format
 from ..plan.presets import BOUNCES, PRESETS, RenderPreset
 
 __all__ = [
@@ -37,7 +33,6 @@ __all__ = [
     "image_format",
     "is_plain_world",
     "preset_pending",
-    "render_still",
     "set_world_color",
 ]
 
@@ -167,6 +162,26 @@ def configure_render(
     """
     settings = RenderSettings() if settings is None else settings
     settings.check()
+    p = _preset_in_effect(settings)
+    _set_image(scene.render, settings, apply_preset)
+    if apply_preset:
+        _apply_preset(scene, p, settings)
+    else:
+        if settings.samples is not None:
+            scene.cycles.samples = p.samples
+        if settings.denoise is not None:
+            scene.cycles.use_denoising = p.use_denoising
+    _set_colour_management(scene, settings)
+    _set_output(scene.render.image_settings, settings, apply_preset)
+    if settings.background is not None and not (keep_world and not is_plain_world(scene.world)):
+        set_world_color(
+            scene, settings.background, display_values=settings.compositing == "display"
+        )
+    return p
+
+
+def _preset_in_effect(settings: RenderSettings) -> RenderPreset:
+    """The preset row with the settings' own samples and denoising (and lit shading's)."""
     p = PRESETS[settings.preset]
     if settings.lit:
         p = replace(p, samples=p.lit_samples, use_denoising=True)
@@ -176,8 +191,11 @@ def configure_render(
         p = replace(p, use_denoising=bool(settings.denoise))
     if p.use_denoising and not denoising_available():
         p = replace(p, use_denoising=False)
+    return p
 
-    render = scene.render
+
+def _set_image(render: Any, settings: RenderSettings, apply_preset: bool) -> None:
+    """Cycles, the image size at 100 %, the film, and the threads."""
     render.engine = "CYCLES"
     render.resolution_x, render.resolution_y = (int(v) for v in settings.size)
     render.resolution_percentage = 100
@@ -191,15 +209,9 @@ def configure_render(
     elif apply_preset:
         render.threads_mode = "AUTO"
 
-    cy = scene.cycles
-    if apply_preset:
-        _apply_preset(scene, p, settings)
-    else:
-        if settings.samples is not None:
-            cy.samples = p.samples
-        if settings.denoise is not None:
-            cy.use_denoising = p.use_denoising
 
+def _set_colour_management(scene: Any, settings: RenderSettings) -> None:
+    """Neutral colour management, so that label colours come out as written."""
     view = scene.view_settings
     # display: the shader already blends sRGB numbers (materials.set_compositing); write them
     # without applying the sRGB curve a second time
@@ -211,7 +223,9 @@ def configure_render(
     scene.display_settings.display_device = "sRGB"
     scene.sequencer_colorspace_settings.name = "sRGB"
 
-    img = render.image_settings
+
+def _set_output(img: Any, settings: RenderSettings, apply_preset: bool) -> None:
+    """8-bit PNG output for plain F12 renders (with a preset), RGBA for a transparent film."""
     if apply_preset:
         img.file_format = "PNG"
         img.color_depth = "8"
@@ -220,12 +234,6 @@ def configure_render(
         img.color_mode = "RGBA" if settings.transparent else "RGB"
     with contextlib.suppress(AttributeError, TypeError):
         img.color_management = "FOLLOW_SCENE"
-
-    if settings.background is not None and not (keep_world and not is_plain_world(scene.world)):
-        set_world_color(
-            scene, settings.background, display_values=settings.compositing == "display"
-        )
-    return p
 
 
 def _apply_preset(scene: Any, p: RenderPreset, settings: RenderSettings) -> None:
@@ -252,153 +260,3 @@ def _apply_preset(scene: Any, p: RenderPreset, settings: RenderSettings) -> None
     cy.seed = 0
     cy.use_animated_seed = False
     scene[APPLIED_PRESET_PROP] = _preset_key(settings)
-
-
-#: Pixels rendered beyond each edge of a denoised image and cut off afterwards:
-#: OpenImageDenoise corrupts the 2-3 pixels at each image corner (measured: up to 26/255 on a
-#: flat background, at every size from 64 to 256 px, whatever its quality or prefilter).
-OVERSCAN_PX = 4
-
-
-def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | None = None) -> Path:
-    """Render ``scene``'s current frame to ``path`` and return the path.
-
-    The file format is the one the extension names (:data:`.output_paths.IMAGE_FORMATS`:
-    PNG, JPEG, OpenEXR, TIFF; another extension raises :class:`ArgumentError`); the scene's
-    own image settings are used where they already are of that format, and restored after.
-    The path is taken literally: braces are not Blender 5's path templates.
-
-    The image is rendered to a hidden temporary file in the destination folder, renamed into
-    place once it is complete, so a failed render never leaves a half-written or
-    stale-looking file; an existing file at ``path`` is replaced only on success. Raises
-    :class:`RenderError` when the folder does not exist or is not writable, when the scene has
-    no camera, or when Blender writes nothing. This is the one function in the add-on's
-    library code that uses bpy.ops.
-
-    ``overscan`` pixels (default :data:`OVERSCAN_PX` when denoising, else 0) are rendered
-    around the image with the same camera geometry and cut off before the file is placed.
-    """
-    dest = Path(path).expanduser().resolve()
-    fmt = image_format(dest)
-    if overscan is None:
-        overscan = OVERSCAN_PX if scene.cycles.use_denoising else 0
-    folder = dest.parent
-    if folder.exists() and not folder.is_dir():
-        raise RenderError(f"cannot render to {dest}: {folder} is a file, not a folder")
-    if not folder.is_dir():
-        raise RenderError(f"cannot render to {dest}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise RenderError(f"cannot render to {dest}: folder {folder} is not writable")
-    if scene.camera is None:
-        raise RenderError("cannot render: the scene has no camera (scene.camera is None)")
-    try:
-        fd, tmp_name = tempfile.mkstemp(
-            prefix=f".{dest.stem}.", suffix=f".partial{dest.suffix}", dir=folder
-        )
-    except OSError as exc:
-        raise RenderError(f"cannot render to {dest}: {exc}") from exc
-    os.close(fd)
-    tmp = Path(tmp_name)
-    render = scene.render
-    old = (render.filepath, render.use_file_extension)
-    try:
-        tmp.unlink()  # Blender must create the file itself: its existence then means success
-        render.filepath = _literal(str(tmp))
-        render.use_file_extension = False
-        with _image_settings(scene, fmt), _overscanned(scene, overscan):
-            result = _render_operator(scene)
-        if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
-            raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
-        if overscan:
-            _crop(tmp, overscan, fmt)
-        os.replace(tmp, dest)
-    except RenderError:
-        raise
-    except (RuntimeError, OSError) as exc:
-        raise RenderError(f"rendering {dest} failed: {exc}") from exc
-    finally:
-        render.filepath, render.use_file_extension = old
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-    return dest
-
-
-def _literal(path: str) -> str:
-    """``path`` escaped for Blender 5's path templates: ``{`` and ``}`` are doubled."""
-    return path.replace("{", "{{").replace("}", "}}")
-
-
-@contextlib.contextmanager
-def _image_settings(scene: Any, fmt: ImageFormat):
-    """Write ``fmt`` for the duration; the scene's settings stay where they are of that format."""
-    img = scene.render.image_settings
-    if img.file_format == fmt.file_format:
-        yield
-        return
-    saved = (img.file_format, img.color_mode, img.color_depth)
-    try:
-        img.file_format = fmt.file_format
-        img.color_mode = "RGBA" if fmt.alpha and scene.render.film_transparent else "RGB"
-        img.color_depth = fmt.color_depth
-        yield
-    finally:
-        img.file_format = saved[0]
-        img.color_mode, img.color_depth = saved[1:]
-
-
-@contextlib.contextmanager
-def _overscanned(scene: Any, margin: int):
-    """Enlarge the image by ``margin`` pixels on every side, keeping every pixel where it was:
-    the sensor (or orthographic scale) along the fitted axis grows with the pixel count."""
-    if margin <= 0:
-        yield
-        return
-    render, cam = scene.render, scene.camera.data
-    width, height = render.resolution_x, render.resolution_y
-    fit = cam.sensor_fit
-    if fit == "AUTO":
-        fit = "HORIZONTAL" if width >= height else "VERTICAL"
-    pixels = width if fit == "HORIZONTAL" else height
-    k = (pixels + 2 * margin) / pixels
-    sensor = "sensor_width" if fit == "HORIZONTAL" or cam.sensor_fit == "AUTO" else "sensor_height"
-    saved = (getattr(cam, sensor), cam.ortho_scale, cam.shift_x, cam.shift_y, width, height)
-    try:
-        setattr(cam, sensor, saved[0] * k)
-        cam.ortho_scale = saved[1] * k
-        cam.shift_x, cam.shift_y = saved[2] / k, saved[3] / k
-        render.resolution_x, render.resolution_y = width + 2 * margin, height + 2 * margin
-        yield
-    finally:
-        setattr(cam, sensor, saved[0])
-        cam.ortho_scale, cam.shift_x, cam.shift_y = saved[1:4]
-        render.resolution_x, render.resolution_y = width, height
-
-
-def _crop(path: Path, margin: int, fmt: ImageFormat) -> None:
-    """Cut ``margin`` pixels off every side of the image file, in its own format (PNG bit for
-    bit through :mod:`.png`, the others through Blender's image buffers)."""
-    if fmt.file_format == "PNG":
-        from .png import read_png, write_png
-
-        try:
-            image = read_png(path)
-        except OSError as exc:
-            raise RenderError(f"cannot read back the rendered image: {exc}") from exc
-        write_png(path, image[margin:-margin, margin:-margin])
-        return
-    import imbuf
-
-    image = imbuf.load(str(path))
-    try:
-        w, h = image.size
-        image.crop((margin, margin), (w - margin - 1, h - margin - 1))
-        imbuf.write(image, filepath=str(path))
-    finally:
-        image.free()
-
-
-def _render_operator(scene: Any) -> set[str]:
-    """Blender's render operator, writing the still to ``scene.render.filepath``."""
-    import bpy
-
-    return bpy.ops.render.render(write_still=True, scene=scene.name)

@@ -208,7 +208,7 @@ def structures_matching(atlas: Atlas, selector: str) -> list[Any]:
     hierarchy (``Isocortex/**``, by acronym or name)."""
     from fnmatch import fnmatchcase
 
-    from ...convert.hierarchy import structures_selected
+    from ...convert.tables.hierarchy import structures_selected
 
     selector = selector.strip()
     below = structures_selected(atlas.manifest, selector)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ...convert.errors import InputError, OutputError
+from ...convert.errors import InputError
 from ...convert.export import export_atlas, write_combined
 from ...convert.manifest import (
     COMBINED_NAME,
@@ -26,7 +26,7 @@ from ...convert.manifest import (
     read_manifest,
     write_manifest,
 )
-from ...convert.output import atomic_folder
+from ...convert.output import atomic_folder, check_not_empty, check_not_onto_itself
 from ...convert.vdb import openvdb
 from ..plan import looks
 from ..plan.transfer import extinction_per_mm
@@ -75,8 +75,7 @@ def export_edited(
     """
     folder, out = Path(folder).resolve(), Path(out).absolute()
     manifest = read_manifest(folder)
-    if out.resolve() == folder:
-        raise OutputError(f"cannot export the atlas onto itself: {out}")
+    check_not_onto_itself(out, folder)
     kept = [s for s in manifest.structures if s.label in looks and looks[s.label].visible]
     if not kept:
         raise InputError("every structure is hidden: show at least one to export the edited look")
@@ -115,13 +114,10 @@ def export_root(
     A folder that is not empty is refused unless ``overwrite`` (the operator's Overwrite
     option); OutputError then says so.
     """
-
     out = Path(out)
     folder = objects.atlas_folder(root)
-    if out.absolute().resolve() == folder.resolve():
-        raise OutputError(f"cannot export the atlas onto itself: {out}")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise OutputError(f"export folder is not empty: {out} (turn on Overwrite to replace it)")
+    check_not_onto_itself(out, folder)
+    check_not_empty(out, overwrite, "export folder", "turn on Overwrite to replace it")
     if edited_look:
         return export_edited(folder, out, scene_looks(root), overwrite=overwrite)
     return export_atlas(folder, out, overwrite=overwrite)

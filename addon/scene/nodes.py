@@ -89,6 +89,26 @@ def add_node(
     return node
 
 
+def math_node(
+    tree: Any, name: str, operation: str, location: tuple[float, float], **inputs: Any
+) -> Any:
+    """A Math node doing ``operation`` (``"MULTIPLY"``), its inputs' defaults by socket name
+    (``Value=1.0``, ``Value_001=4.0``)."""
+    return add_node(
+        tree, "ShaderNodeMath", name, location, operation=operation, inputs=inputs or None
+    )
+
+
+def attribute_node(
+    tree: Any, name: str, attribute: str, location: tuple[float, float], kind: str = "OBJECT"
+) -> Any:
+    """An Attribute node reading ``attribute``: an object's custom property (``"OBJECT"``) or
+    a grid of the volume (``"GEOMETRY"``)."""
+    return add_node(
+        tree, "ShaderNodeAttribute", name, location, attribute_type=kind, attribute_name=attribute
+    )
+
+
 def link(tree: Any, a: Any, out: SocketKey, b: Any, inp: SocketKey) -> Any:
     """Link output ``out`` of node ``a`` to input ``inp`` of node ``b``; returns the link."""
     return tree.links.new(output_socket(a, out), input_socket(b, inp))

@@ -46,26 +46,19 @@ def _build(material: Any, group: Any) -> None:
     nd.clear(tree)
     add = nd.add_node
 
-    def math(name: str, op: str, loc: tuple[float, float], **inputs: Any) -> Any:
-        return add(tree, "ShaderNodeMath", name, loc, operation=op, inputs=inputs or None)
-
-    def attr(name: str, attribute: str, loc: tuple[float, float]) -> Any:
-        return add(tree, "ShaderNodeAttribute", name, loc, attribute_type="OBJECT",
-                   attribute_name=attribute)  # fmt: skip
-
-    color = attr(COLOR_NODE, materials.COLOR_PROP, (-900, -300))
-    alpha = attr("Surface Alpha", SURFACE_ALPHA_PROP, (-900, 300))
-    clipped = attr("Structure Clipped", materials.CLIPPED_PROP, (-900, 0))
+    color = nd.attribute_node(tree, COLOR_NODE, materials.COLOR_PROP, (-900, -300))
+    alpha = nd.attribute_node(tree, "Surface Alpha", SURFACE_ALPHA_PROP, (-900, 300))
+    clipped = nd.attribute_node(tree, "Structure Clipped", materials.CLIPPED_PROP, (-900, 0))
     lit = add(tree, "ShaderNodeValue", LIT_NODE, (-900, -550), outputs={0: 0.0})
     mask = add(tree, "ShaderNodeGroup", CLIP_NODE, (-900, 150), node_tree=group)
     clip_f = add(tree, "ShaderNodeMix", "Clip Factor", (-700, 100), data_type="FLOAT",
                  inputs={"A": 1.0, "B": 1.0})  # fmt: skip
     geometry = add(tree, "ShaderNodeNewGeometry", "Geometry", (-900, 550))
-    opaque = math("Opaque", "GREATER_THAN", (-700, 400), Value_001=0.999)
-    front = math("Front", "SUBTRACT", (-700, 600), Value=1.0)
-    face = math("Face", "MAXIMUM", (-500, 500))
-    covered = math("Alpha x Clip", "MULTIPLY", (-500, 250))
-    coverage = math("Coverage", "MULTIPLY", (-300, 300))
+    opaque = nd.math_node(tree, "Opaque", "GREATER_THAN", (-700, 400), Value_001=0.999)
+    front = nd.math_node(tree, "Front", "SUBTRACT", (-700, 600), Value=1.0)
+    face = nd.math_node(tree, "Face", "MAXIMUM", (-500, 500))
+    covered = nd.math_node(tree, "Alpha x Clip", "MULTIPLY", (-500, 250))
+    coverage = nd.math_node(tree, "Coverage", "MULTIPLY", (-300, 300))
     flat = add(tree, "ShaderNodeEmission", "Flat", (-500, -200), inputs={"Strength": 1.0})
     bsdf = add(tree, "ShaderNodeBsdfPrincipled", "Lit BSDF", (-500, -450),
                inputs={"Roughness": 0.5})  # fmt: skip

@@ -43,10 +43,7 @@ from __future__ import annotations
 from typing import Any
 
 from ...convert.manifest import GRID_NAME
-from ..plan.looks import (
-    COMPOSITING_MODES,
-    SHADING_MODES,
-)
+from ..plan.looks import COMPOSITING_MODES, SHADING_MODES
 from . import nodes as nd
 from .clip import MASK_SOCKET, clip_group
 
@@ -72,17 +69,10 @@ def _build(material: Any, clip_group: Any | None) -> None:
     nd.clear(tree)
     add = nd.add_node
 
-    def math(name: str, op: str, loc: tuple[float, float], **inputs: Any) -> Any:
-        return add(tree, "ShaderNodeMath", name, loc, operation=op, inputs=inputs or None)
-
-    def attr(name: str, kind: str, attribute: str, loc: tuple[float, float]) -> Any:
-        return add(tree, "ShaderNodeAttribute", name, loc, attribute_type=kind,
-                   attribute_name=attribute)  # fmt: skip
-
-    density = attr("Density", "GEOMETRY", GRID_NAME, (-1200, 300))
-    color = attr("Structure Color", "OBJECT", COLOR_PROP, (-1200, -300))
-    sigma = attr("Structure Extinction", "OBJECT", EXTINCTION_PROP, (-1200, 550))
-    clipped = attr("Structure Clipped", "OBJECT", CLIPPED_PROP, (-1200, 0))
+    density = nd.attribute_node(tree, "Density", GRID_NAME, (-1200, 300), "GEOMETRY")
+    color = nd.attribute_node(tree, "Structure Color", COLOR_PROP, (-1200, -300))
+    sigma = nd.attribute_node(tree, "Structure Extinction", EXTINCTION_PROP, (-1200, 550))
+    clipped = nd.attribute_node(tree, "Structure Clipped", CLIPPED_PROP, (-1200, 0))
     lit = add(tree, "ShaderNodeValue", LIT_NODE, (-1200, -550), outputs={0: 0.0})
     edge_s = add(tree, "ShaderNodeValue", EDGE_NODE, (-1200, 800), outputs={0: 0.0})
 
@@ -92,22 +82,22 @@ def _build(material: Any, clip_group: Any | None) -> None:
                  inputs={"A": 1.0, "B": 1.0})  # fmt: skip
 
     # Edge factor mix(1, 4 d (1 - d), s).
-    one_minus_d = math("Edge 1 - d", "SUBTRACT", (-1000, 700), Value=1.0)
-    d_1_d = math("Edge d(1 - d)", "MULTIPLY", (-800, 700))
-    profile = math("Edge Profile", "MULTIPLY", (-600, 700), Value_001=4.0)
+    one_minus_d = nd.math_node(tree, "Edge 1 - d", "SUBTRACT", (-1000, 700), Value=1.0)
+    d_1_d = nd.math_node(tree, "Edge d(1 - d)", "MULTIPLY", (-800, 700))
+    profile = nd.math_node(tree, "Edge Profile", "MULTIPLY", (-600, 700), Value_001=4.0)
     edge_f = add(tree, "ShaderNodeMix", "Edge Factor", (-400, 700), data_type="FLOAT",
                  inputs={"A": 1.0})  # fmt: skip
 
     # ext = sigma * d * clip * edge.
-    ext_d = math("Extinction x Density", "MULTIPLY", (-600, 450))
-    ext_c = math("x Clip", "MULTIPLY", (-400, 350))
-    ext = math("Extinction", "MULTIPLY", (-200, 350))
+    ext_d = nd.math_node(tree, "Extinction x Density", "MULTIPLY", (-600, 450))
+    ext_c = nd.math_node(tree, "x Clip", "MULTIPLY", (-400, 350))
+    ext = nd.math_node(tree, "Extinction", "MULTIPLY", (-200, 350))
 
     # Mode switch: albedo = lit ? colour : black; emission strength = ext * (1 - lit).
     albedo = add(tree, "ShaderNodeMix", "Albedo", (-400, -300), data_type="RGBA",
                  inputs={"A": (0.0, 0.0, 0.0, 1.0)})  # fmt: skip
-    emit_w = math("Emission Weight", "SUBTRACT", (-800, -550), Value=1.0)
-    emit = math("Emission Strength", "MULTIPLY", (-200, -100))
+    emit_w = nd.math_node(tree, "Emission Weight", "SUBTRACT", (-800, -550), Value=1.0)
+    emit = nd.math_node(tree, "Emission Strength", "MULTIPLY", (-200, -100))
 
     vol = add(tree, "ShaderNodeVolumePrincipled", "Principled Volume", (100, 0),
               inputs={"Density Attribute": "", "Absorption Color": (0.0, 0.0, 0.0, 1.0),

@@ -15,7 +15,7 @@ from pathlib import Path
 from ..errors import ArgumentError
 from ..labelfield import LabelField, present_labels
 from ..manifest import Manifest
-from ..structures import safe_name
+from ..tables.structures import safe_name
 from .extract import DEFAULT_MESH_SMOOTHING, Mesh, check_mesh_options, extract_meshes
 from .files import COMBINED_GLB, FORMATS, MESHES_DIR, write_glb, write_obj, write_ply, write_stl
 
@@ -134,11 +134,11 @@ def make_meshes(
     warn: Callable[[str], None] = lambda message: None,
 ) -> MeshResult:
     """``label-volumes mesh``: meshes alone, into OUT (a folder, or a .glb file), atomically."""
-    from ..colortables import read_color_table
     from ..labelcheck import check_label_field
     from ..output import atomic_file, atomic_folder, check_output_file, check_output_folder
     from ..readers import read_label_field
-    from ..structures import resolve_structures, select_labels
+    from ..tables.read import read_color_table
+    from ..tables.structures import resolve_structures, select_labels
 
     start = time.perf_counter()
     options = options or MeshOptions()

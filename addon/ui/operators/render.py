@@ -7,7 +7,8 @@ from bpy.props import BoolProperty, StringProperty
 
 from ...plan.output_paths import check_writable
 from ...properties import groups as props
-from ...render.settings import preset_pending, render_still
+from ...render.settings import preset_pending
+from ...render.still import render_still
 from ...scene import camera, objects
 from ...scene.export import export_root
 from .common import (

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fnmatch import fnmatchcase
 
-from .manifest import Manifest
+from ..manifest import Manifest
 
 __all__ = [
     "SUBTREE",

@@ -29,8 +29,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .colors import rgb255_to_unit
-from .errors import ColorTableError
+from ..colors import rgb255_to_unit
+from ..errors import ColorTableError
 
 __all__ = [
     "DIALECTS",

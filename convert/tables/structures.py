@@ -11,9 +11,9 @@ import re
 import unicodedata
 from collections.abc import Callable, Iterable
 
-from .colors import distinct_colors
-from .colortables import ColorTable
-from .errors import InputError
+from ..colors import distinct_colors
+from ..errors import InputError
+from .read import ColorTable
 
 __all__ = ["resolve_structures", "safe_name"]
 
