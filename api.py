@@ -91,7 +91,7 @@ def convert(
 
     say = say or say_nothing
     options = ConvertOptions(
-        colors=_path(colors, "colors"),
+        colors=_optional_path(colors, "colors"),
         smooth=smooth,
         combined=combined,
         half=half,
@@ -146,7 +146,7 @@ def mesh(
     return make_meshes(
         _path(source, "source"),
         _path(output, "output"),
-        colors=_path(colors, "colors"),
+        colors=_optional_path(colors, "colors"),
         labels=_labels(labels),
         options=MeshOptions(format, mesh_smoothing, decimate),
         force=force,
@@ -163,9 +163,7 @@ def read_atlas(folder: PathLike) -> Manifest:
     Raises InputError where the folder is not a converted atlas or was converted by an older
     Label Volumes.
     """
-    path = _path(folder, "folder")
-    assert path is not None
-    return read_manifest(path)
+    return read_manifest(_path(folder, "folder"))
 
 
 def load(
@@ -190,9 +188,9 @@ def load(
     InputError for unusable input.
     """
     from .addon.plan.looks import SHADING_MODES
+    from .addon.plan.numbers import is_number
 
     path = _path(source, "source")
-    assert path is not None
     if is_atlas_folder(path):
         for key, value in (("colors", colors), ("smooth", smooth)):
             if value is not None:
@@ -200,9 +198,9 @@ def load(
                     f"load(): {key} applies to a label field; {path} is a converted folder, "
                     "whose grids were fixed when it was converted"
                 )
-    if opacity is not None and not 0.0 <= opacity <= 1.0:
+    if opacity is not None and not (is_number(opacity) and 0.0 <= opacity <= 1.0):
         raise ArgumentError(f"load(): opacity must be in 0..1, got {opacity}")
-    if unit_distance is not None and not unit_distance > 0:
+    if unit_distance is not None and not (is_number(unit_distance) and unit_distance > 0):
         raise ArgumentError(f"load(): unit_distance must be > 0 mm, got {unit_distance}")
     if shading is not None and shading not in SHADING_MODES:
         raise ArgumentError(
@@ -215,12 +213,12 @@ def load(
     from .addon.scene.atlas import load as load_into_blender  # bpy
 
     return load_into_blender(
-        path, _path(colors, "colors"), **{k: v for k, v in given.items() if v is not None}
+        path, _optional_path(colors, "colors"), **{k: v for k, v in given.items() if v is not None}
     )
 
 
 #: Where render()'s messages say the bad value was given.
-RENDER_WHERE = "render()"
+_WHERE = "render()"
 
 
 def render(
@@ -247,22 +245,25 @@ def render(
     from .addon.plan.values import job_from_values
 
     say = say or say_nothing
-    values = {"source": _path(source, "source"), "output": _path(output, "output"), **options}
-    job = job_from_values(values, Path.cwd(), RENDER_WHERE)
+    values = {"source": source, "output": output, **options}  # paths checked there too
+    job = job_from_values(values, Path.cwd(), _WHERE)
     from .addon.render.batch import BatchOptions, run_batch  # the command line's batch
 
     say(run_batch([job], BatchOptions(), say))
     return image_paths(job)
 
 
-def _path(value: PathLike | None, name: str) -> Path | None:
-    """``value`` as a Path (None stays None); ArgumentError for an empty or non-path value
-    (an empty name would be read as the current folder)."""
-    if value is None:
-        return None
+def _path(value: PathLike, name: str) -> Path:
+    """``value`` as a Path; ArgumentError for an empty or non-path value (an empty name would
+    be read as the current folder)."""
     if not isinstance(value, str | os.PathLike) or not os.fspath(value):
         raise ArgumentError(f"{name} must be a file or folder name, got {value!r}")
     return Path(value)
+
+
+def _optional_path(value: PathLike | None, name: str) -> Path | None:
+    """:func:`_path`, where None (not given) stays None."""
+    return None if value is None else _path(value, name)
 
 
 def _labels(labels: Labels | None) -> set[int] | None:

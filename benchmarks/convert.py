@@ -84,19 +84,21 @@ def ours_convert(labels: np.ndarray, m: np.ndarray, out: Path) -> None:
         pipeline.read_label_field = real
 
 
-def main() -> int:
-    args = repeat_args(__doc__)
-    if missing(SOURCE):
-        return 0
-    tmp = Path(tempfile.mkdtemp(prefix="lv-bench-"))
-    floor, ours, ours_mem = [], [], []
-    for _ in range(args.repeat):
+def time_command(tmp: Path, repeat: int) -> tuple[list[float], list[float]]:
+    """Wall seconds of the floor process and of the whole convert command, ``repeat`` each."""
+    floor, ours = [], []
+    for _ in range(repeat):
         floor.append(timed_process([sys.executable, "-c", FLOOR, str(SOURCE)])[0])
         wall, _ = timed_process(
             [str(BIN / "label-volumes"), "convert", str(SOURCE), "--colors", str(COLORS),
              "-o", str(tmp / "atlas"), "--force"]
         )  # fmt: skip
         ours.append(wall)
+    return floor, ours
+
+
+def convert_peak_rss_mb(tmp: Path) -> float:
+    """Peak memory (MB) of one convert in a process of its own."""
     # Peak memory of one convert on its own (RUSAGE_CHILDREN keeps the maximum of all children).
     code = (
         "import resource, sys; from label_volumes.cli import main; "
@@ -107,15 +109,17 @@ def main() -> int:
         [sys.executable, "-c", code, str(SOURCE), str(tmp / "mem")],
         check=True, capture_output=True, text=True,
     )  # fmt: skip
-    ours_mem = int(out.stdout.strip().splitlines()[-1]) / 1024
+    return int(out.stdout.strip().splitlines()[-1]) / 1024
 
-    from label_volumes.convert.readers import read_label_field
 
-    field = read_label_field(SOURCE)
-    small = np.asfortranarray(field.labels[::2, ::2, ::2])
+def time_naive_and_ours(
+    small: np.ndarray, tmp: Path, repeat: int
+) -> tuple[list[float], list[float]]:
+    """Seconds of the naive conversion and of ours on the same in-memory array, alternating;
+    stops after the first round where the naive one took over two minutes."""
     m = np.diag([1.0, 1.0, 1.0, 1.0])
     naive_t, ours_t = [], []
-    for n in range(args.repeat):
+    for n in range(repeat):
         for name, fn, times in (("naive", naive_convert, naive_t), ("ours", ours_convert, ours_t)):
             folder = tmp / f"{name}{n}"
             folder.mkdir()
@@ -124,6 +128,77 @@ def main() -> int:
             times.append(time.perf_counter() - start)
         if n == 0 and statistics.median(naive_t) > 120:
             break  # one naive run is enough to show the gap
+    return naive_t, ours_t
+
+
+def print_summary(rows: dict, dims: tuple[int, ...], shape: tuple[int, ...], repeat: int) -> None:
+    """The results as lines for the terminal, then as one JSON line."""
+    ours_mem = rows["convert_peak_rss_mb"]
+    print(f"seed atlas {SOURCE.name}: {dims} voxels, repeat {repeat} (medians)")
+    print(f"  floor (VTK read + count labels, own process) {rows['floor_read_and_count_s']:7.2f} s")
+    print(f"  label-volumes convert (whole command)        {rows['convert_command_s']:7.2f} s"
+          f"   ratio {rows['convert_over_floor']:.2f}x the floor (target <= 2.5x)")  # fmt: skip
+    print(f"  peak memory of convert                       {ours_mem:7.0f} MB (target <= 1500)")
+    print(
+        f"  2x-downsampled {shape}: naive {rows['naive_s']:.2f} s, ours "
+        f"{rows['ours_same_array_s']:.2f} s, ratio {rows['naive_over_ours']:.1f}x (target >= 30x)"
+    )
+    print(json.dumps(rows))
+
+
+def write_results(rows: dict, repeat: int) -> None:
+    """benchmarks/results/convert.md: the table of measurements and targets, and ``rows``."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    table = [
+        (
+            "floor: VTK read + count labels, own process",
+            f"{rows['floor_read_and_count_s']:.2f} s",
+            "",
+        ),
+        (
+            "`label-volumes convert` (whole command, 149 structures)",
+            f"{rows['convert_command_s']:.2f} s = {rows['convert_over_floor']:.2f}x the floor",
+            "<= 2.5x",
+        ),
+        ("peak memory (max RSS) of convert", f"{rows['convert_peak_rss_mb']:.0f} MB", "<= 1500 MB"),
+        ("naive (a full-volume mask per label), 2x-downsampled", f"{rows['naive_s']:.1f} s", ""),
+        (
+            "ours on the same array",
+            f"{rows['ours_same_array_s']:.2f} s = {rows['naive_over_ours']:.0f}x faster",
+            ">= 30x",
+        ),
+    ]
+    lines = [
+        "# Conversion benchmark: the seed atlas",
+        "",
+        f"Written by `benchmarks/convert.py --repeat {repeat}` "
+        f"({time.strftime('%Y-%m-%d %H:%M')}, 2 CPU cores; medians).",
+        "",
+        "| measurement | result | target |",
+        "| --- | --- | --- |",
+        *(f"| {a} | {b} | {c} |" for a, b, c in table),
+        "",
+        "```json",
+        json.dumps(rows, indent=1),
+        "```",
+    ]
+    (RESULTS / "convert.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def main() -> int:
+    """Measure, print and write benchmarks/results/convert.md (nothing without ../shared)."""
+    args = repeat_args(__doc__)
+    if missing(SOURCE):
+        return 0
+    tmp = Path(tempfile.mkdtemp(prefix="lv-bench-"))
+    floor, ours = time_command(tmp, args.repeat)
+    ours_mem = convert_peak_rss_mb(tmp)
+
+    from label_volumes.convert.readers import read_label_field
+
+    field = read_label_field(SOURCE)
+    small = np.asfortranarray(field.labels[::2, ::2, ::2])
+    naive_t, ours_t = time_naive_and_ours(small, tmp, args.repeat)
     med = statistics.median
     rows = {
         "floor_read_and_count_s": med(floor),
@@ -136,47 +211,8 @@ def main() -> int:
         "naive_over_ours": med(naive_t) / med(ours_t),
         "repeats": args.repeat,
     }
-    print(f"seed atlas {SOURCE.name}: {field.dims} voxels, repeat {args.repeat} (medians)")
-    print(f"  floor (VTK read + count labels, own process) {rows['floor_read_and_count_s']:7.2f} s")
-    print(f"  label-volumes convert (whole command)        {rows['convert_command_s']:7.2f} s"
-          f"   ratio {rows['convert_over_floor']:.2f}x the floor (target <= 2.5x)")  # fmt: skip
-    print(f"  peak memory of convert                       {ours_mem:7.0f} MB (target <= 1500)")
-    print(
-        f"  2x-downsampled {tuple(small.shape)}: naive {rows['naive_s']:.2f} s, ours "
-        f"{rows['ours_same_array_s']:.2f} s, ratio {rows['naive_over_ours']:.1f}x (target >= 30x)"
-    )
-    print(json.dumps(rows))
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    table = [
-        ("floor: VTK read + count labels, own process", f"{med(floor):.2f} s", ""),
-        (
-            "`label-volumes convert` (whole command, 149 structures)",
-            f"{med(ours):.2f} s = {rows['convert_over_floor']:.2f}x the floor",
-            "<= 2.5x",
-        ),
-        ("peak memory (max RSS) of convert", f"{ours_mem:.0f} MB", "<= 1500 MB"),
-        ("naive (a full-volume mask per label), 2x-downsampled", f"{med(naive_t):.1f} s", ""),
-        (
-            "ours on the same array",
-            f"{med(ours_t):.2f} s = {rows['naive_over_ours']:.0f}x faster",
-            ">= 30x",
-        ),
-    ]
-    lines = [
-        "# Conversion benchmark: the seed atlas",
-        "",
-        f"Written by `benchmarks/convert.py --repeat {args.repeat}` "
-        f"({time.strftime('%Y-%m-%d %H:%M')}, 2 CPU cores; medians).",
-        "",
-        "| measurement | result | target |",
-        "| --- | --- | --- |",
-        *(f"| {a} | {b} | {c} |" for a, b, c in table),
-        "",
-        "```json",
-        json.dumps(rows, indent=1),
-        "```",
-    ]
-    (RESULTS / "convert.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print_summary(rows, field.dims, tuple(small.shape), args.repeat)
+    write_results(rows, args.repeat)
     return 0
 
 

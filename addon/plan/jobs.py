@@ -52,7 +52,7 @@ MAX_SIZE = 16384
 
 @dataclass(frozen=True)
 class RenderSettings:
-    """What a render of a scene is set up with; see :func:`.render_settings.configure_render`.
+    """What a render of a scene is set up with; see :func:`..render.settings.configure_render`.
 
     ``background`` is a display colour (sRGB 0..1, like VTK's ``SetBackground``) or None to
     leave the world alone; ``samples`` and ``denoise`` override the preset's; ``threads`` None

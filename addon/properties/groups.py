@@ -3,15 +3,15 @@
 Where the settings live: every atlas's structure list and atlas-wide look are a PointerProperty
 ``label_volumes`` (:class:`LabelVolumesAtlasSettings`) on its *root empty* Object, not on the
 Scene. The settings then belong to the atlas they describe: several atlases in one scene each
-keep their own list, :func:`.atlas.remove_atlas` (or reloading) deletes them with the root so
+keep their own list, :func:`..scene.atlas.remove_atlas` (or reloading) deletes them with the root so
 nothing goes stale, and appending or linking an atlas's collection into another .blend carries
 its settings along. The Scene only holds what is not per atlas (``Scene.label_volumes``,
 :class:`LabelVolumesSceneSettings`): which atlas the panel shows, render and export settings.
 
 Every property is an RNA property, so edits are undoable and saved with the .blend. The update
 callbacks write the structure objects' custom properties (:func:`..scene.look.set_structure_look`)
-or the shared material's value nodes (:func:`.materials.set_shading`,
-:func:`.materials.set_edge_emphasis`): no node tree is ever rebuilt.
+or the shared material's value nodes (:func:`..scene.volume_material.set_shading`,
+:func:`..scene.volume_material.set_edge_emphasis`): no node tree is ever rebuilt.
 
 Paths: a ``save_pre`` handler makes the atlas volumes' file paths relative to the .blend (see
 :func:`.sync.make_paths_relative`), so a project folder holding the .blend and its atlas can

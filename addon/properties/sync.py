@@ -2,16 +2,16 @@
 
 - Clips deleted by hand (X in the viewport, ``bpy.ops.object.delete()``, the Outliner) stay
   in ``bpy.data`` parented to the root; after every depsgraph update the clip groups that use
-  such a clip are rebuilt (:func:`.clip.group_is_stale`, cheap: only the clips in use are
+  such a clip are rebuilt (:func:`..scene.clip.group_is_stale`, cheap: only the clips in use are
   looked at), and clips duplicated by hand are added.
 - After undo/redo, after loading a file and before a render every clip group gets the full
-  check (:func:`.clip.sync_clip_group`).
+  check (:func:`..scene.clip.sync_clip_group`).
 - Before saving, atlas volume paths become relative to the .blend (:func:`make_paths_relative`).
 - After loading a file, structure volumes whose grid files no longer resolve (a .blend copied
   to another folder) are re-pointed at the atlas folder recorded on the root
   (:func:`..scene.objects.resolve_grid_paths`); where that is gone too, rendering reports the error.
 
-:func:`install` and :func:`uninstall` are called by :mod:`.properties` on (un)registering.
+:func:`install` and :func:`uninstall` are called by :mod:`.groups` on (un)registering.
 """
 
 from __future__ import annotations

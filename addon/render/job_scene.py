@@ -60,7 +60,7 @@ def _load(job: RenderJob, scene: Any, say: Say) -> atlas_mod.Atlas:
 def prepare_render(
     scene: Any, settings: RenderSettings, *, apply_preset: bool, keep_world: bool
 ) -> RenderPreset:
-    """The one render setup: :func:`.render_settings.configure_render`, and a sun light for
+    """The one render setup: :func:`.settings.configure_render`, and a sun light for
     lit shading where the scene has no light. Returns the preset row in effect."""
     applied = configure_render(scene, settings, apply_preset=apply_preset, keep_world=keep_world)
     if settings.lit:

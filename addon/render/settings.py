@@ -1,6 +1,6 @@
 """Cycles render settings for label volumes (a still is rendered by :mod:`.still`).
 
-:func:`configure_render` sets a scene up for Cycles from :class:`.jobs.RenderSettings`: the
+:func:`configure_render` sets a scene up for Cycles from :class:`..plan.jobs.RenderSettings`: the
 image size, film and neutral colour management (Standard, look None, exposure 0, gamma 1) always;
 the preset's sampling (CPU, biased ray marching, ``volume_biased``: Cycles 5.0's default
 null-scattering integrator is far slower and noisier for emission-absorption, bounces, filter)
@@ -57,7 +57,7 @@ def set_world_color(
     """Make the scene's world a plain Background of display (sRGB 0..1) ``color``, strength 1.
 
     Cycles reads the world from its node tree (not ``world.color``); the colour is converted
-    to scene-linear with :func:`..convert.colors.srgb_to_linear`. Creates the world (named
+    to scene-linear with :func:`...convert.colors.srgb_to_linear`. Creates the world (named
     "Label Volumes World") and its nodes when missing.
     """
     import bpy
@@ -145,7 +145,7 @@ def configure_render(
 ) -> RenderPreset:
     """Set ``scene`` up for Cycles renders of label volumes; returns the preset row in effect.
 
-    ``settings`` (default :class:`.jobs.RenderSettings()`) is checked first: a bad value
+    ``settings`` (default :class:`..plan.jobs.RenderSettings()`) is checked first: a bad value
     raises :class:`ArgumentError` and leaves the scene untouched. Then, always: Cycles, the
     size at 100 %, the film (transparent or not), neutral colour management so that label
     colours come out as written (``display`` compositing writes the film Raw), RGBA output for

@@ -25,7 +25,7 @@ OVERSCAN_PX = 4
 def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | None = None) -> Path:
     """Render ``scene``'s current frame to ``path`` and return the path.
 
-    The file format is the one the extension names (:data:`.output_paths.IMAGE_FORMATS`:
+    The file format is the one the extension names (:data:`..plan.output_paths.IMAGE_FORMATS`:
     PNG, JPEG, OpenEXR, TIFF; another extension raises :class:`ArgumentError`); the scene's
     own image settings are used where they already are of that format, and restored after.
     The path is taken literally: braces are not Blender 5's path templates.

@@ -2,7 +2,7 @@
 
 One collection per atlas holds an "atlas root" empty scaling millimetres to metres and one
 Volume object per structure parented to it, all sharing the atlas's transfer-function material
-(see :mod:`.materials`). Plain functions on ``bpy.data``; usable from scripts and operators.
+(see :mod:`.volume_material`). Plain functions on ``bpy.data``; usable from scripts and operators.
 """
 
 from __future__ import annotations

@@ -20,8 +20,8 @@ Clip objects are visible in the viewport as wires and never render.
 Only clips linked into a scene cut: deleting a clip the usual way (X in the viewport,
 ``bpy.ops.object.delete()``) unlinks it from the scene but leaves it in ``bpy.data``, still
 parented to the root. :func:`sync_clip_group` rebuilds a group whose clips changed that way;
-the add-on's handlers (:mod:`.sync`) call it after depsgraph updates, undo, loading a file and
-before a render.
+the add-on's handlers (:mod:`..properties.sync`) call it after depsgraph updates, undo,
+loading a file and before a render.
 """
 
 from __future__ import annotations
@@ -126,14 +126,7 @@ def _add_plane_test(tree: Any, clip: Any, x: float, y: float) -> tuple[Any, str]
     p = clip.name
     coords = nd.add_node(tree, "ShaderNodeTexCoord", f"{p}: Coords", (x, y), object=clip)
     xyz = nd.add_node(tree, "ShaderNodeSeparateXYZ", f"{p}: Local XYZ", (x + 180, y))
-    behind = nd.add_node(
-        tree,
-        "ShaderNodeMath",
-        f"{p}: Behind",
-        (x + 360, y),
-        operation="LESS_THAN",
-        inputs={"Value_001": 0.0},
-    )
+    behind = nd.math_node(tree, f"{p}: Behind", "LESS_THAN", (x + 360, y), Value_001=0.0)
     nd.link_all(tree, [(coords, "Object", xyz, 0), (xyz, "Z", behind, 0)])
     return behind, "Value"
 
@@ -146,18 +139,9 @@ def _add_box_test(tree: Any, clip: Any, x: float, y: float) -> tuple[Any, str]:
         tree, "ShaderNodeVectorMath", f"{p}: Abs", (x + 180, y), operation="ABSOLUTE"
     )
     xyz = nd.add_node(tree, "ShaderNodeSeparateXYZ", f"{p}: Local XYZ", (x + 360, y))
-    max_xy = nd.add_node(tree, "ShaderNodeMath", f"{p}: Max XY", (x + 540, y), operation="MAXIMUM")
-    max_xyz = nd.add_node(
-        tree, "ShaderNodeMath", f"{p}: Max XYZ", (x + 720, y), operation="MAXIMUM"
-    )
-    outside = nd.add_node(
-        tree,
-        "ShaderNodeMath",
-        f"{p}: Outside",
-        (x + 900, y),
-        operation="GREATER_THAN",
-        inputs={"Value_001": 1.0},
-    )
+    max_xy = nd.math_node(tree, f"{p}: Max XY", "MAXIMUM", (x + 540, y))
+    max_xyz = nd.math_node(tree, f"{p}: Max XYZ", "MAXIMUM", (x + 720, y))
+    outside = nd.math_node(tree, f"{p}: Outside", "GREATER_THAN", (x + 900, y), Value_001=1.0)
     nd.link_all(
         tree,
         [
@@ -196,19 +180,10 @@ def rebuild_clip_group(root: Any) -> Any:
         if bool(clip.get(CLIP_INVERT_PROP, False)):
             keep, keep_socket = cut, cut_socket
         else:
-            keep = nd.add_node(
-                group,
-                "ShaderNodeMath",
-                f"{clip.name}: Keep",
-                (600, y),
-                operation="SUBTRACT",
-                inputs={"Value": 1.0},
-            )
+            keep = nd.math_node(group, f"{clip.name}: Keep", "SUBTRACT", (600, y), Value=1.0)
             nd.link(group, cut, cut_socket, keep, "Value_001")
             keep_socket = "Value"
-        combine = nd.add_node(
-            group, "ShaderNodeMath", f"{clip.name}: Combine", (800, y), operation="MULTIPLY"
-        )
+        combine = nd.math_node(group, f"{clip.name}: Combine", "MULTIPLY", (800, y))
         nd.link_all(group, [(acc, acc_socket, combine, 0), (keep, keep_socket, combine, 1)])
         acc, acc_socket = combine, "Value"
     nd.link(group, acc, acc_socket, out, MASK_SOCKET)

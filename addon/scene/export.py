@@ -1,6 +1,6 @@
 """Exporting an atlas from Blender for other tools: as converted, or with the edited look.
 
-*As converted* (the default) is :func:`..convert.export.export_atlas`: the per-structure VDBs
+*As converted* (the default) is :func:`...convert.export.export_atlas`: the per-structure VDBs
 copied byte for byte, every structure (hidden ones too) with the colours of the colour table,
 plus the combined ``atlas.vdb``. *Edited look* writes what the Blender scene shows instead:
 the colours as edited, structures hidden (or deleted) in Blender left out, and each grid's
@@ -71,7 +71,7 @@ def export_edited(
 
     Structures missing from ``looks`` or not visible are left out; the others get their
     colour in atlas.json and :data:`LOOK_METADATA` on their grid (in structures/ and in the
-    combined ``atlas.vdb``). Atomic, like :func:`..convert.export.export_atlas`.
+    combined ``atlas.vdb``). Atomic, like :func:`...convert.export.export_atlas`.
     """
     folder, out = Path(folder).resolve(), Path(out).absolute()
     manifest = read_manifest(folder)

@@ -1,6 +1,6 @@
 """The surface material: one shared Principled BSDF / emission material per atlas for its meshes.
 
-Like the volume material (:mod:`.materials`) it reads everything per structure from the
+Like the volume material (:mod:`.volume_material`) it reads everything per structure from the
 *object's* custom properties through Attribute nodes, so editing a surface is setting a
 property, never a rebuild:
 

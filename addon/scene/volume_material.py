@@ -6,7 +6,7 @@ that differs between structures from the *object's* custom properties through At
 of type 'OBJECT', so editing a structure's look is setting a property, never a rebuild:
 
 - ``lv_color``      scene-linear RGB (3 floats), the emission colour / albedo;
-- ``lv_extinction`` sigma per mm (see :mod:`.transfer`);
+- ``lv_extinction`` sigma per mm (see :mod:`..plan.transfer`);
 - ``lv_clipped``    1.0 = cut by the atlas's clip objects, 0.0 = exempt.
 
 For the UI the sRGB colour, opacity and unit distance are kept too (``lv_color_srgb``,
@@ -203,7 +203,7 @@ def set_compositing(material: Any, mode: str) -> None:
 
     ``display`` makes the shader read the structure's sRGB colour as is; the render settings
     then write the film without the sRGB curve (view transform Raw, see
-    :func:`.render_settings.configure_render`), so the 0..1 numbers VTK blended are blended here.
+    :func:`..render.settings.configure_render`), so the 0..1 numbers VTK blended are blended here.
     """
     if mode not in COMPOSITING_MODES:
         raise ValueError(f"compositing must be one of {COMPOSITING_MODES}, got {mode!r}")

@@ -1,6 +1,6 @@
 """The 3D Viewport sidebar tab "Label Volumes": import, structure list, look, clips, views, render.
 
-Panels only draw properties (see :mod:`.properties`) and operator buttons (see
+Panels only draw properties (see :mod:`..properties.groups`) and operator buttons (see
 :mod:`.operators`); they change nothing themselves.
 """
 

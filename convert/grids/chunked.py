@@ -1,6 +1,6 @@
 """Label images too large to hold: read chunk by chunk, grouped by label with bounded memory.
 
-The in-memory path (:func:`.grids.group_voxels`) sorts every non-zero voxel of the whole volume
+The in-memory path (:func:`.density.group_voxels`) sorts every non-zero voxel of the whole volume
 at once. Here an array on disk (OME-Zarr) is read twice, one chunk at a time, in slabs of
 chunks along the slowest index axis k:
 
@@ -145,7 +145,7 @@ def group_chunked(
     """Pass 2: yield each label with its voxels as soon as its last slab is read.
 
     Flat indices are ``i + ni * (j + nj * k)`` in the (possibly reversed) index frame, as
-    :func:`.grids.group_voxels` gives them; labels come in the order they complete.
+    :func:`.density.group_voxels` gives them; labels come in the order they complete.
     """
     ni, nj, nk = labels.shape
     closing: dict[int, list[int]] = {}

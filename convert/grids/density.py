@@ -44,8 +44,8 @@ def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
     ``workers`` slabs sorted in parallel threads (numpy releases the GIL), whose groups are then
     joined label by label.
 
-    A field that :meth:`.LabelField.right_handed` reversed along i (a view with a negative
-    first stride) is read in the file's own order, without the copy that flattening the
+    A field that :meth:`..labelfield.LabelField.right_handed` reversed along i (a view with a
+    negative first stride) is read in the file's own order, without the copy that flattening the
     reversed view would make, and its flat indices are mapped to the reversed frame.
     """
     flip = labels.strides[0] < 0

@@ -1,7 +1,7 @@
 """VTK's side of the meshes: surface nets over all labels, windowed-sinc smoothing, decimation.
 
-Numpy arrays in, numpy arrays out (points in voxel index coordinates); :mod:`.meshes` and
-:mod:`.mesh_split` do the rest. Traps handled here: ``vtkSurfaceNets3D`` must be given every
+Numpy arrays in, numpy arrays out (points in voxel index coordinates); :mod:`.extract` and
+:mod:`.split` do the rest. Traps handled here: ``vtkSurfaceNets3D`` must be given every
 label explicitly (left to itself it extracts only some), and its own smoothing shrinks small
 structures (5-12 %) and opens cracks, so it is off and ``vtkWindowedSincPolyDataFilter``
 smooths the shared mesh. Imported only when meshes are made (the converter's grids need no

@@ -1,6 +1,6 @@
 """The structures of a label field: a name and an sRGB colour for every label in the volume.
 
-Names and colours come from the colour table (:mod:`.colortables`), else from the segment names
+Names and colours come from the colour table (:mod:`.read`), else from the segment names
 and colours a file records (3D Slicer's ``.seg.nrrd``), else ``label_<n>`` with a generated
 colour distinct from every other; one warning line for each kind of mismatch.
 """

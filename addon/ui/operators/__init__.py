@@ -2,7 +2,7 @@
 
 Every operator turns domain errors (bad input, missing folders, failed renders) into
 ``self.report({'ERROR'}, message)`` and returns ``{'CANCELLED'}`` (see
-:mod:`.operators_common`); called from a script that surfaces as ``RuntimeError: Error:
+:mod:`.common`); called from a script that surfaces as ``RuntimeError: Error:
 message``. Operators that change data have ``UNDO``. They live in one module per topic; this
 module lists them all, in registration order, for :func:`label_volumes.addon.register`.
 """
