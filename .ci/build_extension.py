@@ -69,7 +69,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CACHE = Path.home() / ".cache" / "label-volumes" / "wheels"
 
 # Top-level entries a built zip may contain; anything else is a packaging mistake.
-ALLOWED_TOP = {"__init__.py", "__main__.py", "cli.py", "blender_manifest.toml", "LICENSE"}
+ALLOWED_TOP = {"__init__.py", "__main__.py", "cli.py", "api.py", "blender_manifest.toml", "LICENSE"}
 ALLOWED_DIRS = {"convert", "addon", "wheels"}
 
 # Distributions whose bundled version must equal the one installed here, because the whole suite

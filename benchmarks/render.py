@@ -106,12 +106,12 @@ def log_interp(x_target: float, xs: list[float], ys: list[float]) -> float:
     return math.exp(ly[i] + f * (ly[i + 1] - ly[i]))
 
 
-def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, budget: float,
-               tag: str, log: Callable[[str], None]) -> dict:  # fmt: skip
-    """Reference, ours (final, draft; 3 timed renders each) and the default, on one scene."""
-    d = work / tag
-    d.mkdir(parents=True, exist_ok=True)
-    base = {"atlas": str(atlas), "size": size, "subset": subset}
+def render_reference(
+    base: dict, d: Path, tag: str, log: Callable[[str], None]
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The many-sample reference (two seeds averaged), its silhouette, and its measures: its own
+    noise (RMSE between the two halves / 2), overall and in the silhouette, its time and the
+    silhouette's share of the image."""
     ref_renders = [
         {"name": f"ref_{s}", "path": str(d / f"ref_{s}.png"), "depth": 16,
          "settings": {**REF_SETTINGS, "seed": s}}
@@ -124,16 +124,24 @@ def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, bud
     ra, rb = read_png(d / "ref_0.png"), read_png(d / "ref_1.png")
     ref = (ra + rb) / 2
     mask = silhouette(ref)
-    out = {
-        "size": size, "ref_noise": rmse(ra, rb) / 2, "ref_noise_mask": rmse(ra, rb, mask) / 2,
+    measures = {
+        "ref_noise": rmse(ra, rb) / 2, "ref_noise_mask": rmse(ra, rb, mask) / 2,
         "ref_time": sum(r["time"] for r in res), "mask_fraction": float(mask.mean()),
     }  # fmt: skip
+    return ref, mask, measures
 
+
+def render_ours(
+    base: dict, d: Path, ref: np.ndarray, mask: np.ndarray, tag: str, log: Callable[[str], None]
+) -> dict:
+    """Our ``final`` and ``draft`` presets, 3 timed renders each after a warm-up: per preset its
+    median time, the times, its settings and its RMSE against ``ref`` (overall, in ``mask``)."""
     ours = [{"name": "warmup", "path": str(d / "warmup.png"), "preset": "draft"}]
     for _ in range(3):
         for preset in ("final", "draft"):
             ours.append({"name": preset, "path": str(d / f"{preset}.png"), "preset": preset})
     res, _ = run_worker({**base, "renders": ours})
+    out = {}
     for preset in ("final", "draft"):
         times = [r["time"] for r in res if r["name"] == preset]
         img = read_png(d / f"{preset}.png")
@@ -142,12 +150,22 @@ def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, bud
                        "rmse": rmse(img, ref), "rmse_mask": rmse(img, ref, mask)}  # fmt: skip
         log(f"  [{tag}] {preset}: {out[preset]['time']:.2f} s (median of 3), "
             f"RMSE {out[preset]['rmse']:.2f}")  # fmt: skip
+    return out
 
-    target = out["final"]["rmse"]
+
+def render_default_series(
+    base: dict, d: Path, ref: np.ndarray, mask: np.ndarray, target: float, budget: float,
+    tag: str, log: Callable[[str], None],
+) -> tuple[list[dict], dict | None, dict | None]:  # fmt: skip
+    """Blender's default volume settings at 1, 4, 16... spp until an RMSE at or below ``target``
+    or the ``budget`` (seconds) is spent: the series (spp, time, RMSE per render), the settings
+    of the last render if it finished, and the stopped render (spp, seconds) if one was."""
     series = []
     spent = 0.0
     spp = 1
     bound = None
+    res: list[dict] = []
+    finished = False
     while True:
         left = budget - spent
         if left <= 5:
@@ -177,11 +195,17 @@ def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, bud
         if e <= target:
             break
         spp *= 4
-    out["default_series"] = series
-    out["default_settings"] = res[0]["settings"] if series and finished else None
-    out["default_budget"] = budget
-    out["default_stopped"] = bound
-    t_ours = out["final"]["time"]
+    settings = res[0]["settings"] if series and finished else None
+    return series, settings, bound
+
+
+def time_at_equal_error(
+    series: list[dict], bound: dict | None, target: float, t_ours: float
+) -> dict:
+    """The default's time to reach our RMSE ``target``: a measured lower bound, the estimate
+    (interpolated, extrapolated, at 1 spp or the lower bound, as ``kind`` says) and both over
+    our time ``t_ours``."""
+    out: dict = {}
     reached = [p for p in series if p["rmse"] <= target]
     missed = [p for p in series if p["rmse"] > target]
     # measured lower bound: the render with the most samples that had not reached our RMSE
@@ -211,6 +235,26 @@ def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, bud
         out["kind"] = "lower bound"
     out["ratio"] = out["default_time_at_equal_rmse"] / t_ours
     out["ratio_lower_bound"] = low / t_ours
+    return out
+
+
+def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, budget: float,
+               tag: str, log: Callable[[str], None]) -> dict:  # fmt: skip
+    """Reference, ours (final, draft; 3 timed renders each) and the default, on one scene."""
+    d = work / tag
+    d.mkdir(parents=True, exist_ok=True)
+    base = {"atlas": str(atlas), "size": size, "subset": subset}
+    ref, mask, ref_measures = render_reference(base, d, tag, log)
+    out = {"size": size, **ref_measures}
+    out.update(render_ours(base, d, ref, mask, tag, log))
+
+    target = out["final"]["rmse"]
+    series, settings, bound = render_default_series(base, d, ref, mask, target, budget, tag, log)
+    out["default_series"] = series
+    out["default_settings"] = settings
+    out["default_budget"] = budget
+    out["default_stopped"] = bound
+    out.update(time_at_equal_error(series, bound, target, out["final"]["time"]))
     if subset and series:
         out["default_prep_per_structure"] = series[0]["time"] / len(subset)
     return out
@@ -219,8 +263,8 @@ def comparison(atlas: Path, work: Path, size: int, subset: list[int] | None, bud
 # ----------------------------------------------------------------------------- main
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark (or, with ``--worker SPEC``, one measurement process)."""
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command line: sizes, budgets, --quick, and the hidden --worker SPEC."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--size", type=int, default=200, help="comparison size (default 200)")
@@ -237,7 +281,51 @@ def main(argv: list[str] | None = None) -> int:
         help="seconds for the default settings on the 4-structure part (240)",
     )
     ap.add_argument("--quick", action="store_true", help="one run each in (a), skip the part")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def log(text: str) -> None:
+    """A progress line, printed at once."""
+    print(text, flush=True)
+
+
+def time_whole_commands(work: Path, runs: int) -> tuple[list[float], list[float], Path]:
+    """(a) The whole command ``runs`` times with an empty cache, then with the first run's cache
+    warm: the cold times, the warm times and the warm cache."""
+    cold, warm = [], []
+    cache = work / "cache-warm"
+    for n in range(runs):
+        c = work / f"cache-cold-{n}"
+        cold.append(whole_command(work / f"cold_{n}.png", c))
+        log(f"  empty cache: {cold[-1]:.1f} s")
+        if n == 0:
+            shutil.move(str(c), str(cache))
+        else:
+            shutil.rmtree(c)
+    for n in range(runs):
+        warm.append(whole_command(work / f"warm_{n}.png", cache))
+        log(f"  warm cache:  {warm[-1]:.1f} s")
+    return cold, warm, cache
+
+
+def seed_agreement(ours_png: Path) -> tuple[float, float]:
+    """Our 800 px render beside the seed's reference (written into results/) and their
+    agreement: silhouette IoU and mean colour difference inside both silhouettes."""
+    ours800 = read_png(ours_png)
+    shutil.copy(ours_png, RESULTS / "seed_final_800.png")
+    vtk_ref = read_png(REFERENCE_PNG)
+    gap = np.full((ours800.shape[0], 16, 3), 255.0)
+    write_png(RESULTS / "seed_side_by_side.png", np.concatenate([ours800, gap, vtk_ref], 1))
+    m_ours, m_ref = silhouette(ours800), silhouette(vtk_ref)
+    both = m_ours & m_ref
+    iou = float(both.sum() / (m_ours | m_ref).sum())
+    colour = float(np.abs(ours800[both] - vtk_ref[both]).mean())
+    return iou, colour
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark (or, with ``--worker SPEC``, one measurement process)."""
+    args = parse_args(argv)
     if args.worker:
         worker(json.loads(args.worker))
         return 0
@@ -246,40 +334,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     RESULTS.mkdir(parents=True, exist_ok=True)
 
-    def log(text: str) -> None:
-        print(text, flush=True)
-
     start = time.perf_counter()
     work = Path(tempfile.mkdtemp(prefix="lv-bench-"))
     try:
         # (a) the whole command, cold then warm cache
         log("(a) whole command, 800 x 800 --preset final")
-        runs = 1 if args.quick else 2
-        cold, warm = [], []
-        cache = work / "cache-warm"
-        for n in range(runs):
-            c = work / f"cache-cold-{n}"
-            cold.append(whole_command(work / f"cold_{n}.png", c))
-            log(f"  empty cache: {cold[-1]:.1f} s")
-            if n == 0:
-                shutil.move(str(c), str(cache))
-            else:
-                shutil.rmtree(c)
-        for n in range(runs):
-            warm.append(whole_command(work / f"warm_{n}.png", cache))
-            log(f"  warm cache:  {warm[-1]:.1f} s")
+        cold, warm, cache = time_whole_commands(work, 1 if args.quick else 2)
         folder = next(p for p in cache.iterdir() if (p / "atlas.json").is_file())
 
         # side-by-side figure and 800 px agreement with the seed's reference
-        ours800 = read_png(work / "warm_0.png")
-        shutil.copy(work / "warm_0.png", RESULTS / "seed_final_800.png")
-        vtk_ref = read_png(REFERENCE_PNG)
-        gap = np.full((ours800.shape[0], 16, 3), 255.0)
-        write_png(RESULTS / "seed_side_by_side.png", np.concatenate([ours800, gap, vtk_ref], 1))
-        m_ours, m_ref = silhouette(ours800), silhouette(vtk_ref)
-        both = m_ours & m_ref
-        iou = float(both.sum() / (m_ours | m_ref).sum())
-        colour = float(np.abs(ours800[both] - vtk_ref[both]).mean())
+        iou, colour = seed_agreement(work / "warm_0.png")
 
         # (b) scene build
         log("(b) scene build, 149 structures (5 builds in one process)")

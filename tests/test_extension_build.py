@@ -252,7 +252,7 @@ def built(tmp_path_factory) -> dict[str, Path]:
     return built_zips(tmp_path_factory)
 
 
-RUNTIME_TOP = {"__init__.py", "__main__.py", "cli.py", "blender_manifest.toml", "LICENSE"}
+RUNTIME_TOP = {"__init__.py", "__main__.py", "cli.py", "api.py", "blender_manifest.toml", "LICENSE"}
 RUNTIME_DIRS = {"convert", "addon", "wheels"}
 
 

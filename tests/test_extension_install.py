@@ -48,6 +48,7 @@ from zarr_fixtures import (
 )
 
 EXPECTED_STRUCTURES = 12  # labels in data/sample_colors.txt besides background
+THIS = f"{THIS_PYTHON[0]}.{THIS_PYTHON[1]}"  # this Python's version, as in paths and messages
 
 
 extension = pytest.mark.extension  # deselect with -m "not extension"
@@ -247,8 +248,12 @@ def _foreign_python_zip(folder: Path) -> Path:
     return built
 
 
-@extension
-def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
+def _install_in_clean_blender(
+    zip_path: Path, tmp_path: Path
+) -> tuple[dict, str, Path, set[str], dict[str, Path]]:
+    """Run INSTALL_SCRIPT on ``zip_path`` in an isolated Blender and read its report. Returns
+    the report, the end of the output (for messages), Blender's user resources folder, the
+    names linked into the isolated site and the atlas folders offered to Load Atlas Folder."""
     site, linked = _isolated_site(tmp_path / "site")
     foreign = _foreign_python_zip(tmp_path / "foreign")
     user_resources = tmp_path / "blender_user"
@@ -261,7 +266,7 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
     env["BLENDER_USER_RESOURCES"] = str(user_resources)
     env["LABEL_VOLUMES_CACHE"] = str(out_dir / "cache")  # where the import operator converts
-    cmd = [sys.executable, "-I", "-S", str(script), str(site), str(built["linux-x64"])]
+    cmd = [sys.executable, "-I", "-S", str(script), str(site), str(zip_path)]
     cmd += [str(foreign), str(user_resources), str(ROOT), str(out_dir)]
     cmd.append(json.dumps({k: str(v) for k, v in atlases.items()}))
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env)
@@ -275,7 +280,12 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     # Blender's own add-ons (the extension manager among them) registered: none lacked a module
     # (bpy 5.2's extension manager fails without cattrs, yet installs still report FINISHED).
     assert "Exception in module register()" not in result.stdout + result.stderr, log
+    return report, log, user_resources, linked, atlases
 
+
+def _check_clean_python_and_probe(report: dict) -> None:
+    """This suite's Blender, Python and numpy; nothing of ours reachable before the install;
+    the probe for Python 3.99 refused."""
     # The Blender of this suite, on its own Python and numpy.
     assert tuple(report["python"]) == THIS_PYTHON
     assert compat.python_for_blender(tuple(report["blender"])) == THIS_PYTHON
@@ -286,11 +296,16 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     assert all(report["before"].values()), report["before"]
 
     # The probe built for Python 3.99 was refused with Blender's own reason.
-    this = f"{THIS_PYTHON[0]}.{THIS_PYTHON[1]}"
-    reason = f"This Python version ({this}) isn't compatible with (3.99)"
+    reason = f"This Python version ({THIS}) isn't compatible with (3.99)"
     assert reason in (report["foreign_error"] or ""), report["foreign_error"]
     assert not report["foreign_enabled"] and report["foreign_wheel_missing"], report
 
+
+def _check_installed_with_its_vtk(
+    report: dict, log: str, user_resources: Path, linked: set[str]
+) -> None:
+    """The add-on installed and enabled with the zip's vtk, converting and importing the
+    sample; nothing but bpy and its requirements loaded from this environment."""
     assert report["install"] == ["FINISHED"], log
     assert report["enabled"] and report["addon_loaded"], log
     assert Path(report["module_file"]).is_relative_to(user_resources), report["module_file"]
@@ -298,7 +313,7 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     # shared site-packages.
     assert Path(report["vtk_file"]).is_relative_to(user_resources), report["vtk_file"]
     assert Path(report["vtk_dist"]).is_relative_to(user_resources), report["vtk_dist"]
-    assert f"/python{this}/site-packages/" in report["vtk_file"], report["vtk_file"]
+    assert f"/python{THIS}/site-packages/" in report["vtk_file"], report["vtk_file"]
     tag = compat.cpython_tag(THIS_PYTHON)
     assert f"{tag}-{tag}-manylinux_2_17_x86_64" in report["vtk_wheel_tags"], report
     assert report["vtk_dists"] == [f"vtk-{importlib.metadata.version('vtk')}.dist-info"]
@@ -315,6 +330,11 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     assert report["volumes"] == EXPECTED_STRUCTURES, report
     assert report["volumes_loaded"] == EXPECTED_STRUCTURES, report
 
+
+def _check_atlas_readers(
+    report: dict, log: str, user_resources: Path, atlases: dict[str, Path]
+) -> None:
+    """tifffile, zarr and numcodecs from the zip's wheels, and every atlas folder loaded."""
     # tifffile, zarr and numcodecs came from the zip's wheels (the ones for this Python), not
     # from this environment, and read a BrainGlobe folder of each layout and an OME-Zarr label
     # image of each Zarr format through Load Atlas Folder.
@@ -324,7 +344,7 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
     }
     for dist, found in report["readers"].items():
         assert Path(found["file"]).is_relative_to(user_resources), found
-        assert f"/python{this}/site-packages/" in found["file"], found
+        assert f"/python{THIS}/site-packages/" in found["file"], found
         assert Path(found["dist"]).is_relative_to(user_resources), found
         assert found["version"] == bundled[dist], (dist, found)
     present = {int(v) for v in bg_annotation().flat} - {0}
@@ -336,6 +356,16 @@ def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
         want = bg_rows if key.startswith("brainglobe") else cells_rows
         assert sorted(entry["rows"]) == want, (key, entry["rows"])
         assert entry["volumes_loaded"] == sum(1 for row in want if not row[2]), (key, entry)
+
+
+@extension
+def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
+    report, log, user_resources, linked, atlases = _install_in_clean_blender(
+        built["linux-x64"], tmp_path
+    )
+    _check_clean_python_and_probe(report)
+    _check_installed_with_its_vtk(report, log, user_resources, linked)
+    _check_atlas_readers(report, log, user_resources, atlases)
 
 
 #: A small OME-Zarr label image, (z, y, x) = (4, 6, 8): a box of label 3, one voxel of 7, two
