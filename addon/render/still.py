@@ -6,14 +6,17 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from ...convert.errors import RenderError
+from ...convert.progress import Progress, no_progress
 from ..plan.output_paths import ImageFormat, image_format
 
-__all__ = ["OVERSCAN_PX", "render_still"]
+__all__ = ["OVERSCAN_PX", "cycles_progress", "parse_render_stats", "render_still"]
 
 
 #: Pixels rendered beyond each edge of a denoised image and cut off afterwards:
@@ -22,7 +25,13 @@ __all__ = ["OVERSCAN_PX", "render_still"]
 OVERSCAN_PX = 4
 
 
-def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | None = None) -> Path:
+def render_still(
+    scene: Any,
+    path: str | os.PathLike[str],
+    *,
+    overscan: int | None = None,
+    progress: Progress = no_progress,
+) -> Path:
     """Render ``scene``'s current frame to ``path`` and return the path.
 
     The file format is the one the extension names (:data:`..plan.output_paths.IMAGE_FORMATS`:
@@ -39,6 +48,8 @@ def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | No
 
     ``overscan`` pixels (default :data:`OVERSCAN_PX` when denoising, else 0) are rendered
     around the image with the same camera geometry and cut off before the file is placed.
+    ``progress`` is told Cycles' samples as they are taken, with the time left when Cycles
+    knows it (see :func:`cycles_progress`).
     """
     dest = Path(path).expanduser().resolve()
     fmt = image_format(dest)
@@ -67,7 +78,7 @@ def render_still(scene: Any, path: str | os.PathLike[str], *, overscan: int | No
         tmp.unlink()  # Blender must create the file itself: its existence then means success
         render.filepath = _literal(str(tmp))
         render.use_file_extension = False
-        with _image_settings(scene, fmt), _overscanned(scene, overscan):
+        with _image_settings(scene, fmt), _overscanned(scene, overscan), cycles_progress(progress):
             result = _render_operator(scene)
         if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
@@ -164,3 +175,40 @@ def _render_operator(scene: Any) -> set[str]:
     import bpy
 
     return bpy.ops.render.render(write_still=True, scene=scene.name)
+
+
+_SAMPLE = re.compile(r"\bSample (\d+)/(\d+)")
+_REMAINING = re.compile(r"\bRemaining: ([\d:.]+)")
+
+
+def parse_render_stats(stats: str) -> tuple[int, int, str] | None:
+    """(samples done, samples in all, what) from one of Cycles' status lines
+    (``Remaining: 00:03.12 | Mem: 3M | Sample 4/16``), or None for a line without samples."""
+    sample = _SAMPLE.search(stats)
+    if sample is None:
+        return None
+    remaining = _REMAINING.search(stats)
+    what = f"{remaining[1]} left" if remaining else ""
+    return int(sample[1]), int(sample[2]), what
+
+
+@contextlib.contextmanager
+def cycles_progress(progress: Progress) -> Iterator[None]:
+    """Within the block, tell ``progress`` Cycles' samples from its status lines (Blender's
+    ``render_stats`` handler); nothing at all where ``progress`` is the silent one."""
+    if progress is no_progress:
+        yield
+        return
+    import bpy
+
+    def on_stats(stats: Any, *_: Any) -> None:
+        parsed = parse_render_stats(str(stats))
+        if parsed is not None:
+            progress(*parsed)
+
+    bpy.app.handlers.render_stats.append(on_stats)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            bpy.app.handlers.render_stats.remove(on_stats)
