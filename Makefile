@@ -69,11 +69,13 @@ bench: $(STAMP)
 	$(PY) benchmarks/convert.py
 
 # Blender extension zips, one per platform in blender_manifest.toml (linux-x64, windows-x64,
-# macos-arm64): dist/label_volumes-<version>-<platform>.zip, each with the vtk wheels for
-# Python 3.11 and 3.13 (the version installed in the venv). The wheels (80-140 MB each) are
-# downloaded once into WHEEL_CACHE and linked into wheels/. Built with the extension tool of
-# PY_VERSION's bpy (5.0's and 5.2's give the same zips). Another platform: add it and its wheel
-# file names to the manifest; nothing else changes.
+# macos-arm64) and Blender generation (addon/compat.py BLENDER_PYTHON):
+# dist/label_volumes-<version>-blender5.0-<platform>.zip (Blender 5.0 only, the cp311 wheels) and
+# dist/label_volumes-<version>-blender5.1_and_later-<platform>.zip (the cp313 wheels), each with
+# the vtk installed in the venv. The wheels (80-140 MB each) are downloaded once into WHEEL_CACHE
+# and linked into wheels/. Built with the extension tool of PY_VERSION's bpy (5.0's and 5.2's
+# give the same zips). Another platform: add it and its wheel file names to the manifest;
+# nothing else changes.
 WHEEL_CACHE ?= $(CACHE)/wheels
 extension: $(STAMP)
 	$(PY) .ci/build_extension.py --output-dir dist --cache $(WHEEL_CACHE)

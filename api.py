@@ -58,6 +58,7 @@ def convert(
     labels: Labels | None = None,
     combined: bool = False,
     half: bool = False,
+    level_set: bool = False,
     force: bool = False,
     treat_as_labels: bool = False,
     level: int | None = None,
@@ -75,7 +76,8 @@ def convert(
     ``output`` the folder to write (replaced only with ``force``; written atomically). The
     options are the command line's: ``smooth`` (sigma in voxels, 0 for hard edges), ``labels``
     (``"1,4,10-20"`` or a list of labels), ``combined`` (also ``atlas.vdb``), ``half`` (16-bit
-    floats), ``treat_as_labels`` (convert a field that looks like an intensity image),
+    floats), ``level_set`` (each structure's narrow-band signed distance grid ``surface`` beside
+    its density), ``treat_as_labels`` (convert a field that looks like an intensity image),
     ``level`` or ``voxel_size`` (an OME-Zarr pyramid level), ``meshes`` (a mesh format, or True
     for the default one) with ``mesh_smoothing`` and ``decimate``.
 
@@ -95,6 +97,7 @@ def convert(
         smooth=smooth,
         combined=combined,
         half=half,
+        level_set=level_set,
         labels=_labels(labels),
         force=force,
         treat_as_labels=treat_as_labels,
@@ -128,6 +131,8 @@ def mesh(
     decimate: float | None = None,
     force: bool = False,
     treat_as_labels: bool = False,
+    level: int | None = None,
+    voxel_size: float | None = None,
     say: Say | None = None,
 ) -> MeshResult:
     """Surface meshes of every structure of a label field, as ``label-volumes mesh`` makes them.
@@ -135,8 +140,10 @@ def mesh(
     ``output`` is a folder (one file per structure in ``format``: glb, ply, stl or obj) or a
     ``.glb`` file holding every structure; written atomically, replaced only with ``force``.
     ``mesh_smoothing`` is the windowed-sinc iterations (0: voxel steps), ``decimate`` the
-    fraction of triangles to keep; ``labels`` and ``treat_as_labels`` as in :func:`convert`.
-    ``say`` hears the steps (``meshes: ...``) and warnings (``warning: ...``). Returns the
+    fraction of triangles to keep; ``labels``, ``treat_as_labels``, ``level`` and
+    ``voxel_size`` as in :func:`convert` (any input :func:`convert` reads: OME-Zarr and
+    BrainGlobe version 3 folders are read a slab of chunks at a time). ``say`` hears the
+    reader's notes, the steps (``meshes: ...``) and warnings (``warning: ...``). Returns the
     result (``out``, ``structures``, ``triangles``, ``seconds``; ``summary()`` is the closing
     line). Raises ArgumentError for bad options, InputError for unusable input.
     """
@@ -151,8 +158,11 @@ def mesh(
         options=MeshOptions(format, mesh_smoothing, decimate),
         force=force,
         treat_as_labels=treat_as_labels,
+        level=level,
+        voxel_size=voxel_size,
         progress=lambda step: say(f"meshes: {step}"),
         warn=lambda message: say(f"warning: {message}"),
+        info=say,
     )
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from . import __version__, api
+from .addon.compat import forget_inherited_ocio
 from .addon.render.cli import add_render_parser
 from .convert.errors import LabelVolumesError
 from .convert.grids.smoothing import DEFAULT_SMOOTH
@@ -78,16 +79,16 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         help="anti-aliasing sigma in voxels, 0 for hard edges (default %(default)s)",
     )
     p.add_argument("--combined", action="store_true", help="also write atlas.vdb, all grids")
-    p.add_argument("--half", action="store_true", help="store 16-bit floats (half the size)")
-    level = p.add_mutually_exclusive_group()
-    level.add_argument("--level", type=int, metavar="N", help="OME-Zarr: read pyramid level N")
-    level.add_argument(
-        "--voxel-size",
-        type=float,
-        metavar="MM",
-        help="OME-Zarr: read the coarsest level with voxels of at most MM mm (default: the "
-        "finest level that fits $LABEL_VOLUMES_LEVEL_BUDGET_GB, 4 GB)",
+    p.add_argument(
+        "--half", action="store_true", help="store 16-bit floats (files about a quarter smaller)"
     )
+    p.add_argument(
+        "--level-set",
+        action="store_true",
+        help="also a narrow-band signed distance grid 'surface' per structure (zero at its "
+        "voxels' boundary, negative inside: keeps thin structures an iso-0.5 surface drops)",
+    )
+    _level_options(p)
     p.add_argument(
         "--meshes",
         nargs="?",
@@ -99,6 +100,19 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
     )
     _mesh_options(p)
     p.set_defaults(run=_run_convert)
+
+
+def _level_options(p: argparse.ArgumentParser) -> None:
+    """The pyramid level options ``convert`` and ``mesh`` share (one of them)."""
+    level = p.add_mutually_exclusive_group()
+    level.add_argument("--level", type=int, metavar="N", help="OME-Zarr: read pyramid level N")
+    level.add_argument(
+        "--voxel-size",
+        type=float,
+        metavar="MM",
+        help="OME-Zarr: read the coarsest level with voxels of at most MM mm (default: the "
+        "finest level that fits $LABEL_VOLUMES_LEVEL_BUDGET_GB, 4 GB)",
+    )
 
 
 def _mesh_options(p: argparse.ArgumentParser) -> None:
@@ -129,11 +143,12 @@ def _mesh_parser(sub: argparse._SubParsersAction) -> None:
     _label_field_arguments(
         p,
         "mesh",
-        input_help="the label field",
+        input_help="the label field (a file, a BrainGlobe or OME-Zarr folder)",
         output_help="folder or .glb",
         force_help="replace an existing output",
     )
     p.add_argument("--format", choices=MESH_FORMATS, default=DEFAULT_FORMAT, help="(default glb)")
+    _level_options(p)
     _mesh_options(p)
     p.set_defaults(run=_run_mesh)
 
@@ -154,6 +169,8 @@ def _run_mesh(args: argparse.Namespace) -> int:
         decimate=args.decimate,
         force=args.force,
         treat_as_labels=args.treat_as_labels,
+        level=args.level,
+        voxel_size=args.voxel_size,
         say=_say,
     )
     print(result.summary())
@@ -171,6 +188,7 @@ def _run_convert(args: argparse.Namespace) -> int:
         labels=args.labels,
         combined=args.combined,
         half=args.half,
+        level_set=args.level_set,
         force=args.force,
         treat_as_labels=args.treat_as_labels,
         level=args.level,
@@ -182,6 +200,39 @@ def _run_convert(args: argparse.Namespace) -> int:
         progress=terminal_progress("converting"),
         summary=print,
     )
+    return 0
+
+
+def _info_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "info",
+        help="what an atlas or label field holds: labels, names, voxels, bounds (no Blender)",
+        description=textwrap.fill(
+            "Show what a converted folder or a label field (a file, a BrainGlobe or OME-Zarr "
+            "folder) holds, without converting it: labels, names, acronyms, the hierarchy as "
+            "an indented tree, voxel counts, world bounds in mm, units and space."
+        ),
+    )
+    p.add_argument("input", type=_path, help="a converted folder or a label field")
+    p.add_argument("--json", action="store_true", help="print one JSON document instead")
+    p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
+    _level_options(p)
+    p.set_defaults(run=_run_info)
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    import json
+
+    from .convert.info import atlas_info
+
+    info = atlas_info(
+        args.input,
+        colors=args.colors,
+        level=args.level,
+        voxel_size=args.voxel_size,
+        warn=lambda message: _say(f"warning: {message}"),
+    )
+    print(json.dumps(info.to_json(), indent=1) if args.json else "\n".join(info.lines()))
     return 0
 
 
@@ -262,6 +313,7 @@ def build_parser() -> _Parser:
     parser.commands = sub.choices
     _convert_parser(sub)
     _mesh_parser(sub)
+    _info_parser(sub)
     _cache_parser(sub)
     add_render_parser(sub)
     return parser
@@ -270,6 +322,7 @@ def build_parser() -> _Parser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    forget_inherited_ocio()  # started by a process with bpy 5.2 imported: keep stdout clean
     # --debug is accepted anywhere on the line, also after the sub-command.
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]

@@ -1,53 +1,65 @@
-"""Build the Blender extension zips: ``dist/label_volumes-<version>-<platform>.zip``.
+"""Build the Blender extension zips, one per platform and Blender generation:
+``dist/label_volumes-<version>-blender<generation>-<platform>.zip`` (``blender5.0`` for Blender 5.0
+with the cp311 wheels, ``blender5.1_and_later`` with the cp313 ones).
 
 Run with the project's interpreter (``make extension`` does): ``.venv/bin/python
 .ci/build_extension.py [--output-dir dist] [--cache DIR]``.
 
 1. Every wheel listed in ``blender_manifest.toml`` (the one list: vtk, one per platform and
-   Python, cp311 for Blender 5.0 and cp313 for 5.1 and 5.2; the atlas readers tifffile and zarr
+   Python, cp311 for Blender 5.0 and cp313 for 5.1 and later; the atlas readers tifffile and zarr
    with their dependencies, pure-Python wheels once and compiled ones per platform and Python)
    is downloaded once with ``pip download --no-deps --only-binary=:all: --platform ...
    --python-version 3.X`` (``--platform any`` for pure-Python wheels) into the cache (default
    ``~/.cache/label-volumes/wheels``) and hard-linked (or copied) into ``./wheels/``
    (gitignored), where the manifest points.
-2. The bundled vtk must be the vtk installed here (the one the tests ran against), and every
-   platform needs a wheel for every Python in ``addon/compat.py``: a mismatch stops the build
-   and says which manifest lines to change. Then, for every platform and Python, the wheels
-   Blender would install are worked out as Blender does (the wheels whose tags fit, then of
-   each name only the highest version: so one version of a pure-Python wheel serves both
-   Pythons), and each one's ``Requires-Python``, its numpy requirement (against the numpy that
-   Blender ships, ``BLENDER_NUMPY``) and its other requirements (met by a wheel in that set)
-   are checked from its METADATA (extension_wheels.py, beside this script). numpy itself is
-   never bundled.
-3. ``blender_ext.py build --split-platforms`` (the extension tool shipped in this interpreter's
-   bpy wheel; 5.0's and 5.2's take the same flags) writes one zip per platform, each holding
-   only its own platform's wheels. Blender installs the one matching its Python.
-4. Every zip is checked: only run-time files (``ALLOWED_TOP``) and exactly its platform's wheels.
+2. The bundled vtk must be the vtk installed here (the one the tests ran against), every wheel
+   must serve a manifest platform and a Python of ``addon/compat.py``, and every platform needs
+   a wheel for every such Python: a mismatch stops the build. Then, for every platform and
+   Python, the wheels Blender would install are worked out as Blender does (those whose tags
+   fit, then of each name only the highest version), and each one's ``Requires-Python``, numpy
+   requirement (against Blender's numpy, ``BLENDER_NUMPY``) and other requirements (met by a
+   wheel in that set) are checked from its METADATA (extension_wheels.py, beside this script).
+3. The Blender generations come from ``BLENDER_PYTHON`` (addon/compat.py): consecutive Blender
+   versions embedding one Python. Each gets a manifest written from the repository's: its
+   ``blender_version_min``, ``blender_version_max`` (exclusive: the next generation's first
+   Blender; none for the newest) and only its Python's wheels, so Blender offers each user the
+   zip of their version and nobody downloads the other Python's vtk.
+4. Per generation, the source is staged (hard links, beside the zips) with that manifest, and
+   ``blender_ext.py build --split-platforms`` (the extension tool of this interpreter's bpy
+   wheel; 5.0's and 5.2's take the same flags) writes one zip per platform.
+5. Every zip is checked: only run-time files (``ALLOWED_TOP``), exactly its platform's and
+   Python's wheels, its version range, and the extension tool's ``validate``.
 
 Adding a platform: add it to ``platforms`` and its wheels to ``wheels`` in the manifest (the
 file names as on PyPI, e.g. ``vtk-<ver>-cp313-cp313-win_amd64.whl`` and
 ``numcodecs-<ver>-cp313-cp313-win_amd64.whl``); this script fetches them. Adding a dependency:
 list its wheel file names the same way (a pure-Python ``-py3-none-any.whl`` once); the check
-in step 2 names any requirement still missing.
+in step 2 names any requirement still missing. A new Blender: add it to ``BLENDER_PYTHON``;
+one with a new Python starts a generation (and needs that Python's wheels).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.metadata
+import importlib.util
 import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import tomllib
 import zipfile
 from pathlib import Path
+from types import ModuleType
 
 from label_volumes.addon.compat import (
+    BLENDER_PYTHON,
     bpy_package_dir,
     cpython_tag,
     extension_tool,
+    extension_valid_tags,
     supported_pythons,
 )
 
@@ -56,10 +68,14 @@ from label_volumes.addon.compat import (
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from extension_wheels import (
+    Generation,
+    blender_generations,
     blender_selection,
     canonical,
+    generation_manifests,
     selection_problems,
     serves_platform,
+    serves_python,
     wheel_platforms,
     wheel_tags,
 )
@@ -85,6 +101,17 @@ def blender_ext_script() -> Path:
         return extension_tool(bpy_package_dir())
     except LookupError as exc:
         raise SystemExit(f"{exc} (make sets up .venv with bpy; see README)") from exc
+
+
+def blender_ext_module() -> ModuleType:
+    """The extension tool as a module (as Blender's extension manager imports it), for its
+    ``PathPatternMatch``: the build's ``paths_exclude_pattern`` read exactly as it reads them."""
+    spec = importlib.util.spec_from_file_location("blender_ext", blender_ext_script())
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"cannot load the extension tool {blender_ext_script()}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def fetch_wheel(filename: str, cache: Path) -> Path:
@@ -126,11 +153,15 @@ def link_into(src: Path, dst: Path) -> None:
     os.replace(tmp, dst)
 
 
-def check_zip(path: Path, platform: str, wheels: list[str]) -> list[str]:
-    """Problems with one built zip (empty when fine)."""
+def check_zip(path: Path, platform: str, wheels: list[str], generation: Generation) -> list[str]:
+    """Problems with one built zip (empty when fine): files not needed at run time, wheels other
+    than this platform's of ``wheels`` (its generation's), a version range not its generation's."""
     problems = []
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
+        manifest = {}
+        if "blender_manifest.toml" in names:
+            manifest = tomllib.loads(zf.read("blender_manifest.toml").decode("utf-8"))
     for name in names:
         top, sep, _ = name.partition("/")
         if (sep and top not in ALLOWED_DIRS) or (not sep and top not in ALLOWED_TOP):
@@ -144,7 +175,22 @@ def check_zip(path: Path, platform: str, wheels: list[str]) -> list[str]:
     for required in ("__init__.py", "blender_manifest.toml", "convert/__init__.py"):
         if required not in names:
             problems.append(f"{path.name}: missing {required}")
+    got_range = (manifest.get("blender_version_min"), manifest.get("blender_version_max"))
+    want_range = (generation.version_min, generation.version_max)
+    if got_range != want_range:
+        problems.append(f"{path.name}: Blender versions {got_range}, expected {want_range}")
     return problems
+
+
+def validate_zip(path: Path) -> list[str]:
+    """The extension tool's ``validate`` (with Blender's tags) of a built zip: its complaint."""
+    tags = extension_valid_tags(bpy_package_dir())
+    cmd = [sys.executable, str(blender_ext_script()), "validate", "--valid-tags", str(tags)]
+    result = subprocess.run([*cmd, str(path)], capture_output=True, text=True)
+    if result.returncode == 0:
+        return []
+    said = (result.stdout + result.stderr).strip().splitlines() or ["(no output)"]
+    return [f"{path.name}: the extension tool's validate says: {said[-1]}"]
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -194,6 +240,8 @@ def check_platform_coverage(wheels: list[str], platforms: list[str]) -> None:
     for wheel in wheels:
         if not any(serves_platform(Path(wheel).name, p) for p in platforms):
             raise SystemExit(f"{wheel} serves none of the manifest platforms {platforms}")
+        if not any(serves_python(Path(wheel).name, p) for p in supported_pythons()):
+            raise SystemExit(f"{wheel} serves no Python of addon/compat.py BLENDER_PYTHON")
     for platform in platforms:
         for python in supported_pythons():
             tag = cpython_tag(python)
@@ -231,36 +279,83 @@ def all_selection_problems(
     return problems
 
 
-def build_zips(source: Path, out: Path, platforms: list[str]) -> None:
-    """Run Blender's extension tool: one zip per platform (one zip without platforms)."""
-    out.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, str(blender_ext_script()), "build", "--source-dir", str(source)]
-    cmd += ["--output-dir", str(out)]
+def stage_source(source: Path, staging: Path, text: str, files: dict[str, Path], out: Path) -> None:
+    """``source`` as the extension tool would pack it, in ``staging``, with ``text`` as its
+    manifest: the top-level entries its ``paths_exclude_pattern`` keeps (not ``out``),
+    hard-linked (copied across file systems; the tool skips symbolic links when it walks
+    folders and applies the patterns again below the top level), and the wheels of ``files``
+    linked where the manifest points (the tool opens those by name, following links)."""
+    build = tomllib.loads(text).get("build", {})
+    if "paths" in build or "paths_exclude_pattern" not in build:
+        raise SystemExit(
+            "blender_manifest.toml: the build stages the source folder by [build] "
+            "paths_exclude_pattern; set it, and not [build] paths"
+        )
+    excluded = blender_ext_module().PathPatternMatch(build["paths_exclude_pattern"])
+    staging.mkdir()
+    for entry in sorted(source.iterdir()):
+        name = entry.name + ("/" if entry.is_dir() else "")
+        if entry.is_symlink() or excluded.test_path(name) or out.is_relative_to(entry):
+            continue
+        if entry.is_dir():
+            shutil.copytree(
+                entry,
+                staging / entry.name,
+                symlinks=True,
+                ignore=shutil.ignore_patterns("__pycache__"),
+                copy_function=lambda src, dst: link_into(Path(src), Path(dst)),
+            )
+        elif entry.name != "blender_manifest.toml":
+            link_into(entry, staging / entry.name)
+    (staging / "blender_manifest.toml").write_text(text, "utf-8")
+    for wheel, path in files.items():
+        dst = staging / wheel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            dst.symlink_to(path.resolve())
+        except OSError:
+            link_into(path, dst)
+
+
+def build_zips(staging: Path, out: Path, stem: str, platforms: list[str]) -> list[Path]:
+    """Run Blender's extension tool on a staged source: one zip per platform,
+    ``<stem>-<platform>.zip`` in ``out`` (one ``<stem>.zip`` without platforms)."""
+    cmd = [sys.executable, str(blender_ext_script()), "build", "--source-dir", str(staging)]
+    cmd += ["--output-filepath", str(out / f"{stem}.zip")]
     if platforms:
         cmd.append("--split-platforms")
     print("$", " ".join(cmd), flush=True)
     subprocess.run(cmd, check=True)
-
-
-def built_zip_paths(manifest: dict, out: Path, platforms: list[str]) -> list[Path]:
-    """The zips the extension tool writes into ``out``, in the order of ``platforms``."""
-    stem = f"{manifest['id']}-{manifest['version']}"
     return [out / f"{stem}-{p.replace('-', '_')}.zip" for p in platforms] or [out / f"{stem}.zip"]
 
 
-def built_zip_problems(zips: list[Path], platforms: list[str], wheels: list[str]) -> list[str]:
-    """Zips not built, and ``check_zip``'s problems with each platform's zip."""
+def build_generation(
+    generation: Generation, text: str, source: Path, out: Path, files: dict[str, Path]
+) -> tuple[list[Path], list[str]]:
+    """Stage ``source`` with the generation's manifest ``text`` (in a folder of ``out``), build
+    its zips and check them: (zips, problems)."""
+    manifest = tomllib.loads(text)
+    wheels: list[str] = manifest.get("wheels", [])
+    platforms: list[str] = manifest.get("platforms", [])
+    stem = f"{manifest['id']}-{manifest['version']}-blender{generation.label}"
+    with tempfile.TemporaryDirectory(prefix=".staging-", dir=out) as tmp:
+        staging = Path(tmp) / manifest["id"]
+        stage_source(source, staging, text, {w: files[w] for w in wheels}, out)
+        zips = build_zips(staging, out, stem, platforms)
     problems = []
     for path, platform in zip(zips, platforms or [""], strict=True):
         if not path.is_file():
             problems.append(f"not built: {path}")
-        elif platform:
-            problems += check_zip(path, platform, wheels)
-    return problems
+            continue
+        if platform:
+            problems += check_zip(path, platform, wheels, generation)
+        problems += validate_zip(path)
+    return zips, problems
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Check the manifest, fetch and check the wheels, build the zips and check them."""
+    """Check the manifest, fetch and check the wheels, build each generation's zips and check
+    them."""
     args = parse_args(argv)
     source: Path = args.source_dir.resolve()
     started = time.perf_counter()
@@ -270,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     platforms: list[str] = manifest.get("platforms", [])
     check_installed_versions(wheels)
     check_platform_coverage(wheels, platforms)
+    generations = blender_generations(BLENDER_PYTHON)
+    texts = generation_manifests((source / "blender_manifest.toml").read_text("utf-8"), generations)
 
     files = fetch_wheels(wheels, source, args.cache.expanduser().resolve())
     fetched = time.perf_counter()
@@ -279,9 +376,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
 
     out: Path = args.output_dir.resolve()
-    build_zips(source, out, platforms)
-    zips = built_zip_paths(manifest, out, platforms)
-    problems = built_zip_problems(zips, platforms, wheels)
+    out.mkdir(parents=True, exist_ok=True)
+    zips: list[Path] = []
+    for generation in generations:
+        built, said = build_generation(generation, texts[generation], source, out, files)
+        zips += built
+        problems += said
     if problems:
         print("\n".join(problems), file=sys.stderr)
         return 1

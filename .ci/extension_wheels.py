@@ -1,14 +1,18 @@
-"""The bundled wheels as Blender sees them, for .ci/build_extension.py (step 2 of its docstring):
-what a wheel file name says (distribution, version, tags), which Blender platforms and Pythons
-a wheel serves, the set Blender's extension manager would install on one platform under one
-Python, and what in that set's METADATA would keep it from working there.
+"""The bundled wheels as Blender sees them, for .ci/build_extension.py (steps 2 and 3 of its
+docstring): what a wheel file name says (distribution, version, tags), which Blender platforms and
+Pythons a wheel serves, the set Blender's extension manager would install on one platform under
+one Python, and what in that set's METADATA would keep it from working there; and the Blender
+generations the zips are split by (consecutive Blender versions embedding one Python), with each
+generation's manifest: its version range and only its Python's wheels.
 """
 
 from __future__ import annotations
 
 import email.parser
 import re
+import tomllib
 import zipfile
+from dataclasses import dataclass
 from email.message import Message
 from pathlib import Path
 
@@ -183,3 +187,99 @@ def selection_problems(
                     f"{versions[needed]} for {where}"
                 )
     return problems
+
+
+@dataclass(frozen=True)
+class Generation:
+    """Consecutive Blender versions (major, minor) that embed one CPython: one zip per platform
+    serves them, with only that Python's wheels."""
+
+    python: tuple[int, int]
+    first: tuple[int, int]
+    last: tuple[int, int]
+    following: tuple[int, int] | None  # the next generation's first Blender; None: the newest
+
+    @property
+    def version_min(self) -> str:
+        """``blender_version_min``: the first Blender of the generation."""
+        return f"{self.first[0]}.{self.first[1]}.0"
+
+    @property
+    def version_max(self) -> str | None:
+        """``blender_version_max``, exclusive (Blender skips an extension when its version is at
+        least this: blender_ext.py, repository_filter_skip): the next generation's first Blender.
+        None for the newest generation, which is open-ended."""
+        if self.following is None:
+            return None
+        return f"{self.following[0]}.{self.following[1]}.0"
+
+    @property
+    def label(self) -> str:
+        """The generation as zip names say it: ``5.0``, ``5.0_to_5.1``, ``5.1_and_later``."""
+        first = f"{self.first[0]}.{self.first[1]}"
+        if self.following is None:
+            return f"{first}_and_later"
+        last = f"{self.last[0]}.{self.last[1]}"
+        return first if last == first else f"{first}_to_{last}"
+
+
+def blender_generations(table: dict[tuple[int, int], tuple[int, int]]) -> list[Generation]:
+    """The generations of a Blender -> Python table (addon/compat.py ``BLENDER_PYTHON``), oldest
+    first: each run of consecutive Blender versions with the same Python."""
+    runs: list[list[tuple[int, int]]] = []
+    for blender in sorted(table):
+        if runs and table[runs[-1][-1]] == table[blender]:
+            runs[-1].append(blender)
+        else:
+            runs.append([blender])
+    return [
+        Generation(table[run[0]], run[0], run[-1], runs[i + 1][0] if i + 1 < len(runs) else None)
+        for i, run in enumerate(runs)
+    ]
+
+
+_VERSION_MIN_LINE = re.compile(r'^blender_version_min = "[^"\n]*"[ \t]*$', re.MULTILINE)
+_WHEEL_LINE = re.compile(r'^[ \t]*"(\./wheels/[^"]+\.whl)",?[ \t]*(#.*)?\n', re.MULTILINE)
+
+
+def generation_manifests(text: str, generations: list[Generation]) -> dict[Generation, str]:
+    """Each generation's blender_manifest.toml, made from the repository's (``text``, comments
+    kept): its ``blender_version_min`` and ``blender_version_max`` and, of the ``wheels``, only
+    those its Python installs. Stops when the repository's manifest sets a maximum of its own,
+    its minimum is not the oldest generation's, or it is not written one setting a line."""
+    source = tomllib.loads(text)
+    if "blender_version_max" in source:
+        raise SystemExit(
+            "blender_manifest.toml sets blender_version_max: remove it, the build writes each "
+            "zip's range from addon/compat.py BLENDER_PYTHON"
+        )
+    oldest = generations[0].version_min
+    if source.get("blender_version_min") != oldest:
+        raise SystemExit(
+            f"blender_manifest.toml blender_version_min {source.get('blender_version_min')} "
+            f"must be {oldest}, the oldest Blender in addon/compat.py BLENDER_PYTHON"
+        )
+    out = {}
+    for gen in generations:
+        wheels = [w for w in source.get("wheels", []) if serves_python(Path(w).name, gen.python)]
+        lines = f'blender_version_min = "{gen.version_min}"'
+        if gen.version_max is not None:
+            lines += f'\nblender_version_max = "{gen.version_max}"'
+        new = _VERSION_MIN_LINE.sub(lines, text, count=1)
+        new = _WHEEL_LINE.sub(lambda m, keep=frozenset(wheels): m[0] if m[1] in keep else "", new)
+        new = (
+            "# Made by .ci/build_extension.py from the repository's blender_manifest.toml for "
+            f"Blender {gen.label.replace('_', ' ')}\n# (Python {gen.python[0]}.{gen.python[1]}): "
+            "its own version range, and only that Python's wheels.\n" + new
+        )
+        want = {**source, "blender_version_min": gen.version_min, "wheels": wheels}
+        if gen.version_max is not None:
+            want["blender_version_max"] = gen.version_max
+        if tomllib.loads(new) != want:
+            raise SystemExit(
+                f"blender_manifest.toml: could not write Blender {gen.label}'s manifest from it; "
+                'keep `blender_version_min = "..."` on one line, and one `"./wheels/<file>.whl",` '
+                "a line in `wheels`"
+            )
+        out[gen] = new
+    return out

@@ -13,7 +13,11 @@ is around it, and lives here:
   installs the one that matches its own);
 - the folder of the extension tool inside a bpy wheel, ``bpy/<major>.<minor>/scripts/...``;
 - what bpy imports from its environment: 5.2's extension manager imports ``cattrs`` and
-  ``requests`` (real Blender bundles them in its Python; the bpy wheel declares them).
+  ``requests`` (real Blender bundles them in its Python; the bpy wheel declares them);
+- what bpy leaves in the environment: 5.2 sets ``OCIO`` to its own colour configuration (at the C
+  level: Python's ``os.environ`` does not show it), so every process a bpy process starts
+  inherits it, and a bpy 5.2 imported there logs ``color_management | Using OCIO=...`` on
+  stdout, which breaks the command line's one summary line: :func:`forget_inherited_ocio`.
 
 Any future version difference belongs in this module. It imports neither bpy nor numpy.
 """
@@ -34,6 +38,21 @@ BLENDER_PYTHON: dict[tuple[int, int], tuple[int, int]] = {
 
 # The bpy release each supported Python is developed and tested against (pyproject.toml pins).
 TESTED_BPY: dict[tuple[int, int], str] = {(3, 11): "5.0.1", (3, 13): "5.2.3"}
+
+
+def forget_inherited_ocio() -> bool:
+    """Drop ``OCIO`` from this process's environment where it names a bpy wheel's own bundled
+    configuration (inherited from a parent process that imported bpy 5.2, see the module
+    docstring); an ``OCIO`` of the user's own is kept. Call before importing bpy. Returns
+    whether it was dropped."""
+    import os
+
+    value = os.environ.get("OCIO", "")
+    parts = Path(value).parts
+    if "bpy" in parts and parts[-3:] == ("datafiles", "colormanagement", "config.ocio"):
+        del os.environ["OCIO"]  # unsetenv: the bpy imported later does not see it either
+        return True
+    return False
 
 
 def python_for_blender(version: tuple[int, ...]) -> tuple[int, int]:

@@ -46,6 +46,7 @@ def panel_picture() -> Path:
         scene = bpy.context.scene
         root = scene.label_volumes.atlas
         settings = root.label_volumes
+        settings.unit_distance = 1.0  # opacities per mm (the sample's own unit: its voxel)
         for item in settings.structures:
             if "cortex" in item.name:
                 item.opacity = 0.04

@@ -74,6 +74,7 @@ SEED_VIEW = [
     "--camera-view-up", "0.46", "-0.80", "-0.38",
     "--camera-view-angle", "30",
     "--clip-plane", "0.25", "0.25", "255.25", "0", "0", "-1",
+    "--unit-distance", "1",  # the seed's (VTK's default), not the atlas's own 0.5 mm voxel
 ]  # fmt: skip
 SUBSET = [19, 23, 144, 133]
 

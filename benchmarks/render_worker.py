@@ -38,7 +38,7 @@ def worker(spec: dict) -> None:
         source=Path(spec["atlas"]), output=Path("/nonexistent.png"), size=(size, size),
         preset="final", clip_planes=[(0.25, 0.25, 255.25, 0.0, 0.0, -1.0)],
         camera_position=(-256.0, -256.0, 512.0), camera_focal_point=(0.0, 0.0, 255.0),
-        camera_view_up=(0.46, -0.80, -0.38), camera_view_angle=30.0,
+        camera_view_up=(0.46, -0.80, -0.38), camera_view_angle=30.0, unit_distance=1.0,
     )  # fmt: skip
 
     def build():

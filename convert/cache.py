@@ -59,10 +59,16 @@ def cache_root() -> Path:
     return Path(base) / "label-volumes" / "atlases"
 
 
-def cache_folder(source: Path, colors: Path | None = None, smooth: float | None = None) -> Path:
+def cache_folder(
+    source: Path,
+    colors: Path | None = None,
+    smooth: float | None = None,
+    labels: Iterable[int] | None = None,
+) -> Path:
     """The cache folder of a label field: keyed by the content of the file and the colour
-    table, the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6) and
-    the manifest's schema version (so that a cache an older converter wrote is never reused).
+    table, the smoothing (rounded to 6 digits, so a float property's 0.6000000238 is 0.6), the
+    labels chosen (``--labels``; None: all, the same key as before) and the manifest's schema
+    version (so that a cache an older converter wrote is never reused).
     """
     from .pipeline import file_sha256
     from .readers import stem
@@ -78,6 +84,8 @@ def cache_folder(source: Path, colors: Path | None = None, smooth: float | None 
             raise InputError(f"colour table not found: {colors}")
         key.update(file_sha256(Path(colors)).encode())
     key.update(f"smooth={smooth:.6g};schema={SCHEMA_VERSION}".encode())
+    if labels is not None:
+        key.update(f";labels={','.join(map(str, sorted(set(labels))))}".encode())
     return cache_root() / f"{stem(source)}-{key.hexdigest()[:16]}"
 
 
@@ -106,11 +114,24 @@ def cached_conversion(
 
 def convert_into_cache(source: Path, colors: Path | None, say: Say) -> Path:
     """The cache folder of the label field ``source``, converted first where it is not there
-    yet (once per file), saying so in one line, with a progress bar on a terminal."""
+    yet (once per file), saying so in one line, with a progress bar on a terminal.
+
+    The line is said at the conversion's first step, which comes once the field is read and
+    has passed the readers' checks and the intensity-image check (:mod:`.labelcheck`): a field
+    that is refused is refused in one line, without a word about converting it.
+    """
     folder = cache_folder(source, colors)
     if not is_atlas_folder(folder):
-        say(f"converting {source.name} into the cache {folder} (once per file)")
-        cached_conversion(source, colors, progress=terminal_progress("converting"))
+        bar = terminal_progress("converting")
+        said: list[bool] = []
+
+        def progress(done: int, total: int, what: str) -> None:
+            if not said:
+                said.append(True)
+                say(f"converting {source.name} into the cache {folder} (once per file)")
+            bar(done, total, what)
+
+        cached_conversion(source, colors, progress=progress)
     return folder
 
 

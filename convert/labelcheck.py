@@ -12,6 +12,10 @@ The rule: a field is refused as an intensity image when it holds more than
 of the neighbour pairs along i that touch a labelled voxel hold the same value twice. The
 statistics come from evenly spaced k-slices (at most about :data:`SAMPLE_VOXELS` voxels), so the
 check takes well under a second on a 512^3 volume.
+
+The refusal (:class:`IntensityImageError`) names the ways out where it is shown: the command
+line's flags (:data:`COMMAND_LINE`, its ``str()``) or the import operator's own options
+(:data:`IMPORT_OPERATOR`); the rule and the rest of the message are written once.
 """
 
 from __future__ import annotations
@@ -33,6 +37,30 @@ SAMPLE_VOXELS = 16_000_000
 
 #: The command-line flag that skips the check.
 INSIST_FLAG = "--treat-as-labels"
+#: The import operator's options (their names in the panel) that choose labels or skip the check.
+LABELS_OPTION = "Labels"
+INSIST_OPTION = "Treat As Labels"
+
+
+@dataclass(frozen=True)
+class WaysOut:
+    """How the place that shows the refusal lets one choose the labels or insist."""
+
+    choose: str
+    insist: str
+    after: str = ""
+
+
+#: ``label-volumes convert`` and ``mesh``.
+COMMAND_LINE = WaysOut(
+    choose="with --labels",
+    insist=f"with {INSIST_FLAG}",
+    after=" (label-volumes convert or mesh; then render the converted folder)",
+)
+#: The panel's *Import Label Field* (its file browser shows both options).
+IMPORT_OPERATOR = WaysOut(
+    choose=f"in the {LABELS_OPTION} field (like 1,4,10-20)", insist=f"by ticking {INSIST_OPTION}"
+)
 
 
 @dataclass(frozen=True)
@@ -66,20 +94,36 @@ def label_statistics(labels: np.ndarray, sample_voxels: int = SAMPLE_VOXELS) -> 
     return LabelStatistics(distinct, repeated / pairs if pairs else 1.0, int(sample.size))
 
 
+class IntensityImageError(InputError):
+    """A label field refused as an intensity image; ``str()`` words it for the command line,
+    :meth:`worded` for anywhere else."""
+
+    def __init__(self, path: Path | str, stats: LabelStatistics) -> None:
+        self.path, self.stats = path, stats
+        super().__init__(self.worded(COMMAND_LINE))
+
+    def __reduce__(self) -> tuple:  # worker processes send it back pickled
+        return (type(self), (self.path, self.stats))
+
+    def worded(self, ways: WaysOut) -> str:
+        """One line naming the file, the reason and the ways out ``ways`` offers."""
+        stats = self.stats
+        return (
+            f"{self.path}: this looks like an intensity image (MRI/CT), not a label field: "
+            f"{stats.distinct_values} distinct values, and only {100 * stats.repeat_fraction:.1f} "
+            f"% of labelled voxels repeat their neighbour's value (label fields: over "
+            f"{100 * MIN_REPEAT_FRACTION:.0f} %). Choose the values {ways.choose}, or insist "
+            f"{ways.insist}{ways.after}"
+        )
+
+
 def check_label_field(labels: np.ndarray, path: Path | str) -> LabelStatistics:
     """Refuse an intensity image with one line naming the file, the reason and the way out.
 
     Raises:
-        InputError: where :attr:`LabelStatistics.looks_like_intensity` holds.
+        IntensityImageError: where :attr:`LabelStatistics.looks_like_intensity` holds.
     """
     stats = label_statistics(labels)
     if stats.looks_like_intensity:
-        raise InputError(
-            f"{path}: this looks like an intensity image (MRI/CT), not a label field: "
-            f"{stats.distinct_values} distinct values, and only {100 * stats.repeat_fraction:.1f} "
-            f"% of labelled voxels repeat their neighbour's value (label fields: over "
-            f"{100 * MIN_REPEAT_FRACTION:.0f} %). Choose the values with --labels, or insist "
-            f"with {INSIST_FLAG} (label-volumes convert or mesh; then render the converted "
-            "folder)"
-        )
+        raise IntensityImageError(path, stats)
     return stats

@@ -3,7 +3,8 @@
 Other tools (the add-on, Houdini, scripts) read converted folders through this schema alone:
 ```
 OUT/atlas.json                          the manifest (this module)
-OUT/structures/<label>_<safe_name>.vdb  one FloatGrid named GRID_NAME per structure
+OUT/structures/<label>_<safe_name>.vdb  one FloatGrid named GRID_NAME per structure (and
+                                        with --level-set its level set, LEVEL_SET_NAME)
 OUT/atlas.vdb                           optional: every structure as a grid named after it
 ```
 """
@@ -11,9 +12,12 @@ OUT/atlas.vdb                           optional: every structure as a grid name
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .errors import InputError
 
@@ -27,6 +31,9 @@ MANIFEST_NAME = "atlas.json"
 STRUCTURES_DIR = "structures"
 COMBINED_NAME = "atlas.vdb"
 GRID_NAME = "density"
+#: The narrow-band signed distance grid beside the density (``convert --level-set``); in the
+#: combined file ``<structure name>.<LEVEL_SET_NAME>``. Houdini names its level sets so too.
+LEVEL_SET_NAME = "surface"
 UNITS = "mm"
 
 
@@ -50,6 +57,13 @@ class Structure:
     #: it) and the mesh's triangle count, where meshes were made (``convert --meshes``).
     mesh_file: str | None = None
     triangle_count: int | None = None
+    #: The grids its file holds, in order: GRID_NAME, and LEVEL_SET_NAME where made.
+    grids: list[str] = field(default_factory=lambda: [GRID_NAME])
+    #: Its grids' names in the combined file (density first), where one was written.
+    combined_grids: list[str] | None = None
+    #: Its coarse shape: which of 8^3 cells over ``bbox_world`` hold voxels (hex of packed bits,
+    #: see :func:`.grids.density.occupancy_bits`), or None (folders converted before it).
+    occupancy: str | None = None
 
 
 @dataclass
@@ -95,10 +109,22 @@ class Manifest:
     #: The meshes' format (glb, ply, stl, obj) and windowed-sinc iterations, where made.
     mesh_format: str | None = None
     mesh_smoothing: int | None = None
+    #: The level sets' half width in voxels (``convert --level-set``), or None.
+    level_set_half_width: int | None = None
+    #: The newest OpenVDB file format version among the folder's .vdb files (their headers'):
+    #: 224 from OpenVDB 12 (Blender 5.0), 225 from OpenVDB 13 (Blender 5.2 LTS).
+    vdb_file_version: int | None = None
+    #: The default unit distance of the opacity (mm): one voxel's edge, see
+    #: :func:`unit_distance_of`; computed from ``index_to_world`` where a folder lacks it.
+    unit_distance_mm: float | None = None
     units: str = UNITS
     grid_name: str = GRID_NAME
     schema: str = SCHEMA
     schema_version: int = SCHEMA_VERSION
+
+    def __post_init__(self) -> None:
+        if self.unit_distance_mm is None:
+            self.unit_distance_mm = unit_distance_of(self.index_to_world)
 
     def to_json(self) -> dict[str, Any]:
         """The manifest as the JSON object written to atlas.json."""
@@ -112,6 +138,30 @@ class Manifest:
             if s.label == label:
                 return s
         raise KeyError(label)
+
+
+def unit_distance_of(index_to_world: list[list[float]]) -> float:
+    """The default opacity unit distance (mm) of a grid: the cube root of a voxel's volume,
+    ``|det M|^(1/3)`` of the index-to-world matrix's 3x3 part (the geometric mean of the
+    spacing for orthogonal axes: 0.032 mm for 32 um voxels, 0.916 mm for 0.8 x 0.8 x 1.2 mm).
+
+    ParaView chooses its default scalar opacity unit distance from the data too (its bounds
+    domain ``approximate_cell_length``: the diagonal of the bounds over the cube root of the
+    number of cells), so that an opacity means the same fraction per cell whatever the
+    units. That expression estimates the mean cell edge of any mesh; on an image, the cube root
+    of the mean cell volume *is* the mean cell edge, exactly. ParaView's estimate on an image
+    is that edge times (diagonal in voxels) / (voxel count)^(1/3): sqrt(3) for a cube, 5.9 for a
+    512 x 512 x 8 slab, so it would depend on the field of view's shape and padding, which say
+    nothing about the structures. One voxel does not, and is the scale at which a label field
+    resolves anything: an opacity of 0.25 is what one voxel of tissue absorbs, so a structure
+    a few voxels thick shows at every scale, micrometre cells as millimetre atlases.
+    Rounded to 12 significant digits; ValueError where the matrix has no volume.
+    """
+    m = np.asarray(index_to_world, dtype=float)
+    volume = abs(float(np.linalg.det(m[:3, :3]))) if m.shape[-2:] in ((3, 3), (4, 4)) else 0.0
+    if not (math.isfinite(volume) and volume > 0.0):
+        raise ValueError(f"index_to_world has no volume: {index_to_world!r}")
+    return float(f"{volume ** (1.0 / 3.0):.12g}")  # 0.5, not 0.5000000000000001
 
 
 def write_manifest(manifest: Manifest, folder: Path) -> Path:
@@ -148,6 +198,12 @@ def read_manifest(folder: Path) -> Manifest:
             f"{folder} was converted by an older Label Volumes (schema version {version}, "
             f"now {SCHEMA_VERSION}): convert the label field again"
         )
+    unit = data.get("unit_distance_mm")  # older folders: None, computed from the geometry
+    if unit is not None and not (
+        isinstance(unit, int | float) and not isinstance(unit, bool) and math.isfinite(unit)
+        and unit > 0
+    ):  # fmt: skip
+        raise InputError(f"{path}: unit_distance_mm must be a positive number of mm, got {unit!r}")
     try:
         source = data.pop("source")
         structures = [Structure(**s) for s in data.pop("structures")]
@@ -159,5 +215,5 @@ def read_manifest(folder: Path) -> Manifest:
             groups=groups,
             **data,
         )
-    except (KeyError, TypeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{path} is incomplete or malformed: {exc}") from None

@@ -19,7 +19,8 @@ from . import __version__
 from .errors import ArgumentError
 from .export import write_combined
 from .grids.chunked import ChunkedLabels, group_chunked, survey
-from .grids.density import LabelVoxels, density_block, density_grid, group_voxels
+from .grids.density import DensityBlock, LabelVoxels, density_block, density_grid, group_voxels
+from .grids.levelset import HALF_WIDTH, LevelSetBlock, level_set_block, level_set_grid
 from .grids.smoothing import DEFAULT_SMOOTH, check_smooth
 from .labelcheck import check_label_field
 from .labelfield import LabelField
@@ -31,7 +32,7 @@ from .ranges import parse_range
 from .readers import read_label_field
 from .tables.read import read_color_table
 from .tables.structures import resolve_structures, safe_name, select_labels
-from .vdb import openvdb
+from .vdb import newest_file_version, openvdb
 
 WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)
 
@@ -44,6 +45,8 @@ class ConvertOptions:
     smooth: float = DEFAULT_SMOOTH
     combined: bool = False
     half: bool = False
+    #: Also write each structure's level set (a narrow-band signed distance) beside its density.
+    level_set: bool = False
     labels: set[int] | None = None
     force: bool = False
     #: Skip the intensity-image check (see labelcheck.py); also skipped when labels are chosen.
@@ -183,7 +186,7 @@ def iter_convert(
         if options.meshes is not None:
             yield len(present), len(present), "meshes"
             _add_meshes(manifest, field_, tmp, options.meshes)
-        manifest.groups = _hierarchy(manifest.structures, field_)
+        manifest.groups = hierarchy_groups(manifest.structures, field_)
         manifest.source_path = str(source.resolve())
         manifest.source_sha256 = file_sha256(source)
         write_manifest(manifest, tmp)
@@ -194,10 +197,6 @@ def iter_convert(
 
 def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: MeshOptions):
     """Write every structure's mesh into folder/meshes and record it in the manifest."""
-    if isinstance(field_.labels, ChunkedLabels):
-        raise ArgumentError(
-            "--meshes needs the label field in memory: choose a coarser --level or --voxel-size"
-        )
     written = write_meshes(field_, structure_rows(manifest), folder, options)
     record_meshes(manifest, written, options)
 
@@ -209,7 +208,7 @@ def _select(
     return [g for g in groups if g.label in chosen]
 
 
-def _hierarchy(entries: list[Structure], field_: LabelField) -> list[Group]:
+def hierarchy_groups(entries: list[Structure], field_: LabelField) -> list[Group]:
     """Give the structures their acronym, parent and id path from the atlas's hierarchy and
     return the ancestors without voxels of their own, as groups (root first)."""
     segments = field_.segments
@@ -248,25 +247,23 @@ def _write_atlas(
     (folder / STRUCTURES_DIR).mkdir()
     source_name = field_.source.name if field_.source else ""
 
-    def write(g: LabelVoxels, block) -> tuple[Structure, object]:
-        name, color = structures[g.label]
-        meta = {
-            "label": g.label,
-            "structure_name": name,
-            "color": tuple(float(c) for c in color),
-            "source": source_name,
-            "voxel_count": g.count,
-        }
-        grid = density_grid(block, m, meta, half=options.half)
+    def write(g: LabelVoxels, blocks: tuple) -> tuple[Structure, list]:
+        (block, surface), (name, color) = blocks, structures[g.label]
+        meta = _metadata(g, name, color, source_name)
+        grids = [density_grid(block, m, meta, half=options.half)]
+        if surface is not None:
+            grids.append(level_set_grid(surface, m, meta, half=options.half))
         rel = f"{STRUCTURES_DIR}/{g.label}_{safe_name(name)}.vdb"
-        openvdb().write(str(folder / rel), grids=[grid])
-        entry = Structure(g.label, name, [float(c) for c in color], rel, g.count, block.bbox_world)
-        return entry, (grid if options.combined else None)
+        openvdb().write(str(folder / rel), grids=grids)
+        entry = Structure(g.label, name, [float(c) for c in color], rel, g.count, block.bbox_world,
+                          occupancy=block.occupancy)  # fmt: skip
+        entry.grids = [grid.name for grid in grids]
+        return entry, (grids if options.combined else [])
 
     # Cropping and smoothing (numpy, releases the GIL) run in worker threads, largest structure
     # first; OpenVDB objects are made and freed on this thread only (its bindings crash at exit
     # when a grid crosses threads). A bounded window keeps few blocks in memory at once.
-    results: dict[int, tuple[Structure, object]] = {}
+    results: dict[int, tuple[Structure, list]] = {}
     pending: deque = deque()
 
     def write_next() -> tuple[int, int, str]:
@@ -276,7 +273,7 @@ def _write_atlas(
 
     with ThreadPoolExecutor(WORKERS) as pool:
         for g in stream:
-            pending.append((g, pool.submit(density_block, g, field_.dims, options.smooth, m)))
+            pending.append((g, pool.submit(_blocks, g, field_.dims, options, m)))
             if len(pending) > 2 * WORKERS:
                 yield write_next()
         while pending:
@@ -286,7 +283,9 @@ def _write_atlas(
     combined = None
     if options.combined:
         combined = COMBINED_NAME
-        write_combined([results[label][1] for label in order], entries, folder / COMBINED_NAME)
+        kept = [results[label][1] for label in order]
+        level_sets = [grids[1] if len(grids) > 1 else None for grids in kept]
+        write_combined([grids[0] for grids in kept], entries, folder / COMBINED_NAME, level_sets)
     return Manifest(
         source_path="",
         source_sha256="",
@@ -305,7 +304,28 @@ def _write_atlas(
             field_.file_index_to_world if field_.file_index_to_world is not None else m
         ),
         reversed_axis=field_.reversed_axis,
+        level_set_half_width=HALF_WIDTH if options.level_set else None,
+        vdb_file_version=newest_file_version(folder.rglob("*.vdb")),
     )
+
+
+def _blocks(
+    g: LabelVoxels, dims: tuple[int, int, int], options: ConvertOptions, m
+) -> tuple[DensityBlock, LevelSetBlock | None]:
+    """A structure's smoothed density and, where asked for, its level set (worker threads)."""
+    surface = level_set_block(g, dims, m) if options.level_set else None
+    return density_block(g, dims, options.smooth, m), surface
+
+
+def _metadata(g: LabelVoxels, name: str, color, source_name: str) -> dict[str, object]:
+    """The metadata of a structure's grids."""
+    return {
+        "label": g.label,
+        "structure_name": name,
+        "color": tuple(float(c) for c in color),
+        "source": source_name,
+        "voxel_count": g.count,
+    }
 
 
 def _rows(matrix) -> list[list[float]]:

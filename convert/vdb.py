@@ -5,6 +5,11 @@ Blender 4.4+ ships it as ``openvdb`` (nanobind, OpenVDB 12); Blender up to 4.3 c
 ``bpy.utils.expose_bundled_modules()``; importing bpy costs about 0.5 s and 270 MB, so the
 converter first loads the module file that the wheel bundles (found without importing bpy) and
 only falls back to ``expose_bundled_modules`` where that file is not where the wheel keeps it.
+
+It also reads a VDB file's header (no OpenVDB needed): which file format version and library
+wrote it. The Python module cannot write any version but its library's own (the writer stores
+the constant ``OPENVDB_FILE_VERSION``): OpenVDB 12 (Blender 5.0) writes 224, OpenVDB 13
+(Blender 5.2) 225, which OpenVDB 10 to 12 read after a warning (see README, the output folder).
 """
 
 from __future__ import annotations
@@ -12,11 +17,14 @@ from __future__ import annotations
 import functools
 import importlib
 import importlib.util
+import struct
 import sys
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
-from .errors import LabelVolumesError
+from .errors import InputError, LabelVolumesError
 
 _NAMES = ("openvdb", "pyopenvdb")
 
@@ -70,7 +78,36 @@ def openvdb() -> ModuleType:
     module = _try_import() or _bundled_in_bpy_wheel() or _via_expose_bundled_modules()
     if module is None:
         raise LabelVolumesError(
-            "OpenVDB's Python module was not found: install the bpy wheel "
-            "(pip install bpy==5.0.1) or an 'openvdb' Python module"
+            "OpenVDB's Python module was not found: install the bpy wheel pinned for this "
+            "Python (pip install 'label-volumes[blender]', or pip install -e '.[blender]' in a "
+            "checkout) or an 'openvdb' Python module"
         )
     return module
+
+
+#: The first 8 bytes of every VDB file: int64 0x56444220 (" BDV"), little-endian.
+MAGIC = struct.pack("<q", 0x56444220)
+
+
+@dataclass(frozen=True)
+class VdbHeader:
+    """What a VDB file's first 20 bytes say: the file format and library versions."""
+
+    file_version: int
+    library_major: int
+    library_minor: int
+
+
+def read_header(path: Path) -> VdbHeader:
+    """The header of a VDB file; InputError where the file is not one."""
+    with open(path, "rb") as f:
+        data = f.read(20)
+    if len(data) < 20 or data[:8] != MAGIC:
+        raise InputError(f"not a VDB file: {path}")
+    return VdbHeader(*struct.unpack("<III", data[8:]))
+
+
+def newest_file_version(paths: Iterable[Path]) -> int | None:
+    """The newest file format version among VDB files (None for none)."""
+    versions = [read_header(p).file_version for p in paths]
+    return max(versions) if versions else None

@@ -232,3 +232,24 @@ def test_checker_finds_layer_blender_and_size_violations(tmp_path):
         f"{MAX_MODULES_PER_FOLDER}, __init__.py included): __init__.py, core.py, "
     )
     assert sizes[3:] == ["addon/loose/ holds Python files but no __init__.py"]
+
+
+def test_every_package_folder_ships():
+    """pyproject.toml lists every folder of the package that has an ``__init__.py``: a
+    sub-package left out would be missing from an installed wheel (the editable install of the
+    tests would not notice)."""
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    listed = set(
+        tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    skip = {"tests", "benchmarks", "build", "dist", "data"}
+    found = {"label_volumes"} | {
+        "label_volumes." + ".".join(p.parent.relative_to(root).parts)
+        for p in root.rglob("__init__.py")
+        if p.parent != root
+        and p.parent.relative_to(root).parts[0] not in skip
+        and not p.parent.relative_to(root).parts[0].startswith(".")
+    }
+    assert found == listed

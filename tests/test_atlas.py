@@ -39,7 +39,10 @@ def test_one_volume_object_per_structure_under_a_millimetre_root(blender, sample
     table = (250 / 255, 222 / 255, 96 / 255)
     assert tuple(obj["lv_color_srgb"]) == pytest.approx(table)
     assert tuple(obj["lv_color"]) == pytest.approx(srgb_to_linear(table))
-    assert obj["lv_extinction"] == pytest.approx(-np.log(0.75))  # seed's 0.25 per 1 mm
+    # the seed's 0.25, per the atlas's own unit distance: one voxel of 0.8 x 0.8 x 1.2 mm
+    voxel = (0.8 * 0.8 * 1.2) ** (1 / 3)
+    assert obj["lv_unit_distance_mm"] == pytest.approx(voxel)
+    assert obj["lv_extinction"] == pytest.approx(-np.log(0.75) / voxel)
 
 
 def test_world_position_is_atlas_mm_times_a_thousandth(blender, sample_folder):

@@ -68,9 +68,10 @@ def test_export_with_the_edited_look(edited, tmp_path):
     )
     grid = read_grids(out / structures[13]["file"])[0]
     assert grid["opacity"] == pytest.approx(0.6, abs=1e-6)
-    assert grid["unit_distance_mm"] == pytest.approx(1.0)
-    # VTK's opacity per unit distance: transmittance 1 - 0.6 per 1 mm, so -ln(0.4) per mm
-    assert grid["extinction_per_mm"] == pytest.approx(-math.log(1 - 0.6) / 1.0, rel=1e-5)
+    voxel = (0.8 * 0.8 * 1.2) ** (1 / 3)  # the sample's own unit distance: one voxel
+    assert grid["unit_distance_mm"] == pytest.approx(voxel, rel=1e-6)
+    # VTK's opacity per unit distance: transmittance 1 - 0.6 per voxel, so -ln(0.4) per voxel
+    assert grid["extinction_per_mm"] == pytest.approx(-math.log(1 - 0.6) / voxel, rel=1e-5)
     assert tuple(read_grids(out / structures[300]["file"])[0]["color_srgb"]) == pytest.approx(
         (0.0, 0.3, 1.0), abs=1e-6
     )

@@ -1,6 +1,7 @@
 """The Blender extension's manifest and build: the manifest, the build's wheel selection, the
-Blender -> Python table, validation with Blender's tags, finding each Blender's Python, and what
-the built zips hold.
+Blender -> Python table and its generations, validation with Blender's tags, finding each
+Blender's Python, and the built zips (one per platform and generation): what they hold and
+which Blender each is offered to.
 
 Every test here runs against the bpy of the interpreter running the suite (Blender 5.0 in
 ``.venv``, 5.2 LTS in ``.venv313``): validation and building use that version's own extension
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.util
+import os
 import re
 import subprocess
 import tomllib
@@ -25,10 +27,13 @@ from extension_helpers import (
     BUILD_SCRIPT,
     MANIFEST,
     THIS_PYTHON,
+    WHEEL_CACHE,
     bpy_dir,
     built_zips,
     extension_manifest,
+    extension_tool_module,
     run_extension_tool,
+    zip_manifest,
 )
 
 import label_volumes
@@ -37,6 +42,12 @@ from label_volumes.addon import compat
 from helpers import ROOT
 
 extension = pytest.mark.extension  # deselect with -m "not extension"
+#: The end of each platform's compiled wheel names.
+WHEEL_SUFFIX = {
+    "linux-x64": "_x86_64.whl",
+    "windows-x64": "-win_amd64.whl",
+    "macos-arm64": "-macosx_11_0_arm64.whl",
+}
 
 
 def _valid_tags() -> Path:
@@ -77,10 +88,8 @@ def test_manifest_bundles_the_installed_vtk_for_every_platform_and_python():
     # One wheel per platform and Python: cp311 (Blender 5.0) and cp313 (5.1, 5.2).
     tags = [compat.cpython_tag(p) for p in compat.supported_pythons()]
     assert tags == ["cp311", "cp313"]
-    suffix = {"linux-x64": "_x86_64.whl", "windows-x64": "-win_amd64.whl"}
-    suffix["macos-arm64"] = "_arm64.whl"
-    assert sorted(m["platforms"]) == sorted(suffix)
-    for platform, end in suffix.items():
+    assert sorted(m["platforms"]) == sorted(WHEEL_SUFFIX)
+    for platform, end in WHEEL_SUFFIX.items():
         for tag in tags:
             matching = [n for n in names if f"-{tag}-{tag}-" in n and n.endswith(end)]
             assert len(matching) == 1, (platform, tag, names)
@@ -243,12 +252,50 @@ def test_find_python_finds_this_suites_python_and_nothing_for_an_unknown_one():
     assert missing.returncode == 1 and missing.stdout == ""
 
 
-# --- the built zips -----------------------------------------------------------------------------
+# --- the built zips: one per platform and Blender generation ----------------------------------
+
+#: Blender generation, as the zip names say it -> (its Python, blender_version_min, _max). Blender
+#: skips an extension when its version is at least blender_version_max (exclusive): 5.0.x gets
+#: the first, 5.1 and later the second.
+GENERATIONS = {"5.0": ((3, 11), "5.0.0", "5.1.0"), "5.1_and_later": ((3, 13), "5.1.0", None)}
+
+
+def test_generations_follow_the_compat_table():
+    """Consecutive Blender versions embedding one Python make a generation; each closed one ends
+    where the next begins, the newest is open."""
+    b = _build_module()
+
+    def said(table: dict) -> list[tuple]:
+        """Each generation of ``table``: (label, Python, blender_version_min, _max)."""
+        gens = b.blender_generations(table)
+        return [(g.label, g.python, g.version_min, g.version_max) for g in gens]
+
+    assert said(compat.BLENDER_PYTHON) == [(k, *v) for k, v in GENERATIONS.items()]
+    table = {(5, 3): (3, 14), (5, 0): (3, 11), (5, 2): (3, 13), (5, 1): (3, 11)}
+    assert said(table) == [
+        ("5.0_to_5.1", (3, 11), "5.0.0", "5.2.0"),
+        ("5.2", (3, 13), "5.2.0", "5.3.0"),
+        ("5.3_and_later", (3, 14), "5.3.0", None),
+    ]
+
+
+def test_the_build_refuses_a_version_range_of_its_own_in_the_manifest():
+    """The build writes each zip's range from addon/compat.py; the manifest's minimum must be
+    the oldest Blender there, and a maximum of its own would be overwritten: both refused."""
+    b = _build_module()
+    gens = b.blender_generations(compat.BLENDER_PYTHON)
+    text = MANIFEST.read_text("utf-8")
+    line = 'blender_version_min = "5.0.0"'
+    assert text.count(line) == 1
+    with pytest.raises(SystemExit, match=r"^blender_manifest\.toml sets blender_version_max"):
+        b.generation_manifests(text.replace(line, line + '\nblender_version_max = "5.3.0"'), gens)
+    with pytest.raises(SystemExit, match=r"blender_version_min 4\.2\.0 .* 5\.0\.0"):
+        b.generation_manifests(text.replace(line, 'blender_version_min = "4.2.0"'), gens)
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> dict[str, Path]:
-    """Every platform's zip, built once per test session (extension_helpers.built_zips)."""
+def built(tmp_path_factory) -> dict[tuple[str, str], Path]:
+    """Every zip, built once per test session (extension_helpers.built_zips)."""
     return built_zips(tmp_path_factory)
 
 
@@ -257,49 +304,114 @@ RUNTIME_DIRS = {"convert", "addon", "wheels"}
 
 
 @extension
-def test_zips_hold_only_runtime_files_and_their_own_wheels(built):
-    wheel_suffix = {
-        "linux-x64": "_x86_64.whl",
-        "windows-x64": "win_amd64.whl",
-        "macos-arm64": "macosx_11_0_arm64.whl",
+def test_one_zip_per_platform_and_blender_generation_named_after_both(built):
+    m = extension_manifest()
+    stem = f"{m['id']}-{m['version']}"
+    assert sorted(p.name for p in built.values()) == sorted(
+        f"{stem}-blender{gen}-{platform.replace('-', '_')}.zip"
+        for gen in GENERATIONS
+        for platform in m["platforms"]
+    )
+    assert built["5.0", "linux-x64"].name == "label_volumes-0.1.0-blender5.0-linux_x64.zip"
+
+
+def _check_zip_files(path: Path, platform: str, python: tuple[int, int]) -> list[str]:
+    """Only run-time files, every source, and exactly this platform's and Python's wheels, each
+    whole (as big as the downloaded file); the zip no bigger than its wheels and 2 MB of source.
+    Returns its wheels."""
+    sources = {f"{d}/{p.name}" for d in ("convert", "addon") for p in (ROOT / d).glob("*.py")}
+    sources |= RUNTIME_TOP - {"blender_manifest.toml"}
+    with zipfile.ZipFile(path) as zf:
+        assert zf.testzip() is None
+        infos = {i.filename: i for i in zf.infolist()}
+    names = set(infos)
+    stray = {
+        n
+        for n in names
+        if ("/" in n and n.split("/")[0] not in RUNTIME_DIRS)
+        or ("/" not in n and n not in RUNTIME_TOP)
+        or "__pycache__" in n
+        or n.endswith(".pyc")
     }
-    tags = [compat.cpython_tag(p) for p in compat.supported_pythons()]
-    pure_wheels = [w for w in extension_manifest()["wheels"] if w.endswith("-none-any.whl")]
-    assert len(pure_wheels) == 6, pure_wheels
-    sources = {
-        p.relative_to(ROOT).as_posix()
-        for d in ("convert", "addon")
-        for p in (ROOT / d).glob("*.py")
-    } | (RUNTIME_TOP - {"blender_manifest.toml"})
-    for platform, path in built.items():
-        with zipfile.ZipFile(path) as zf:
-            names = set(zf.namelist())
-            assert zf.testzip() is None
-            manifest = tomllib.loads(zf.read("blender_manifest.toml").decode("utf-8"))
-        stray = {
-            n
-            for n in names
-            if ("/" in n and n.split("/")[0] not in RUNTIME_DIRS)
-            or ("/" not in n and n not in RUNTIME_TOP)
-            or "__pycache__" in n
-            or n.endswith(".pyc")
-        }
-        assert not stray, f"{path.name} holds files not needed at run time: {sorted(stray)}"
-        assert sources <= names, f"{path.name} misses {sorted(sources - names)}"
-        wheels = sorted(n for n in names if n.startswith("wheels/"))
-        # The pure-Python wheels (tifffile, zarr and theirs) once, in every zip; vtk and
-        # numcodecs once per Python, for this platform only.
-        pure = [w for w in wheels if w.endswith("-none-any.whl")]
-        assert pure == [w.removeprefix("./") for w in sorted(pure_wheels)], wheels
-        compiled = sorted(set(wheels) - set(pure))
-        for dist in ("numcodecs", "vtk"):
-            ours = [w for w in compiled if w.startswith(f"wheels/{dist}-")]
-            assert len(ours) == len(tags), wheels
-            for wheel, tag in zip(ours, tags, strict=True):
-                assert f"-{tag}-{tag}-" in wheel and wheel.endswith(wheel_suffix[platform]), ours
-        assert len(compiled) == 2 * len(tags), compiled
-        assert not any(w.startswith("wheels/numpy-") for w in wheels), wheels
+    assert not stray, f"{path.name} holds files not needed at run time: {sorted(stray)}"
+    assert sources <= names, f"{path.name} misses {sorted(sources - names)}"
+    wheels = sorted(n for n in names if n.startswith("wheels/"))
+    # The pure-Python wheels (tifffile, zarr and theirs) in every zip; vtk and numcodecs once,
+    # for this platform and this generation's Python only.
+    pure = sorted(w for w in extension_manifest()["wheels"] if w.endswith("-none-any.whl"))
+    assert len(pure) == 6 and [w for w in wheels if w.endswith("-none-any.whl")] == [
+        w.removeprefix("./") for w in pure
+    ], wheels
+    tag = compat.cpython_tag(python)
+    compiled = [w for w in wheels if not w.endswith("-none-any.whl")]
+    assert [w.split("-")[0] for w in compiled] == ["wheels/numcodecs", "wheels/vtk"], wheels
+    for wheel in compiled:
+        assert f"-{tag}-{tag}-" in wheel and wheel.endswith(WHEEL_SUFFIX[platform]), (path, wheel)
+    for wheel in wheels:
+        assert infos[wheel].file_size == (WHEEL_CACHE / Path(wheel).name).stat().st_size, wheel
+    wheel_bytes = sum(infos[w].compress_size for w in wheels)
+    assert path.stat().st_size < wheel_bytes + 2e6, (path.name, path.stat().st_size, wheel_bytes)
+    return wheels
+
+
+@extension
+def test_each_zip_holds_its_generations_wheels_and_version_range(built):
+    for (gen, platform), path in built.items():
+        python, version_min, version_max = GENERATIONS[gen]
+        wheels = _check_zip_files(path, platform, python)
+        manifest = zip_manifest(path)
+        assert manifest["blender_version_min"] == version_min, path.name
+        assert manifest.get("blender_version_max") == version_max, path.name
+        # Blender takes the wheels to install from [build.generated] (the tool writes it).
         assert manifest["build"]["generated"]["platforms"] == [platform]
         assert sorted(manifest["build"]["generated"]["wheels"]) == [f"./{w}" for w in wheels]
         result = run_extension_tool("validate", "--valid-tags", str(_valid_tags()), str(path))
         assert result.returncode == 0, result.stdout + result.stderr
+        assert "Success" in result.stdout, result.stdout
+
+
+@extension
+def test_blender_offers_each_zip_to_its_own_generation_only(built):
+    """Decided by the extension manager's own rule (the tool's repository_filter_skip), by the
+    version range alone and with the Python versions it reads off the wheels' names: 5.0.x
+    takes the 5.0 zip; 5.1.0 (blender_version_max is exclusive) and later the other."""
+    tool = extension_tool_module()
+    versions = [(4, 5, 0), (5, 0, 0), (5, 0, 1), (5, 0, 99), (5, 1, 0), (5, 2, 3), (5, 3, 0)]
+    want = {"5.0": versions[1:4], "5.1_and_later": versions[4:]}
+    for (gen, platform), path in built.items():
+        manifest = zip_manifest(path)
+        tool.pkg_manifest_dict_apply_build_generated_table(manifest)
+        found = tool.python_versions_from_wheels(manifest["wheels"])
+        manifest["python_versions"] = [".".join(map(str, v)) for v in sorted(found)]
+        for by_python in (False, True):
+            offered, errors = [], []
+            for blender in versions:
+                python = compat.BLENDER_PYTHON.get(
+                    blender[:2], (3, 11) if blender < (5,) else (3, 13)
+                )
+                skipped = tool.repository_filter_skip(
+                    manifest,
+                    filter_blender_version=blender,
+                    filter_platform=platform,
+                    filter_python_version=(*python, 0) if by_python else (0, 0, 0),
+                    skip_message_fn=None,
+                    error_fn=errors.append,
+                )
+                offered += [] if skipped else [blender]
+            assert not errors and offered == want[gen], (path.name, by_python, offered, errors)
+
+
+def test_an_inherited_ocio_of_bpy_is_dropped_and_the_users_own_kept(monkeypatch):
+    """A process started by one with bpy 5.2 imported inherits bpy's OCIO (set at the C level),
+    and bpy then logs "Using OCIO=..." on stdout: the command line drops that value first."""
+    from label_volumes.addon.compat import forget_inherited_ocio
+
+    bundled = "/x/site-packages/bpy/5.2/datafiles/colormanagement/config.ocio"
+    monkeypatch.setenv("OCIO", bundled)
+    assert forget_inherited_ocio() is True
+    assert "OCIO" not in os.environ
+    monkeypatch.setenv("OCIO", "/studio/aces/config.ocio")
+    assert forget_inherited_ocio() is False
+    assert os.environ["OCIO"] == "/studio/aces/config.ocio"
+    monkeypatch.delenv("OCIO")
+    assert forget_inherited_ocio() is False

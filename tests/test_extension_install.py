@@ -9,7 +9,9 @@ requirements (numpy, and since 5.2 ``cattrs``, which the extension manager impor
 Blender bundles them in its Python. So ``vtk``, ``tifffile``, ``zarr`` (with ``numcodecs``)
 and ``label_volumes`` can only come from the zip, which the subprocess checks before and after
 installing it; there it imports the sample through the operator and loads BrainGlobe folders
-and OME-Zarr label images through Load Atlas Folder. The zips are built once per session for
+and OME-Zarr label images through Load Atlas Folder. It installs the linux-x64 zip of its own
+Blender generation (blender5.0 on 5.0, blender5.1_and_later on 5.2), after Blender refused the
+other generation's for its version range. The zips are built once per session for
 this file and test_extension_build.py (extension_helpers.built_zips). Deselect this slow test with
 ``-m "not extension"``.
 """
@@ -21,7 +23,6 @@ import json
 import os
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +31,9 @@ from extension_helpers import (
     THIS_PYTHON,
     bpy_dir,
     built_zips,
-    extension_manifest,
-    run_extension_tool,
+    foreign_python_zip,
+    isolated_site,
+    zip_manifest,
 )
 
 from label_volumes.addon import compat
@@ -49,25 +51,32 @@ from zarr_fixtures import (
 
 EXPECTED_STRUCTURES = 12  # labels in data/sample_colors.txt besides background
 THIS = f"{THIS_PYTHON[0]}.{THIS_PYTHON[1]}"  # this Python's version, as in paths and messages
+#: Python -> the generation of its zips, as their names say it; and the other generation's zip,
+#: with the version range Blender refuses it for.
+OWN_GENERATION = {(3, 11): "5.0", (3, 13): "5.1_and_later"}
+OTHER_GENERATION = {
+    (3, 11): ("5.1_and_later", "doesn't meet the minimum supported version (5.1.0)"),
+    (3, 13): ("5.0", "must be less than the maximum version (5.1.0)"),
+}
 
 
 extension = pytest.mark.extension  # deselect with -m "not extension"
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory) -> dict[str, Path]:
-    """Every platform's zip, built once per test session (extension_helpers.built_zips)."""
+def built(tmp_path_factory) -> dict[tuple[str, str], Path]:
+    """Every zip, built once per test session (extension_helpers.built_zips)."""
     return built_zips(tmp_path_factory)
 
 
 # --- installing into a clean Blender ------------------------------------------------------------
 
-# Runs under `python -I -S` with argv: site_dir zip foreign_zip user_resources repo out_dir
-# atlases (JSON: name -> a BrainGlobe or OME-Zarr folder for Load Atlas Folder).
+# Runs under `python -I -S` with argv: site_dir zip foreign_zip other_zip user_resources repo
+# out_dir atlases (JSON: name -> a BrainGlobe or OME-Zarr folder for Load Atlas Folder).
 INSTALL_SCRIPT = r"""
-import json, os, sys, time
+import contextlib, io, json, os, sys, time
 
-site_dir, zip_path, foreign_zip, user_resources, repo, out_dir, atlases = sys.argv[1:8]
+site_dir, zip_path, foreign_zip, other_zip, user_resources, repo, out_dir, atlases = sys.argv[1:9]
 sys.path.insert(0, site_dir)
 report = {"sys_path": list(sys.path), "python": list(sys.version_info[:2])}
 
@@ -108,6 +117,20 @@ probe = "bl_ext.user_default.label_volumes_probe"
 report["foreign_enabled"] = probe in bpy.context.preferences.addons
 report["foreign_wheel_missing"] = missing("probe")
 
+# The other Blender generation's zip is refused for its version range: Blender says why (on
+# stdout; the operator still finishes) and installs nothing.
+said = io.StringIO()
+with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+    try:
+        bpy.ops.extensions.package_install_files(
+            filepath=other_zip, repo="user_default", enable_on_install=True)
+    except RuntimeError as exc:
+        print(exc)
+report["other_said"] = said.getvalue()
+report["other_installed"] = os.path.exists(
+    os.path.join(user_resources, "extensions", "user_default", "label_volumes"))
+report["other_vtk_missing"] = missing("vtk")
+
 t = time.perf_counter()
 report["install"] = sorted(bpy.ops.extensions.package_install_files(
     filepath=zip_path, repo="user_default", enable_on_install=True))
@@ -117,6 +140,8 @@ module = sys.modules.get(name)
 report["module_file"] = getattr(module, "__file__", None)
 report["enabled"] = name in bpy.context.preferences.addons
 report["addon_loaded"] = addon_utils.check(name)[1]
+report["installed_wheels"] = sorted(
+    os.listdir(os.path.join(os.path.dirname(module.__file__), "wheels")))
 
 import vtk
 import importlib.metadata
@@ -197,65 +222,15 @@ print("REPORT " + json.dumps(report), flush=True)
 """
 
 
-def _top_level_entries(dist: importlib.metadata.Distribution) -> set[str]:
-    """The names a distribution installs directly into site-packages (packages, modules,
-    its .dist-info and .libs folders), from its RECORD."""
-    return {
-        f.parts[0]
-        for f in dist.files or []
-        if f.parts and f.parts[0] not in ("..", "__pycache__") and len(f.parts[0]) > 0
-    }
-
-
-def _isolated_site(folder: Path) -> tuple[Path, set[str]]:
-    """A folder with symlinks to only bpy and the distributions it requires (numpy; since 5.2
-    also cattrs, which its extension manager imports at start-up), as real Blender bundles
-    them in its Python. Returns the folder and the linked names."""
-    folder.mkdir()
-    site = bpy_dir().parent
-    names: set[str] = set()
-    for dist_name in compat.runtime_requirements("bpy"):
-        dist = importlib.metadata.distribution(dist_name)
-        assert Path(dist.locate_file("")).resolve() == site.resolve(), dist_name
-        names |= _top_level_entries(dist)
-    for name in sorted(names):
-        if (site / name).exists():
-            (folder / name).symlink_to(site / name)
-    assert not any(n.startswith(("vtk", "label_volumes", "label-volumes")) for n in names), names
-    return folder, names
-
-
-def _foreign_python_zip(folder: Path) -> Path:
-    """A tiny extension whose one wheel is for CPython 3.99, built with this Blender's tool."""
-    src = folder / "src"
-    (src / "wheels").mkdir(parents=True)
-    (src / "__init__.py").write_text("def register():\n    pass\n\n\ndef unregister():\n    pass\n")
-    wheel = "probe-1.0-cp399-cp399-any.whl"
-    with zipfile.ZipFile(src / "wheels" / wheel, "w") as zf:
-        zf.writestr("probe/__init__.py", "")
-    (src / "blender_manifest.toml").write_text(
-        'schema_version = "1.0.0"\nid = "label_volumes_probe"\nversion = "1.0.0"\n'
-        'name = "Probe"\ntagline = "Probe"\nmaintainer = "Label Volumes"\ntype = "add-on"\n'
-        f'blender_version_min = "5.0.0"\nlicense = ["SPDX:GPL-3.0-or-later"]\n'
-        f'wheels = ["./wheels/{wheel}"]\n',
-        "utf-8",
-    )
-    out = folder / "out"
-    out.mkdir()
-    result = run_extension_tool("build", "--source-dir", str(src), "--output-dir", str(out))
-    assert result.returncode == 0, result.stdout + result.stderr
-    (built,) = out.glob("*.zip")
-    return built
-
-
 def _install_in_clean_blender(
-    zip_path: Path, tmp_path: Path
+    zip_path: Path, other_zip: Path, tmp_path: Path
 ) -> tuple[dict, str, Path, set[str], dict[str, Path]]:
-    """Run INSTALL_SCRIPT on ``zip_path`` in an isolated Blender and read its report. Returns
-    the report, the end of the output (for messages), Blender's user resources folder, the
-    names linked into the isolated site and the atlas folders offered to Load Atlas Folder."""
-    site, linked = _isolated_site(tmp_path / "site")
-    foreign = _foreign_python_zip(tmp_path / "foreign")
+    """Run INSTALL_SCRIPT on ``zip_path`` (``other_zip`` first, to be refused) in an isolated
+    Blender and read its report. Returns the report, the end of the output (for messages),
+    Blender's user resources folder, the names linked into the isolated site and the atlas
+    folders offered to Load Atlas Folder."""
+    site, linked = isolated_site(tmp_path / "site")
+    foreign = foreign_python_zip(tmp_path / "foreign")
     user_resources = tmp_path / "blender_user"
     user_resources.mkdir()
     out_dir = tmp_path / "out"
@@ -267,7 +242,7 @@ def _install_in_clean_blender(
     env["BLENDER_USER_RESOURCES"] = str(user_resources)
     env["LABEL_VOLUMES_CACHE"] = str(out_dir / "cache")  # where the import operator converts
     cmd = [sys.executable, "-I", "-S", str(script), str(site), str(zip_path)]
-    cmd += [str(foreign), str(user_resources), str(ROOT), str(out_dir)]
+    cmd += [str(foreign), str(other_zip), str(user_resources), str(ROOT), str(out_dir)]
     cmd.append(json.dumps({k: str(v) for k, v in atlases.items()}))
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=out_dir, env=env)
     lines = [line for line in result.stdout.splitlines() if line.startswith("REPORT ")]
@@ -301,6 +276,25 @@ def _check_clean_python_and_probe(report: dict) -> None:
     assert not report["foreign_enabled"] and report["foreign_wheel_missing"], report
 
 
+def _check_own_generation_only(report: dict, zip_path: Path, user_resources: Path) -> None:
+    """The other generation's zip refused for its version range, nothing of it installed; the
+    installed extension keeps exactly its zip's wheels, all for this Python. Prints the sizes."""
+    blender = ".".join(map(str, report["blender"]))
+    reason = f"This Blender version ({blender}) {OTHER_GENERATION[THIS_PYTHON][1]}"
+    assert reason in report["other_said"], report["other_said"]
+    assert not report["other_installed"] and report["other_vtk_missing"], report
+    generated = zip_manifest(zip_path)["build"]["generated"]["wheels"]
+    assert report["installed_wheels"] == sorted(Path(w).name for w in generated), report
+    tag = compat.cpython_tag(THIS_PYTHON)
+    assert all(f"-{tag}-" in w or w.endswith("-none-any.whl") for w in generated), generated
+    sizes = {
+        p.name: sum(f.stat().st_size for f in p.rglob("*") if f.is_file() and not f.is_symlink())
+        for p in (user_resources / "extensions").glob("*/*")
+    }
+    print(f"{zip_path.name}: {zip_path.stat().st_size / 1e6:.1f} MB, installed (MB):",
+          {k: round(v / 1e6, 1) for k, v in sizes.items()})  # fmt: skip
+
+
 def _check_installed_with_its_vtk(
     report: dict, log: str, user_resources: Path, linked: set[str]
 ) -> None:
@@ -332,7 +326,7 @@ def _check_installed_with_its_vtk(
 
 
 def _check_atlas_readers(
-    report: dict, log: str, user_resources: Path, atlases: dict[str, Path]
+    report: dict, log: str, user_resources: Path, atlases: dict[str, Path], zip_path: Path
 ) -> None:
     """tifffile, zarr and numcodecs from the zip's wheels, and every atlas folder loaded."""
     # tifffile, zarr and numcodecs came from the zip's wheels (the ones for this Python), not
@@ -340,7 +334,7 @@ def _check_atlas_readers(
     # image of each Zarr format through Load Atlas Folder.
     bundled = {
         Path(w).name.split("-")[0]: Path(w).name.split("-")[1]
-        for w in extension_manifest()["wheels"]
+        for w in zip_manifest(zip_path)["build"]["generated"]["wheels"]
     }
     for dist, found in report["readers"].items():
         assert Path(found["file"]).is_relative_to(user_resources), found
@@ -360,12 +354,15 @@ def _check_atlas_readers(
 
 @extension
 def test_zip_installs_and_imports_in_a_clean_blender(built, tmp_path):
+    zip_path = built[OWN_GENERATION[THIS_PYTHON], "linux-x64"]
+    other_zip = built[OTHER_GENERATION[THIS_PYTHON][0], "linux-x64"]
     report, log, user_resources, linked, atlases = _install_in_clean_blender(
-        built["linux-x64"], tmp_path
+        zip_path, other_zip, tmp_path
     )
     _check_clean_python_and_probe(report)
+    _check_own_generation_only(report, zip_path, user_resources)
     _check_installed_with_its_vtk(report, log, user_resources, linked)
-    _check_atlas_readers(report, log, user_resources, atlases)
+    _check_atlas_readers(report, log, user_resources, atlases, zip_path)
 
 
 #: A small OME-Zarr label image, (z, y, x) = (4, 6, 8): a box of label 3, one voxel of 7, two

@@ -153,16 +153,15 @@ def test_defaults_come_from_their_one_definition() -> None:
     assert job.background == DEFAULT_BACKGROUND == (1.0, 1.0, 1.0)
     assert job.opacity == default(atlas, "opacity") == default(atlas, "selection_opacity")
     assert job.opacity == default(op, "opacity") == looks.DEFAULT_ALPHA == 0.25
-    assert job.unit_distance == default(atlas, "unit_distance")
-    assert job.unit_distance == looks.DEFAULT_UNIT_DISTANCE_MM == 1.0
+    assert job.unit_distance is None  # the atlas's own (its voxel), see test_unit_distance.py
+    assert default(atlas, "unit_distance") == looks.DEFAULT_UNIT_DISTANCE_MM == 1.0
     assert job.camera_view_angle == VtkCamera((0, 0, 1), (0, 0, 0), (0, 1, 0)).view_angle_deg
     assert job.camera_view_angle == DEFAULT_VIEW_ANGLE_DEG == 30.0
     sub = argparse.ArgumentParser().add_subparsers()
     add_render_parser(sub)
     helps = {a.dest: a.help for a in sub.choices["render"]._actions}
-    assert [helps[k] for k in ("size", "opacity", "unit_distance", "camera_view_angle")] == [
-        "pixels (800 800)", "opacity per unit distance (default 0.25)", "in mm (default 1)",
-        "vertical (30)",
+    assert [helps[k] for k in ("size", "opacity", "camera_view_angle")] == [
+        "pixels (800 800)", "opacity per unit distance (default 0.25)", "vertical (30)",
     ]  # fmt: skip
 
 

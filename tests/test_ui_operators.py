@@ -49,7 +49,8 @@ def test_property_updates_change_the_values_the_shader_reads(loaded):
     assert tuple(obj["lv_color"]) == pytest.approx(srgb_to_linear((0.2, 0.4, 0.6)), abs=1e-6)
     item.opacity = 0.6
     assert obj["lv_alpha"] == pytest.approx(0.6)
-    assert obj["lv_extinction"] == pytest.approx(extinction(0.6, 1.0))
+    voxel = (0.8 * 0.8 * 1.2) ** (1 / 3)  # the sample's own unit distance: one voxel
+    assert obj["lv_extinction"] == pytest.approx(extinction(0.6, voxel))
     item.visible = False
     assert obj.hide_render and obj.hide_viewport
     item.visible = True
@@ -234,3 +235,30 @@ def test_export_vdb_writes_structures_and_combined(loaded, tmp_path):
     with pytest.raises(InputError, match="the atlas's grid file is missing"):
         export_atlas(broken, tmp_path / "export2")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken", "cache", "export"]
+
+
+def test_frame_atlas_frames_what_is_visible(loaded):
+    """Frame Atlas frames the structures that show: with all but one hidden, the camera comes
+    closer and looks at that one."""
+    import bpy
+
+    from label_volumes.addon.scene.atlas import atlas_from_root
+    from label_volumes.addon.scene.look import set_structure_look
+
+    atlas = atlas_from_root(loaded)
+    assert bpy.ops.label_volumes.frame_atlas() == {"FINISHED"}
+    cam = bpy.context.scene.camera
+    whole = np.array(cam.matrix_world.translation)
+    smallest = min(atlas.manifest.structures, key=lambda s: s.voxel_count)
+    for label, obj in atlas.structures.items():
+        set_structure_look(obj, visible=label == smallest.label)
+    assert bpy.ops.label_volumes.frame_atlas() == {"FINISHED"}
+    world = np.array(atlas.atlas_to_world)  # atlas mm -> Blender world
+    lo, hi = smallest.bbox_world
+    target = (world @ np.append((np.add(lo, hi) / 2), 1.0))[:3]
+    eye = np.array(cam.matrix_world.translation)
+    forward = -np.array(cam.matrix_world.col[2][:3])
+    to_target = (target - eye) / np.linalg.norm(target - eye)
+    assert np.degrees(np.arccos(np.clip(forward @ to_target, -1, 1))) < 3.0
+    centre = (world @ np.append(np.add(*atlas.bounds_mm()) / 2, 1.0))[:3]
+    assert np.linalg.norm(eye - target) < 0.7 * np.linalg.norm(whole - centre)

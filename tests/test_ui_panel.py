@@ -29,10 +29,12 @@ ADDON_TYPES = (
 
 
 #: The application handlers the add-on installs, one each (addon/properties/sync.py): paths made
-#: relative before saving, clip objects followed through deletions, undo/redo and loading, and
-#: the surfaces prepared before rendering.
+#: relative before saving, clip objects followed through deletions, undo/redo and loading, the
+#: atlas of a deleted root removed before the depsgraph evaluates, and the surfaces prepared
+#: before rendering.
 HANDLER_KINDS = (
-    "save_pre", "depsgraph_update_post", "undo_post", "redo_post", "load_post", "render_pre",
+    "save_pre", "depsgraph_update_pre", "depsgraph_update_post", "undo_post", "redo_post",
+    "load_post", "render_pre",
 )  # fmt: skip
 
 
@@ -62,7 +64,7 @@ def test_register_unregister_twice_leaves_nothing_behind(blender):
     for _ in range(2):
         label_volumes.register()
         registered, types, on_object, on_scene, handlers, ops = _registration_state(bpy)
-        assert len(registered) == 24  # 24: Load Surfaces (issue 10)
+        assert len(registered) == 25  # 24: Load Surfaces (issue 10); 25: Remove Atlas (17)
         assert set(ADDON_TYPES) <= types
         assert {"import_label_field", "load_atlas", "export_vdb", "render_still"} <= ops
         assert on_object and on_scene

@@ -52,11 +52,14 @@ def test_clear_error_when_no_module_exists(monkeypatch):
     try:
         with pytest.raises(LabelVolumesError) as info:
             vdb.openvdb()
-        # the advice must install on this Python: the bpy pinned for it
+        # the advice must install on this Python: the extra that pins its bpy (it used to
+        # name bpy==5.0.1, which has no wheel for Python 3.13)
         assert str(info.value) == (
-            "OpenVDB's Python module was not found: install the bpy wheel "
-            f"(pip install bpy=={_bpy_pin_for_this_python()}) or an 'openvdb' Python module"
+            "OpenVDB's Python module was not found: install the bpy wheel pinned for this "
+            "Python (pip install 'label-volumes[blender]', or pip install -e '.[blender]' in a "
+            "checkout) or an 'openvdb' Python module"
         )
+        assert _bpy_pin_for_this_python()  # the blender extra pins a bpy for this Python
     finally:
         monkeypatch.undo()
         vdb.openvdb.cache_clear()

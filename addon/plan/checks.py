@@ -25,7 +25,7 @@ def check_job(job: RenderJob, where: str) -> None:
     """
     if not 0.0 <= job.opacity <= 1.0:
         raise ArgumentError(f"{where}: --opacity must be in 0..1, got {job.opacity}")
-    if not job.unit_distance > 0:
+    if job.unit_distance is not None and not job.unit_distance > 0:
         raise ArgumentError(f"{where}: --unit-distance must be > 0 mm")
     if not 0.0 <= job.edge <= 1.0:
         raise ArgumentError(f"{where}: --edge must be in 0..1")
@@ -35,6 +35,8 @@ def check_job(job: RenderJob, where: str) -> None:
         raise ArgumentError(f"{where}: --samples must be at least 1")
     if job.turntable < 0:
         raise ArgumentError(f"{where}: --turntable must be >= 0")
+    if job.turntable_axis != "view-up" and not job.turntable:
+        raise ArgumentError(f"{where}: --turntable-axis needs --turntable N (frames of the turn)")
     if not 0.0 < job.camera_view_angle < 180.0:
         raise ArgumentError(f"{where}: --camera-view-angle must be in (0, 180) degrees")
     if not all(0.0 <= c <= 1.0 for c in job.background):

@@ -48,7 +48,8 @@ __all__ = [
 @dataclass(frozen=True)
 class Frame:
     """One image of a batch: its number in the batch, the job's number and frame, the still
-    job that renders it and, for a turntable, the orbit angle about the view up (degrees)."""
+    job that renders it and, for a turntable, the orbit angle (degrees) about its axis
+    (``job.turntable_axis``)."""
 
     index: int
     job_index: int

@@ -21,7 +21,6 @@ from .looks import (
     DEFAULT_ALPHA,
     DEFAULT_DISPLAY,
     DEFAULT_SURFACE_ALPHA,
-    DEFAULT_UNIT_DISTANCE_MM,
     DISPLAY_MODES,
     SHADING_MODES,
     parse_display_item,
@@ -29,13 +28,14 @@ from .looks import (
 from .numbers import is_number, is_whole
 from .output_paths import frame_path
 from .presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES
-from .views import STANDARD_VIEWS
+from .views import STANDARD_VIEWS, TURNTABLE_AXES
 from .vtk_camera import DEFAULT_VIEW_ANGLE_DEG
 
 __all__ = [
     "COMPOSITINGS",
     "MAX_SIZE",
     "SHADINGS",
+    "TURNTABLE_AXIS_NAMES",
     "VIEWS",
     "RenderJob",
     "RenderSettings",
@@ -47,6 +47,8 @@ __all__ = [
 SHADINGS = SHADING_MODES
 COMPOSITINGS = COMPOSITING_MODES
 VIEWS: tuple[str, ...] = tuple(STANDARD_VIEWS)
+#: What a turntable may turn about (``--turntable-axis``).
+TURNTABLE_AXIS_NAMES: tuple[str, ...] = tuple(TURNTABLE_AXES)
 MAX_SIZE = 16384
 
 
@@ -121,7 +123,8 @@ class RenderJob:
     shading: str = "emission"
     compositing: str = "linear"
     opacity: float = DEFAULT_ALPHA
-    unit_distance: float = DEFAULT_UNIT_DISTANCE_MM
+    #: mm; None: the atlas's own, one voxel's edge (its manifest's ``unit_distance_mm``).
+    unit_distance: float | None = None
     edge: float = 0.0
     structures: list[StructureSpec] = field(default_factory=list)
     clip_planes: list[tuple[float, ...]] = field(default_factory=list)
@@ -133,6 +136,8 @@ class RenderJob:
     camera_view_angle: float = DEFAULT_VIEW_ANGLE_DEG
     view: str | None = None
     turntable: int = 0
+    #: What the turntable turns about: a key of :data:`.views.TURNTABLE_AXES`.
+    turntable_axis: str = "view-up"
     background: tuple[float, float, float] = DEFAULT_BACKGROUND
     transparent: bool = False
     save_blend: Path | None = None

@@ -26,8 +26,11 @@ SHADING_MODES = ("emission", "lit")
 COMPOSITING_MODES = ("linear", "display")
 
 DEFAULT_COLOR_SRGB = (1.0, 1.0, 1.0)
-DEFAULT_ALPHA = 0.25  # the seed's scalar opacity ...
-DEFAULT_UNIT_DISTANCE_MM = 1.0  # ... per VTK's default unit distance (1 mm here)
+DEFAULT_ALPHA = 0.25  # the seed's scalar opacity, per unit distance
+#: VTK's default unit distance: only the fallback for a structure object that records none.
+#: A job or load without a unit distance takes the atlas's own, one voxel's edge
+#: (``Manifest.unit_distance_mm``, see :func:`...convert.manifest.unit_distance_of`).
+DEFAULT_UNIT_DISTANCE_MM = 1.0
 
 DISPLAY_MODES = ("volume", "surface", "both")
 DEFAULT_DISPLAY = "volume"

@@ -11,7 +11,15 @@ from typing import Any
 from ...convert.errors import ArgumentError
 from .animation import ANIMATION_KEYS, parse_keys
 from .checks import check_job
-from .jobs import COMPOSITINGS, MAX_SIZE, SHADINGS, VIEWS, RenderJob, parse_structure_spec
+from .jobs import (
+    COMPOSITINGS,
+    MAX_SIZE,
+    SHADINGS,
+    TURNTABLE_AXIS_NAMES,
+    VIEWS,
+    RenderJob,
+    parse_structure_spec,
+)
 from .looks import DISPLAY_MODES
 from .numbers import is_number, is_whole, vector
 from .presets import PRESET_NAMES
@@ -40,6 +48,8 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "preset": PRESET_NAMES, "shading": SHADINGS, "compositing": COMPOSITINGS, "view": VIEWS,
 }  # fmt: skip
 _CHOICES["look"] = DISPLAY_MODES
+KEYS["turntable_axis"] = "choice"
+_CHOICES["turntable_axis"] = TURNTABLE_AXIS_NAMES
 
 
 def _vector(key: str, v: Any, n: int, where: str) -> tuple[float, ...]:

@@ -14,7 +14,13 @@ from .vtk_camera import DEFAULT_VIEW_ANGLE_DEG, VtkCamera, framing_distance
 
 Vec3 = tuple[float, float, float]
 
-__all__ = ["STANDARD_VIEWS", "standard_view"]
+__all__ = [
+    "STANDARD_VIEWS",
+    "TURNTABLE_AXES",
+    "anatomical_direction",
+    "standard_view",
+    "turntable_axis",
+]
 
 #: For each view, (anatomical direction from the centre to the camera, anatomical view up).
 #: Anterior/posterior/left/right views keep superior up; superior/inferior views keep anterior
@@ -43,6 +49,41 @@ _AXES: dict[str, dict[str, Vec3]] = {
 }
 
 
+#: The axes a turntable may turn about: the camera's own view up (the default), or an axis of
+#: the subject, named by the direction it points to (the turn is counter-clockwise seen from
+#: that end, as a positive angle about the axis).
+TURNTABLE_AXES: dict[str, str | None] = {
+    "view-up": None,
+    "superior-inferior": "superior",
+    "anterior-posterior": "anterior",
+    "left-right": "right",
+}
+
+
+def _space(space: str) -> str:
+    sp = space.strip().upper()
+    if sp == "UNKNOWN":
+        sp = "RAS"
+    if sp not in _AXES:
+        raise ValueError(f"unknown space {space!r}; expected 'RAS', 'LPS' or 'unknown'")
+    return sp
+
+
+def anatomical_direction(name: str, space: str = "RAS") -> Vec3:
+    """The world direction (unit) of anatomical direction ``name`` (``superior``, ``left``...)
+    in an atlas of ``space`` (``"RAS"``, ``"LPS"`` or ``"unknown"``, read as RAS)."""
+    return _AXES[_space(space)][name]
+
+
+def turntable_axis(name: str, space: str = "RAS") -> Vec3 | None:
+    """The world axis a turntable of axis ``name`` (:data:`TURNTABLE_AXES`) turns about, or
+    None for the camera's view up."""
+    if name not in TURNTABLE_AXES:
+        raise ValueError(f"unknown turntable axis {name!r}; expected one of {list(TURNTABLE_AXES)}")
+    direction = TURNTABLE_AXES[name]
+    return None if direction is None else anatomical_direction(direction, space)
+
+
 def standard_view(
     name: str,
     bbox_min_mm: Sequence[float],
@@ -68,13 +109,8 @@ def standard_view(
     key = name.strip().lower()
     if key not in STANDARD_VIEWS:
         raise ValueError(f"unknown view {name!r}; expected one of {sorted(STANDARD_VIEWS)}")
-    sp = space.strip().upper()
-    if sp == "UNKNOWN":
-        sp = "RAS"
-    if sp not in _AXES:
-        raise ValueError(f"unknown space {space!r}; expected 'RAS', 'LPS' or 'unknown'")
     towards, up_name = STANDARD_VIEWS[key]
-    axes = _AXES[sp]
+    axes = _AXES[_space(space)]
     lo = np.asarray(bbox_min_mm, dtype=np.float64)
     hi = np.asarray(bbox_max_mm, dtype=np.float64)
     centre = (lo + hi) / 2.0

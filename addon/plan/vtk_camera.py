@@ -28,6 +28,7 @@ __all__ = [
     "VtkCamera",
     "camera_basis",
     "camera_problem",
+    "frame_points",
     "framing_distance",
     "orbit_camera",
     "project_vtk",
@@ -196,13 +197,64 @@ def framing_distance(
     return max(float(need_h.max()), float(need_v.max()), 1.05 * radius)
 
 
-def orbit_camera(cam: VtkCamera, degrees: float) -> VtkCamera:
-    """``cam`` turned by ``degrees`` about its view-up axis through the focal point."""
-    p = np.asarray(cam.position, float)
+def orbit_camera(cam: VtkCamera, degrees: float, axis: Sequence[float] | None = None) -> VtkCamera:
+    """``cam`` turned by ``degrees`` about ``axis`` (world, default its view up) through the
+    focal point: its position and its view up turn together, so about another axis than the
+    view up the picture also turns within the frame (from above, about the vertical, it
+    spins in place)."""
     f = np.asarray(cam.focal_point, float)
-    up = np.asarray(cam.view_up, float)
-    up = up / np.linalg.norm(up)
+    k = np.asarray(cam.view_up if axis is None else axis, float)
+    k = k / np.linalg.norm(k)
     a = np.radians(degrees)
-    v = p - f
-    r = v * np.cos(a) + np.cross(up, v) * np.sin(a) + up * np.dot(up, v) * (1 - np.cos(a))
-    return VtkCamera(tuple((f + r).tolist()), cam.focal_point, cam.view_up, cam.view_angle_deg)
+
+    def turn(v: np.ndarray) -> np.ndarray:  # Rodrigues' rotation of v about k
+        return v * np.cos(a) + np.cross(k, v) * np.sin(a) + k * np.dot(k, v) * (1 - np.cos(a))
+
+    position = f + turn(np.asarray(cam.position, float) - f)
+    up = cam.view_up if axis is None else tuple(turn(np.asarray(cam.view_up, float)).tolist())
+    return VtkCamera(tuple(position.tolist()), cam.focal_point, up, cam.view_angle_deg)
+
+
+def frame_points(
+    points: Any,
+    towards_camera: Sequence[float],
+    view_up: Sequence[float],
+    view_angle_deg: float,
+    aspect: float,
+    margin: float,
+) -> VtkCamera:
+    """A camera looking along ``-towards_camera`` that frames ``points`` (N, 3), centred.
+
+    The focal point moves across the view until the points' projected extent is centred in
+    the image, and the distance is the least at which every point projects inside the image
+    with its extent ``margin`` times smaller than the image's along the tighter side (as
+    :func:`framing_distance` does for a box): what is seen fills the frame, whatever part of
+    the atlas it is.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(towards_camera, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    right = np.cross(-d, np.asarray(view_up, dtype=np.float64))
+    if not np.linalg.norm(right) > 1e-9:
+        raise ValueError("camera view up is zero or parallel to the view direction")
+    right /= np.linalg.norm(right)
+    up = np.cross(right, -d)
+    tan_v = math.tan(math.radians(view_angle_deg) / 2.0) / margin
+    tan_h = tan_v * aspect
+    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
+    radius = max(float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)) / 2.0), 1e-6)
+    for _ in range(6):  # perspective: centring and distance settle in a few rounds
+        rel = pts - centre
+        toward = rel @ d
+        dist = max(
+            float((toward + np.abs(rel @ right) / tan_h).max()),
+            float((toward + np.abs(rel @ up) / tan_v).max()),
+            1.05 * radius,
+        )
+        depth = dist - toward  # in front of the camera at centre + dist * d
+        x = (rel @ right) / depth  # tangent of the angle off the view axis
+        y = (rel @ up) / depth
+        shift_x = (x.max() + x.min()) / 2.0 * dist
+        shift_y = (y.max() + y.min()) / 2.0 * dist
+        centre = centre + shift_x * right + shift_y * up
+    return VtkCamera(tuple(centre + dist * d), tuple(centre), tuple(view_up), view_angle_deg)

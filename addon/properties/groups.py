@@ -269,8 +269,9 @@ class LabelVolumesAtlasSettings(bpy.types.PropertyGroup):
     )
     unit_distance: FloatProperty(
         name="Unit Distance",
-        description="The distance (mm) over which a structure's opacity applies",
-        min=1e-4,
+        description="The distance (mm) over which a structure's opacity applies; an atlas "
+        "starts at its own, one voxel's edge",
+        min=1e-6,
         soft_max=100.0,
         default=looks.DEFAULT_UNIT_DISTANCE_MM,
         unit="NONE",

@@ -6,6 +6,13 @@
   looked at), and clips duplicated by hand are added.
 - After undo/redo, after loading a file and before a render every clip group gets the full
   check (:func:`..scene.clip.sync_clip_group`).
+- An atlas root deleted by hand (X in the viewport, ``bpy.ops.object.delete()``, the Outliner:
+  unlinked from every scene, still in ``bpy.data``) takes its whole atlas with it, before the
+  depsgraph evaluates that change, after undo/redo and after loading a file
+  (:func:`remove_deleted_atlases`):
+  otherwise its hidden structures would stay in the scene and the .blend would keep its
+  objects, volumes, material and clip group, which root and structures keep alive for each
+  other (orphan purge cannot free them).
 - Before saving, atlas volume paths become relative to the .blend (:func:`make_paths_relative`).
 - After loading a file, structure volumes whose grid files no longer resolve (a .blend copied
   to another folder) are re-pointed at the atlas folder recorded on the root
@@ -24,17 +31,40 @@ import bpy
 from bpy.app.handlers import persistent
 
 from ...convert.errors import InputError
-from ..scene import clip, objects, surfaces
+from ..scene import atlas, clip, objects, surfaces
 
 
 def atlas_roots() -> list[Any]:
     """Every atlas root empty in the file (linked into a scene or not)."""
-    return [o for o in bpy.data.objects if o.type == "EMPTY" and objects.ATLAS_PROP in o]
+    return [o for o in bpy.data.objects if objects.ATLAS_PROP in o and o.type == "EMPTY"]
+
+
+def deleted_roots() -> list[Any]:
+    """The atlas roots deleted by hand: unlinked from every scene, still in ``bpy.data``
+    (roots linked from a library are left alone)."""
+    return [r for r in atlas_roots() if r.library is None and not r.users_scene]
+
+
+def remove_deleted_atlases() -> int:
+    """Remove the atlas of every root deleted by hand, with everything of it
+    (:func:`..scene.atlas.remove_atlas`); returns how many atlases went."""
+    roots = deleted_roots()
+    for root in roots:
+        atlas.remove_atlas(root)
+    return len(roots)
 
 
 def sync_all_clips() -> int:
     """Full clip check of every atlas; returns how many clip groups were rebuilt."""
     return sum(clip.sync_clip_group(root) for root in atlas_roots())
+
+
+@persistent
+def _before_depsgraph_update(*args: Any) -> None:
+    # Before the evaluation, not after it: the relations are then rebuilt without the removed
+    # objects. Removed after it, they would still be among the updates every later
+    # depsgraph_update_post handler (ours or another add-on's) reads: freed memory, a crash.
+    remove_deleted_atlases()
 
 
 @persistent
@@ -58,11 +88,13 @@ def _on_depsgraph_update(scene: Any, depsgraph: Any = None) -> None:
 
 @persistent
 def _on_undo(*args: Any) -> None:
+    remove_deleted_atlases()  # a redo back to right after the root's delete
     sync_all_clips()
 
 
 @persistent
 def _on_load(*args: Any) -> None:
+    remove_deleted_atlases()  # a file saved before deleted roots took their atlas along
     for root in atlas_roots():
         clip.sync_clip_group(root)
         try:
@@ -120,6 +152,7 @@ def _save_pre(filepath: str = "", *args: Any) -> None:
 
 HANDLERS = (
     ("save_pre", _save_pre),
+    ("depsgraph_update_pre", _before_depsgraph_update),
     ("depsgraph_update_post", _on_depsgraph_update),
     ("undo_post", _on_undo),
     ("redo_post", _on_undo),

@@ -102,11 +102,13 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str
 
 
 class Progress:
-    """Combined progress of every process: ``[k/T] rendering ...`` lines, and the tally."""
+    """Combined progress of every process: ``[k/T] rendering ...`` lines as frames start and
+    finish (in the order they do), and the tally, whose summary lists frames in frame order."""
 
     def __init__(self, total: int, say: Say) -> None:
         self.total, self.say = total, say
-        self.rendered: list[Path] = []
+        #: The frames rendered, as (frame number in the batch, image), in completion order.
+        self.rendered: list[tuple[int, Path]] = []
         self.skipped = 0
         self.lock = threading.Lock()
 
@@ -118,14 +120,17 @@ class Progress:
                 self.say(f"[{done + 1}/{self.total}] rendering {frame.path} ({w}x{h}, "
                          f"{frame.job.preset})")  # fmt: skip
             elif what == "done":
-                self.rendered.append(frame.path)
+                self.rendered.append((frame.index, frame.path))
                 if where:
                     self.say(f"[{done + 1}/{self.total}] rendered {frame.path}{where}")
             elif what == "skipped":
                 self.skipped += 1
 
     def summary(self, seconds: float, movies: Sequence[Path]) -> str:
-        shown = ", ".join(str(p) for p in self.rendered[:3])
+        """The closing line: images rendered (the first three in frame order), skipped ones,
+        seconds and the movies made."""
+        in_order = [path for _, path in sorted(self.rendered, key=lambda r: r[0])]
+        shown = ", ".join(str(p) for p in in_order[:3])
         shown += " ..." if len(self.rendered) > 3 else ""
         n = len(self.rendered)
         line = f"rendered {'1 image' if n == 1 else f'{n} images'} in {seconds:.1f} s"

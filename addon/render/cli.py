@@ -20,11 +20,10 @@ from typing import Any
 
 from ...convert.errors import ArgumentError
 from ..plan.frames import parse_frame_range, parse_shard
-from ..plan.jobs import COMPOSITINGS, SHADINGS, VIEWS, RenderJob, image_paths
+from ..plan.jobs import COMPOSITINGS, SHADINGS, TURNTABLE_AXIS_NAMES, VIEWS, RenderJob, image_paths
 from ..plan.looks import (
     DEFAULT_ALPHA,
     DEFAULT_SURFACE_ALPHA,
-    DEFAULT_UNIT_DISTANCE_MM,
     DISPLAY_MODES,
 )
 from ..plan.output_paths import image_suffixes
@@ -87,7 +86,8 @@ def _add_look(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--unit-distance", type=float, metavar="D",
-        help=f"in mm (default {DEFAULT_UNIT_DISTANCE_MM:g})",
+        help="in mm (default: the atlas's voxel size, the cube root of a voxel's volume, as "
+        "recorded in its atlas.json)",
     )  # fmt: skip
     p.add_argument("--edge", type=float, metavar="S", help="edge emphasis 0..1 (default 0)")
     p.add_argument(
@@ -141,7 +141,14 @@ def _add_clip_and_camera(p: argparse.ArgumentParser) -> None:
 
 def _add_film_and_files(p: argparse.ArgumentParser) -> None:
     """The turntable, background or transparent film, the saved scene, TOML jobs, verbosity."""
-    p.add_argument("--turntable", type=int, metavar="N", help="N frames around the view up")
+    p.add_argument("--turntable", type=int, metavar="N", help="N frames of one revolution")
+    p.add_argument(
+        "--turntable-axis",
+        choices=TURNTABLE_AXIS_NAMES,
+        help="what the turntable turns about: the view up (default; from --view superior that "
+        "is the front-to-back axis) or an axis of the subject (superior-inferior: the "
+        "vertical, whatever the view)",
+    )
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--background", type=float, nargs=3, metavar=("R", "G", "B"), help="0..1 (white)"

@@ -4,25 +4,30 @@ The one render loop of the command line, its ``--workers`` processes and its Das
 frame's still job is built into the scene (atlas loaded once per source, then its looks, clips
 and render settings set anew, so a frame never depends on the frame rendered before it), the
 camera placed (a turntable's orbit applied to the job's camera), the image rendered and its
-sidecar written. Uses bpy.data, except :func:`.still.render_still` and saving a
-``--save-blend`` scene.
+sidecar written; an image of nothing but background is told in one line on stderr. Uses
+bpy.data, except :func:`.still.render_still` and saving a ``--save-blend`` scene.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ...convert.progress import Say, say_nothing
+from ...convert.progress import Say, say_nothing, terminal_progress
 from ..plan.frames import Frame, batch_frames, is_done, write_sidecar
 from ..plan.jobs import RenderJob
+from ..plan.views import turntable_axis
 from ..plan.vtk_camera import orbit_camera
 from ..properties.panel_state import panel_properties, store_panel_state
-from ..scene.build import job_camera, place_camera
+from ..scene.atlas import Atlas
+from ..scene.build import job_camera, job_unit_distance, place_camera
 from ..scene.camera import camera_as_vtk
+from ..scene.combined.volume import discard_combined
+from .blank import blank_line, shows_only_background
 from .job_scene import build_scene
 
 __all__ = ["OnFrame", "render_frames", "render_jobs", "save_blend"]
@@ -68,14 +73,17 @@ def render_frames(
             cam = job_camera(atlas, job)
             if frame.orbit_deg is not None:
                 if cam is None:
-                    place_camera(scene, atlas, None)
+                    place_camera(scene, atlas, None, steady=True)
                     cam = camera_as_vtk(scene, atlas)
-                cam = orbit_camera(cam, frame.orbit_deg)
-            place_camera(scene, atlas, cam)
+                axis = turntable_axis(job.turntable_axis, atlas.manifest.space)
+                cam = orbit_camera(cam, frame.orbit_deg, axis)
+            place_camera(scene, atlas, cam, steady=frame.animated)
             frame.path.parent.mkdir(parents=True, exist_ok=True)
             on_frame(frame, "start")
             written.append(_render(scene, frame))
+            _tell_if_blank(frame, atlas)
             if frame.save_blend is not None:
+                discard_combined(atlas.root)  # the file renders without the render cache
                 store_panel_state(scene, atlas, job)
                 frame.save_blend.parent.mkdir(parents=True, exist_ok=True)
                 say(f"saving {frame.save_blend}")
@@ -87,9 +95,18 @@ def render_frames(
 def _render(scene: Any, frame: Frame) -> Path:
     from .still import render_still
 
-    path = render_still(scene, frame.path)
+    path = render_still(scene, frame.path, progress=terminal_progress("rendering"))
     write_sidecar(frame)
     return path
+
+
+def _tell_if_blank(frame: Frame, atlas: Atlas) -> None:
+    """One line on stderr where the image shows nothing but the background."""
+    job = frame.job
+    if shows_only_background(frame.path, job.background, job.transparent):
+        unit = job_unit_distance(atlas, job)
+        line = blank_line(frame.path, job.opacity, unit, atlas.manifest.unit_distance_mm)
+        print(line, file=sys.stderr, flush=True)
 
 
 def render_jobs(jobs: list[RenderJob], say: Say = say_nothing) -> list[Path]:

@@ -2,11 +2,15 @@
 its looks, clips, surfaces and render settings.
 
 :func:`prepare_render` is the one render setup of the command line (:func:`build_scene`) and
-of the add-on's *Render* operator (with :func:`panel_render_settings`).
+of the add-on's *Render* operator (with :func:`panel_render_settings`); the atlases' volumes
+render as one combined volume each, in the command line's scene from :func:`build_scene` on,
+in the panel's within :func:`combined_volumes` only.
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 from ...convert.cache import convert_into_cache
@@ -18,9 +22,10 @@ from ..scene import atlas as atlas_mod
 from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from ..scene.build import apply_clips, apply_looks, ensure_default_light
+from ..scene.combined.volume import atlas_roots, discard_combined, prepare_volumes
 from .settings import configure_render
 
-__all__ = ["build_scene", "panel_render_settings", "prepare_render"]
+__all__ = ["build_scene", "combined_volumes", "panel_render_settings", "prepare_render"]
 
 
 def build_scene(
@@ -45,6 +50,7 @@ def build_scene(
     surfaces.ensure_surfaces(atlas.root, say=say)  # where shown as surface or both
     apply_clips(atlas, job)
     prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
+    prepare_volumes(scene, say)  # the scene is the command line's own: nothing to give back
     surfaces.prepare_scene(scene, atlas.root)
     return atlas
 
@@ -68,11 +74,35 @@ def prepare_render(
     return applied
 
 
+@contextlib.contextmanager
+def combined_volumes(scene: Any, say: Say = say_nothing) -> Iterator[None]:
+    """Within: each atlas of ``scene`` renders its volumes as one combined volume where its
+    look allows (grids built, or found in the render cache, for the look as it is now; see
+    :mod:`..scene.combined.volume`). On leaving, the combined volumes are removed again and
+    the structures render as their own objects: a scene the user keeps (the panel's) never
+    holds a combined volume that a later edit would leave stale for Blender's own render or
+    a saved file."""
+    try:
+        prepare_volumes(scene, say)
+        yield
+    finally:
+        for root in atlas_roots(scene):
+            discard_combined(root)
+
+
 def panel_render_settings(scene: Any, root: Any | None) -> RenderSettings:
     """The render settings the panel shows (``scene.label_volumes``) for the atlas ``root``:
-    preset, size, background, film; shading and compositing from the atlas itself."""
+    preset, size, background, film; shading and compositing from the atlases.
+
+    One set of settings renders every atlas in the scene, so they serve each one that shows,
+    whichever the panel has chosen: lit (the preset's lit samples, denoising and bounces, and
+    a light) where any visible atlas is lit; compositing from ``root`` where it shows, else
+    from the first atlas that does.
+    """
     s = scene.label_volumes
-    material = objects.atlas_material_of(root) if root is not None else None
+    shown = _visible_roots(scene)
+    lead = root if root in shown or not shown else shown[0]
+    material = objects.atlas_material_of(lead) if lead is not None else None
     compositing = (
         "linear" if material is None else str(material.get(materials.COMPOSITING_PROP, "linear"))
     )
@@ -82,6 +112,15 @@ def panel_render_settings(scene: Any, root: Any | None) -> RenderSettings:
         size=(int(s.render_size[0]), int(s.render_size[1])),
         background=None if transparent else tuple(float(c) for c in s.background),
         transparent=transparent,
-        lit=root is not None and root.label_volumes.shading == "lit",
+        lit=any(r.label_volumes.shading == "lit" for r in shown),
         compositing=compositing,
     )
+
+
+def _visible_roots(scene: Any) -> list[Any]:
+    """The atlas roots in ``scene`` with a structure a render shows (volume or surface)."""
+    roots = [o for o in scene.objects if objects.ATLAS_PROP in o and o.type == "EMPTY"]
+    return [
+        r for r in roots
+        if any(surfaces.structure_visible(o) for o in objects.structure_objects(r).values())
+    ]  # fmt: skip

@@ -17,7 +17,6 @@ from ...convert.errors import InputError
 from ...convert.manifest import Manifest, is_atlas_folder, read_manifest
 from ..plan import looks
 from . import volume_material as materials
-from .clip import CLIP_GROUP_PROP
 from .look import set_structure_look
 from .objects import (
     ATLAS_PROP,
@@ -28,7 +27,6 @@ from .objects import (
     atlas_folder,
     atlas_material_of,
     atlases_from_source,
-    find_atlas_collection,
     label_value,
     structure_objects,
     world_matrix,
@@ -89,21 +87,25 @@ def load_atlas(
     scene: Any | None = None,
     name: str | None = None,
     alpha: float = looks.DEFAULT_ALPHA,
-    unit_distance_mm: float = looks.DEFAULT_UNIT_DISTANCE_MM,
+    unit_distance_mm: float | None = None,
     shading: str = "emission",
     source: str | os.PathLike[str] | None = None,
 ) -> Atlas:
     """Build the atlas of a converted folder in ``scene`` (default: the first scene).
 
-    Loading the same folder again replaces the earlier atlas; so does importing the same label
-    field ``source`` into the same scene again, with other options (another smoothing or colour
-    table: another cache folder). Raises InputError where the folder is not a converted atlas or
+    ``alpha`` is the opacity per ``unit_distance_mm``, by default the atlas's own unit
+    distance (one voxel's edge, recorded in its manifest). Loading the same folder again
+    replaces the earlier atlas; so does importing the same label field ``source`` into the
+    same scene again, with other options (another smoothing or colour table: another cache
+    folder). Raises InputError where the folder is not a converted atlas or
     a grid file cannot be loaded; nothing is left half-built.
     """
     import bpy
 
     folder = Path(folder).resolve()
     manifest = read_manifest(folder)
+    if unit_distance_mm is None:
+        unit_distance_mm = manifest.unit_distance_mm
     scene = scene or bpy.data.scenes[0]
     name = name or folder.name
     remove_atlas(folder)
@@ -175,53 +177,23 @@ def atlas_from_root(root: Any) -> Atlas:
     )
 
 
-def remove_atlas(folder: str | os.PathLike[str]) -> None:
-    """Remove the atlas loaded from ``folder``: its objects, volumes, material and collection."""
-    import bpy
+def remove_atlas(atlas: str | os.PathLike[str] | Any) -> int:
+    """Remove the atlas loaded from a folder, or of a root empty, with every datablock of it:
+    its root, objects (those deleted by hand too), volumes, surfaces, clips, materials, clip
+    node group and collection (:func:`.removal.remove_atlas_data`). Returns how many
+    structures were removed (0: no such atlas)."""
+    from .removal import remove_atlas_data
 
-    collection = find_atlas_collection(folder)
-    if collection is None:
-        return
-    used_materials = set()
-    groups = {obj.get(CLIP_GROUP_PROP) for obj in collection.all_objects} - {None}
-    for obj in list(collection.all_objects):
-        data = obj.data
-        if data is not None and hasattr(data, "materials"):
-            used_materials.update(m for m in data.materials if m is not None)
-        bpy.data.objects.remove(obj)
-        if isinstance(data, bpy.types.Volume) and data.users == 0:
-            bpy.data.volumes.remove(data)
-        elif isinstance(data, bpy.types.Mesh) and data.users == 0:
-            bpy.data.meshes.remove(data)
-    for material in used_materials:
-        if material.users == 0:
-            bpy.data.materials.remove(material)
-    for group in groups:
-        if group.users == 0:
-            bpy.data.node_groups.remove(group)
-    bpy.data.collections.remove(collection)
+    return remove_atlas_data(atlas)
 
 
 def structures_matching(atlas: Atlas, selector: str) -> list[Any]:
     """Structure objects selected by a label (``17``), a name or a glob of names (``left_*``),
-    an acronym (``VISp``), or a structure or group and everything below it in the atlas's
-    hierarchy (``Isocortex/**``, by acronym or name)."""
-    from fnmatch import fnmatchcase
-
+    an acronym (``VISp``), a group and everything below it (``grey``, the same as
+    ``grey/**``), a structure or group and everything below it (``Isocortex/**``) or its
+    direct children (``Isocortex/*``), by acronym or name: see
+    :func:`...convert.tables.hierarchy.structures_selected`."""
     from ...convert.tables.hierarchy import structures_selected
 
-    selector = selector.strip()
-    below = structures_selected(atlas.manifest, selector)
-    if below is not None:
-        return [atlas.structures[v] for v in below if v in atlas.structures]
-    if selector.isdigit():
-        obj = atlas.structures.get(int(selector))
-        return [obj] if obj is not None else []
-    pattern = selector.lower()
-    acronyms = {s.label: (s.acronym or "").lower() for s in atlas.manifest.structures}
-    return [
-        obj
-        for label, obj in atlas.structures.items()
-        if fnmatchcase(str(obj.get(NAME_PROP, obj.name)).lower(), pattern)
-        or (acronyms.get(label) and fnmatchcase(acronyms[label], pattern))
-    ]
+    labels = structures_selected(atlas.manifest, selector)
+    return [atlas.structures[v] for v in labels if v in atlas.structures]

@@ -10,16 +10,30 @@ from typing import Any
 import numpy as np
 
 from ...convert.errors import ArgumentError
+from ...convert.tables.hierarchy import did_you_mean
 from ..plan.jobs import RenderJob
 from ..plan.views import standard_view
-from ..plan.vtk_camera import VtkCamera
+from ..plan.vtk_camera import SEED_CAMERA, VtkCamera
 from . import clip
 from . import volume_material as materials
 from .atlas import Atlas, structures_matching
 from .camera import frame_bounds_camera, set_vtk_camera
+from .framing import visible_camera
 from .look import set_structure_look
 
-__all__ = ["apply_clips", "apply_looks", "ensure_default_light", "job_camera", "place_camera"]
+__all__ = [
+    "apply_clips",
+    "apply_looks",
+    "ensure_default_light",
+    "job_camera",
+    "job_unit_distance",
+    "place_camera",
+]
+
+
+def job_unit_distance(atlas: Atlas, job: RenderJob) -> float:
+    """The unit distance (mm) of the job's opacity: its own, else the atlas's (one voxel)."""
+    return job.unit_distance if job.unit_distance is not None else atlas.manifest.unit_distance_mm
 
 
 def apply_looks(atlas: Atlas, job: RenderJob) -> None:
@@ -33,7 +47,7 @@ def apply_looks(atlas: Atlas, job: RenderJob) -> None:
             obj,
             color_srgb=table[label].color,
             alpha=job.opacity,
-            unit_distance_mm=job.unit_distance,
+            unit_distance_mm=job_unit_distance(atlas, job),
             visible=True,
             clipped=True,
             display=job.look,
@@ -42,7 +56,8 @@ def apply_looks(atlas: Atlas, job: RenderJob) -> None:
     for spec in job.structures:
         selected = structures_matching(atlas, spec.selector)
         if not selected:
-            raise ArgumentError(f"--structure {spec.selector!r} matches no structure")
+            hint = did_you_mean(atlas.manifest, spec.selector)
+            raise ArgumentError(f"--structure {spec.selector!r} matches no structure{hint}")
         for obj in selected:
             set_structure_look(
                 obj, color_srgb=spec.color, alpha=spec.alpha, visible=spec.visible,
@@ -90,9 +105,18 @@ def job_camera(atlas: Atlas, job: RenderJob) -> VtkCamera | None:
         raise ArgumentError(f"{exc} (the focal point is the atlas centre)") from None
 
 
-def place_camera(scene: Any, atlas: Atlas, cam: VtkCamera | None) -> Any:
-    """Set the VTK camera, or a camera framing the whole atlas."""
+def place_camera(scene: Any, atlas: Atlas, cam: VtkCamera | None, steady: bool = False) -> Any:
+    """Set the VTK camera, or (``cam`` None) the seed's oblique view framing what the render
+    shows: the visible structures, cut by the clips (:mod:`.framing`), centred and filling the
+    frame; the whole atlas where nothing is visible, or where the camera must stay ``steady``
+    (the frames of an animation, whose clips and visibility change from frame to frame)."""
     lo, hi = atlas.bounds_mm()
+    if cam is None and not steady:
+        direction = np.subtract(SEED_CAMERA.position, SEED_CAMERA.focal_point)
+        r = scene.render
+        aspect = (r.resolution_x * r.pixel_aspect_x) / (r.resolution_y * r.pixel_aspect_y)
+        cam = visible_camera(atlas, direction, SEED_CAMERA.view_up, SEED_CAMERA.view_angle_deg,
+                             aspect)  # fmt: skip
     if cam is None:
         return frame_bounds_camera(scene, lo, hi, atlas.atlas_to_world)
     return set_vtk_camera(scene, cam, atlas.atlas_to_world, bounds_mm=(lo, hi))

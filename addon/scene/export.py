@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ...convert.errors import InputError
-from ...convert.export import export_atlas, write_combined
+from ...convert.export import export_atlas, read_level_set, write_combined
 from ...convert.manifest import (
     COMBINED_NAME,
     GRID_NAME,
@@ -27,7 +27,7 @@ from ...convert.manifest import (
     write_manifest,
 )
 from ...convert.output import atomic_folder, check_not_empty, check_not_onto_itself
-from ...convert.vdb import openvdb
+from ...convert.vdb import newest_file_version, openvdb
 from ..plan import looks
 from ..plan.transfer import extinction_per_mm
 from . import objects
@@ -82,7 +82,7 @@ def export_edited(
     vdb = openvdb()
     with atomic_folder(out, overwrite, "export folder") as tmp:
         (tmp / STRUCTURES_DIR).mkdir()
-        grids, structures = [], []
+        grids, level_sets, structures = [], [], []
         for s in kept:
             src = folder / s.file
             if not src.is_file():
@@ -94,14 +94,17 @@ def export_edited(
             grid["opacity"] = float(look.opacity)
             grid["unit_distance_mm"] = float(look.unit_distance_mm)
             grid["extinction_per_mm"] = extinction_per_mm(look.opacity, look.unit_distance_mm)
-            vdb.write(str(tmp / s.file), grids=[grid])
+            level_set = read_level_set(src, s, bool(manifest.half_float))  # --level-set's
+            vdb.write(str(tmp / s.file), grids=[g for g in (grid, level_set) if g is not None])
             edited = copy.copy(s)
             edited.color = [float(c) for c in look.color_srgb]
             grids.append(grid)
+            level_sets.append(level_set)
             structures.append(edited)
-        write_combined(grids, structures, tmp / COMBINED_NAME)
+        write_combined(grids, structures, tmp / COMBINED_NAME, level_sets)
         manifest.structures = structures
         manifest.combined_file = COMBINED_NAME
+        manifest.vdb_file_version = newest_file_version(tmp.rglob("*.vdb"))
         write_manifest(manifest, tmp)
     return out
 

@@ -2,7 +2,8 @@
 
 An atlas converted with ``--meshes`` records each structure's ``mesh_file`` in atlas.json. For
 an atlas without meshes they are made once from the label field the manifest names
-(``source.path``) with the converter's defaults (:class:`~..convert.mesh_export.MeshOptions`):
+(``source.path``, at the pyramid level it was converted at: :func:`source_field`) with the
+converter's defaults (:class:`~..convert.mesh.export.MeshOptions`):
 into the atlas folder, recorded in its manifest, where that folder is writable; otherwise into
 the cache (``<cache>/meshes-<key>/``, beside the cached atlases, with a ``meshes.json`` mapping
 labels to files). Meshes are read with :func:`~..convert.mesh_io.read_mesh_file`, world mm.
@@ -11,13 +12,17 @@ labels to files). Meshes are read with :func:`~..convert.mesh_io.read_mesh_file`
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import os
 import time
 from collections.abc import Iterable
 from pathlib import Path
 
+import numpy as np
+
 from ...convert.errors import InputError
+from ...convert.labelfield import LabelField
 from ...convert.manifest import Manifest, read_manifest, write_manifest
 from ...convert.mesh.extract import Mesh
 from ...convert.progress import Say, say_nothing
@@ -58,7 +63,6 @@ def make_mesh_files(folder: Path, say: Say = say_nothing) -> dict[int, Path]:
     """Make the meshes of every structure of the atlas in ``folder`` from its label field;
     returns each label's mesh file. InputError where the label field is gone."""
     from ...convert.mesh.export import MeshOptions, record_meshes, structure_rows, write_meshes
-    from ...convert.readers import read_label_field
 
     folder = Path(folder)
     manifest = read_manifest(folder)
@@ -75,7 +79,7 @@ def make_mesh_files(folder: Path, say: Say = say_nothing) -> dict[int, Path]:
         f"{target} (once)"
     )
     start = time.perf_counter()
-    field = read_label_field(source).right_handed()
+    field = source_field(folder, manifest)
     rows = structure_rows(manifest)
     options = MeshOptions()
     if writable:
@@ -91,6 +95,33 @@ def make_mesh_files(folder: Path, say: Say = say_nothing) -> dict[int, Path]:
         files = {label: target / w.file for label, w in written.items()}
     say(f"made {len(files)} meshes in {time.perf_counter() - start:.1f} s")
     return files
+
+
+def source_field(folder: Path, manifest: Manifest) -> LabelField:
+    """The label field (right-handed) an atlas was converted from, at the pyramid level it was
+    converted at: an OME-Zarr image's levels are tried in turn for the one whose voxels are the
+    manifest's (chunked sources are meshed a slab of chunks at a time). InputError where no
+    level (or the file) holds them any more."""
+    from ...convert.errors import ArgumentError
+    from ...convert.readers import format_of, read_label_field
+
+    source = Path(manifest.source_path)
+    fmt = format_of(source)
+    levels = itertools.count() if fmt is not None and fmt.pyramid else [None]
+    for level in levels:
+        try:
+            field = read_label_field(source, level=level).right_handed()
+        except ArgumentError:  # past the coarsest level
+            break
+        same = list(field.dims) == list(manifest.dims) and np.allclose(
+            field.index_to_world(), np.asarray(manifest.index_to_world, float)
+        )
+        if same:
+            return field
+    raise InputError(
+        f"the atlas {folder} has no meshes and its label field {source} no longer holds the "
+        "voxels it was converted from: convert it again with --meshes"
+    )
 
 
 def mesh_files(folder: Path, say: Say = say_nothing) -> dict[int, Path]:

@@ -12,6 +12,14 @@ Meshes are read from the atlas folder (:mod:`.mesh_files`, made on demand where 
 only when some structure is shown as ``surface`` or ``both``: :func:`ensure_surfaces`.
 Visibility: a structure's ``visible`` hides or shows whichever of its two objects its display
 mode uses (:func:`show`); :func:`structure_visible` reads it back from them.
+
+Neighbours' meshes share their interface exactly (two coincident triangles per shared face, one
+of each mesh), which Cycles cannot order: a ray through a translucent interface finds both at
+the same distance and, where the two distances agree to the last bit (most faces seen along a
+standard view), skips the second one: speckle; opaque faces fight. So each Blender mesh is
+moved in along its vertex normals by :data:`INSET_VOXELS` of a voxel (:func:`mesh_data`): the
+two faces of an interface then lie that far either side of it, each structure's own face on its
+side, in the same order for every ray. The mesh files stay as they are.
 """
 
 from __future__ import annotations
@@ -37,6 +45,10 @@ SURFACE_OBJECT_PROP = "lv_surface_object"  # on the volume object: its surface o
 SURFACE_PROP = "lv_surface"  # on a surface object: True
 #: Transparent bounces a render with surfaces needs at least (each culled back face is one).
 MIN_TRANSPARENT_BOUNCES = 64
+#: How far each structure's surface is moved in along its vertex normals, in voxels (of the
+#: atlas's smallest spacing): 0.02 voxel is far below a pixel, and the 0.04 voxel between the
+#: two faces of an interface is hundreds of float steps of a camera distance of ten atlases.
+INSET_VOXELS = 0.02
 
 _MIRRORED = (materials.COLOR_PROP, materials.COLOR_SRGB_PROP, materials.CLIPPED_PROP)
 
@@ -129,31 +141,47 @@ def _seq(value: Any) -> Any:
 # --- mesh objects ---------------------------------------------------------------------------
 
 
-def mesh_data(name: str, mesh: Any) -> Any:
-    """A Blender mesh (smooth shaded) from a :class:`~..convert.meshes.Mesh` in mm."""
+def mesh_data(name: str, mesh: Any, inset_mm: float = 0.0) -> Any:
+    """A Blender mesh (smooth shaded) from a :class:`~..convert.mesh.extract.Mesh` in mm, every
+    vertex moved ``inset_mm`` against its (outward) vertex normal."""
     import bpy
     import numpy as np
 
     data = bpy.data.meshes.new(name)
     nv, nt = len(mesh.vertices), len(mesh.triangles)
+    co = np.ascontiguousarray(mesh.vertices, np.float32).ravel()
     data.vertices.add(nv)
-    data.vertices.foreach_set("co", np.ascontiguousarray(mesh.vertices, np.float32).ravel())
+    data.vertices.foreach_set("co", co)
     data.loops.add(3 * nt)
     data.loops.foreach_set("vertex_index", np.ascontiguousarray(mesh.triangles, np.int32).ravel())
     data.polygons.add(nt)
     data.polygons.foreach_set("loop_start", np.arange(0, 3 * nt, 3, dtype=np.int32))
     data.update(calc_edges=True)
+    if inset_mm > 0.0 and nv:
+        normals = np.empty(3 * nv, np.float32)
+        data.vertex_normals.foreach_get("vector", normals)  # unit, outward (zero where none)
+        data.vertices.foreach_set("co", co - np.float32(inset_mm) * normals)
+        data.update()
     data.shade_smooth()
     return data
 
 
-def _surface_object(vol: Any, mesh: Any, root: Any, material: Any) -> Any:
+def inset_mm(root: Any) -> float:
+    """How far the atlas's surfaces are moved in (mm): :data:`INSET_VOXELS` of its smallest
+    voxel spacing (from its manifest)."""
+    from ...convert.manifest import read_manifest
+    from .objects import atlas_folder
+
+    return INSET_VOXELS * min(float(v) for v in read_manifest(atlas_folder(root)).spacing)
+
+
+def _surface_object(vol: Any, mesh: Any, root: Any, material: Any, inset: float) -> Any:
     import bpy
 
     from .objects import LABEL_PROP, NAME_PROP
 
     name = str(vol.get(NAME_PROP, vol.name))
-    data = mesh_data(f"{name} surface", mesh)
+    data = mesh_data(f"{name} surface", mesh, inset)
     data.materials.append(material)
     obj = bpy.data.objects.new(f"{name} surface", data)
     obj[LABEL_PROP] = vol[LABEL_PROP]
@@ -192,12 +220,13 @@ def ensure_surfaces(
     names = {int(o[LABEL_PROP]): str(o.get(NAME_PROP, o.name)) for o in missing}
     meshes = read_meshes(atlas_folder(root), list(names), names, say)
     material = surface_material(root)
+    inset = inset_mm(root)
     made = []
     for obj in missing:
         mesh = meshes.get(int(obj[LABEL_PROP]))
         if mesh is None:
             continue
-        made.append(_surface_object(obj, mesh, root, material))
+        made.append(_surface_object(obj, mesh, root, material, inset))
         show(obj, visible[obj.name])
         follow(obj)
     return made
@@ -224,13 +253,26 @@ def surface_objects(root: Any) -> dict[int, Any]:
 def prepare_scene(scene: Any, root: Any) -> None:
     """Before a render: the surface material follows the volume look, and Cycles gets enough
     transparent bounces for translucent surfaces (each culled back face takes one), none of
-    them ended by Russian roulette."""
+    them ended by Russian roulette; where the atlas has clips, as many transmission bounces
+    (each cut-away face a ray passes takes one, see :mod:`.surface_material`), also without
+    roulette, and a transparent film that lets them through."""
+    from .clip import clip_objects
+
     follow_volume_look(root)
     shown = [o for o in surface_objects(root).values() if not o.hide_render]
+    if not shown:
+        return
     cycles = scene.cycles
-    if shown and cycles.transparent_max_bounces < MIN_TRANSPARENT_BOUNCES:
+    if cycles.transparent_max_bounces < MIN_TRANSPARENT_BOUNCES:
         cycles.transparent_max_bounces = MIN_TRANSPARENT_BOUNCES
-    if shown and cycles.min_transparent_bounces < cycles.transparent_max_bounces:
+    if cycles.min_transparent_bounces < cycles.transparent_max_bounces:
         # no Russian roulette on transparent bounces: it speckles layered translucent
         # surfaces (cortex parcels: a ray crosses tens of faces) and a crossing costs little
         cycles.min_transparent_bounces = cycles.transparent_max_bounces
+    if not clip_objects(root):
+        return
+    for key in ("transmission_bounces", "max_bounces", "min_light_bounces"):
+        if getattr(cycles, key) < MIN_TRANSPARENT_BOUNCES:
+            setattr(cycles, key, MIN_TRANSPARENT_BOUNCES)
+    if not cycles.film_transparent_glass:
+        cycles.film_transparent_glass = True  # cut-away faces stay see-through on the film

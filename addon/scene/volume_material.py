@@ -42,6 +42,12 @@ from __future__ import annotations
 
 from typing import Any
 
+from ...convert.grids.combine import (
+    EMISSION_EXEMPT_GRID,
+    EMISSION_GRID,
+    EXTINCTION_EXEMPT_GRID,
+    EXTINCTION_GRID,
+)
 from ...convert.manifest import GRID_NAME
 from ..plan.looks import COMPOSITING_MODES, SHADING_MODES
 from . import nodes as nd
@@ -235,3 +241,99 @@ def assign_material(obj: Any, material: Any) -> None:
         mats[0] = material
         while len(mats) > 1:
             mats.pop()
+
+
+# --- the combined volume's material ---------------------------------------------------------
+
+#: The combined volume's grids, in the order its material reads them.
+COMBINED_GRIDS = (EXTINCTION_GRID, EMISSION_GRID, EXTINCTION_EXEMPT_GRID, EMISSION_EXEMPT_GRID)
+
+
+def _build_combined(material: Any, clip_group: Any) -> None:
+    """(Re)build the combined volume's node tree: the structures' physics, fed by the summed
+    grids instead of one structure's properties.
+
+    With E, S the clipped structures' extinction and emission grids, E', S' the exempt ones'
+    and m the clip mask: ext = E m + E', emission = S m + S'. Emission mode: Volume Absorption
+    of ext (colour black) plus Emission of colour emission, strength 1, which is what the
+    structures' material gives summed over them (Principled Volume with black colours does
+    exactly this); lit mode: Principled Volume of Density ext and scattering Color emission /
+    ext (0 where ext is 0). A Mix Shader picks the mode from the Lit value, which Cycles folds
+    away: only the chosen branch is evaluated, the emission one without a division.
+    """
+    tree = material.node_tree
+    nd.clear(tree)
+    add = nd.add_node
+    ext_c, emit_c, ext_u, emit_u = (
+        nd.attribute_node(tree, label, grid, (-1000, y), "GEOMETRY")
+        for label, grid, y in zip(
+            ("Extinction Grid", "Emission Grid", "Extinction Exempt Grid", "Emission Exempt Grid"),
+            COMBINED_GRIDS, (500, 200, 350, 0), strict=True,
+        )
+    )  # fmt: skip
+    clip = add(tree, "ShaderNodeGroup", CLIP_NODE, (-1000, 700), node_tree=clip_group)
+    lit = add(tree, "ShaderNodeValue", LIT_NODE, (-400, 600), outputs={0: 0.0})
+    ext = nd.math_node(tree, "Extinction", "MULTIPLY_ADD", (-700, 500))
+    emit = add(tree, "ShaderNodeVectorMath", "Emission", (-700, 150), operation="MULTIPLY_ADD")
+    albedo = add(tree, "ShaderNodeVectorMath", "Albedo", (-450, -100), operation="DIVIDE")
+    absorb = add(tree, "ShaderNodeVolumeAbsorption", "Absorption", (-200, 450),
+                 inputs={"Color": (0.0, 0.0, 0.0, 1.0)})  # fmt: skip
+    glow = add(tree, "ShaderNodeEmission", "Emission Shader", (-200, 250), inputs={"Strength": 1.0})
+    emission = add(tree, "ShaderNodeAddShader", "Emission-Absorption", (0, 350))
+    vol = add(tree, "ShaderNodeVolumePrincipled", "Principled Volume", (-200, -100),
+              inputs={"Density Attribute": "", "Absorption Color": (0.0, 0.0, 0.0, 1.0),
+                      "Anisotropy": 0.0, "Emission Strength": 0.0})  # fmt: skip
+    mode = add(tree, "ShaderNodeMixShader", "Mode", (200, 200))
+    out = add(tree, "ShaderNodeOutputMaterial", "Material Output", (400, 200), target="ALL")
+    nd.link_all(
+        tree,
+        [
+            (ext_c, "Fac", ext, 0),
+            (clip, MASK_SOCKET, ext, 1),
+            (ext_u, "Fac", ext, 2),
+            (emit_c, "Vector", emit, 0),
+            (clip, MASK_SOCKET, emit, 1),
+            (emit_u, "Vector", emit, 2),
+            (ext, "Value", absorb, "Density"),
+            (emit, "Vector", glow, "Color"),
+            (absorb, "Volume", emission, 0),
+            (glow, "Emission", emission, 1),
+            (emit, "Vector", albedo, 0),
+            (ext, "Value", albedo, 1),
+            (ext, "Value", vol, "Density"),
+            (albedo, "Vector", vol, "Color"),
+            (lit, 0, mode, "Fac"),
+            (emission, "Shader", mode, 1),
+            (vol, "Volume", mode, 2),
+            (mode, "Shader", out, "Volume"),
+        ],
+    )
+
+
+def combined_material(name: str, clip_group: Any) -> Any:
+    """The material of an atlas's combined volume (created, or fetched by ``name``), clipping
+    with the atlas's ``clip_group``; linear interpolation like the structures' material."""
+    import bpy
+
+    material = bpy.data.materials.get(name)
+    if material is None:
+        material = bpy.data.materials.new(name)
+        _build_combined(material, clip_group)
+    elif material.node_tree.nodes.get(CLIP_NODE) is None:
+        _build_combined(material, clip_group)
+    node = material.node_tree.nodes[CLIP_NODE]
+    if node.node_tree != clip_group:
+        node.node_tree = clip_group
+        nodes = material.node_tree.nodes
+        ext, emit = nodes["Extinction"], nodes["Emission"]
+        nd.link(material.node_tree, node, MASK_SOCKET, ext, 1)
+        nd.link(material.node_tree, node, MASK_SOCKET, emit, 1)
+    material.cycles.volume_interpolation = "LINEAR"
+    return material
+
+
+def follow_atlas_material(combined: Any, atlas_material: Any) -> None:
+    """Give the combined volume's material the atlas material's shading (emission or lit)."""
+    mode = shading(atlas_material)
+    combined[SHADING_PROP] = mode
+    combined.node_tree.nodes[LIT_NODE].outputs[0].default_value = 1.0 if mode == "lit" else 0.0

@@ -119,8 +119,11 @@ class VIEW3D_PT_label_volumes(_SidebarPanel, bpy.types.Panel):
         col = layout.column(align=True)
         col.operator("label_volumes.import_label_field", icon="IMPORT")
         col.operator("label_volumes.load_atlas", icon="FILE_FOLDER")
-        layout.prop(context.scene.label_volumes, "atlas")
         root = props.active_root(context)
+        row = layout.row(align=True)
+        row.prop(context.scene.label_volumes, "atlas")
+        if root is not None:  # the atlas and everything of it, out of the file
+            row.operator("label_volumes.remove_atlas", text="", icon="TRASH").name = root.name
         if root is None:
             layout.label(text="No atlas loaded", icon="INFO")
         elif context.scene.label_volumes.atlas is None:

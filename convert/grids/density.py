@@ -111,6 +111,38 @@ def world_bounds(ijk: tuple[np.ndarray, ...], index_to_world: np.ndarray) -> lis
     return [lo, hi]
 
 
+#: Cells per axis of a structure's coarse occupancy (atlas.json ``occupancy``), and the share
+#: of a cell its voxels must fill to count (thin fringes, which render faint, do not).
+OCCUPANCY_CELLS = 8
+OCCUPANCY_FILL = 0.25
+
+
+def occupancy_bits(
+    ijk: tuple[np.ndarray, ...], index_to_world: np.ndarray, bbox_world: list[list[float]]
+) -> str:
+    """Which cells of an ``OCCUPANCY_CELLS``^3 grid over the world box ``bbox_world`` the
+    structure's voxels fill to at least ``OCCUPANCY_FILL`` (every cell it touches, for a
+    structure too thin to fill any), as hex of the packed bits (cell ``(a, b, c)`` is bit
+    ``a + n b + n^2 c``, in ``np.packbits`` order): its shape at an eighth of its extent, for
+    framing it and placing its label without reading its grid."""
+    n = OCCUPANCY_CELLS
+    m = np.asarray(index_to_world, dtype=np.float64)
+    lo = np.asarray(bbox_world[0], dtype=np.float64)
+    size = np.maximum(np.asarray(bbox_world[1], dtype=np.float64) - lo, 1e-12)
+    cell = np.zeros(len(ijk[0]), dtype=np.int64)
+    for axis, scale in enumerate((1, n, n * n)):
+        w = m[axis, 3] + sum(m[axis, a] * ijk[a].astype(np.float32) for a in range(3) if m[axis, a])
+        c = np.floor((w - lo[axis]) / size[axis] * n).astype(np.int64)
+        cell += np.clip(c, 0, n - 1) * scale
+    counts = np.bincount(cell, minlength=n**3)
+    voxel_volume = abs(float(np.linalg.det(m[:3, :3])))
+    cell_voxels = float(np.prod(size / n)) / voxel_volume  # how many voxels a cell spans
+    bits = counts >= OCCUPANCY_FILL * cell_voxels
+    if not bits.any():  # a thin structure: every cell it touches
+        bits = counts > 0
+    return np.packbits(bits).tobytes().hex()
+
+
 @dataclass
 class DensityBlock:
     """A structure's smoothed indicator on a padded box starting at voxel index ``origin``."""
@@ -118,6 +150,9 @@ class DensityBlock:
     values: np.ndarray
     origin: tuple[int, int, int]
     bbox_world: list[list[float]]
+    #: Which cells of an OCCUPANCY_CELLS^3 grid over ``bbox_world`` hold voxels (see
+    #: :func:`occupancy_bits`).
+    occupancy: str | None = None
 
 
 def density_block(
@@ -132,7 +167,10 @@ def density_block(
     block[ijk[0] - lo[0], ijk[1] - lo[1], ijk[2] - lo[2]] = 1.0
     values = smooth(block, sigma) if sigma > 0 else block
     np.clip(values, 0.0, 1.0, out=values)
-    return DensityBlock(values, (lo[0], lo[1], lo[2]), world_bounds(ijk, index_to_world))
+    bbox = world_bounds(ijk, index_to_world)
+    return DensityBlock(
+        values, (lo[0], lo[1], lo[2]), bbox, occupancy_bits(ijk, index_to_world, bbox)
+    )
 
 
 def vdb_transform(index_to_world: np.ndarray):
@@ -153,8 +191,15 @@ def density_grid(
     vdb = openvdb()
     grid = vdb.FloatGrid()
     grid.copyFromArray(np.ascontiguousarray(block.values), ijk=block.origin, tolerance=TOLERANCE)
+    return finish_grid(grid, vdb.GridClass.FOG_VOLUME, index_to_world, metadata, half, name)
+
+
+def finish_grid(
+    grid, grid_class, index_to_world: np.ndarray, metadata: dict[str, object], half: bool, name: str
+):
+    """Give a filled grid its name, class, transform, precision and metadata; returns it."""
     grid.name = name
-    grid.gridClass = vdb.GridClass.FOG_VOLUME
+    grid.gridClass = grid_class
     grid.transform = vdb_transform(index_to_world)
     grid.saveFloatAsHalf = half
     for key, value in metadata.items():

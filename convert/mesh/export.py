@@ -62,6 +62,22 @@ def write_meshes(
         decimate=options.decimate,
         progress=progress,
     )
+    return write_mesh_files(
+        meshes, structures, folder, options, subdir=subdir, glb_name=glb_name, progress=progress
+    )
+
+
+def write_mesh_files(
+    meshes: dict[int, Mesh],
+    structures: Sequence[tuple[int, str, tuple[float, float, float]]],
+    folder: Path,
+    options: MeshOptions,
+    *,
+    subdir: str = MESHES_DIR,
+    glb_name: str = COMBINED_GLB,
+    progress: Callable[[str], None] = lambda step: None,
+) -> dict[int, WrittenMesh]:
+    """Write the meshes (by label) of (label, name, sRGB colour) structures into folder."""
     target = Path(folder) / subdir if subdir else Path(folder)
     target.mkdir(parents=True, exist_ok=True)
     prefix = f"{subdir}/" if subdir else ""
@@ -130,15 +146,20 @@ def make_meshes(
     options: MeshOptions | None = None,
     force: bool = False,
     treat_as_labels: bool = False,
+    level: int | None = None,
+    voxel_size: float | None = None,
     progress: Callable[[str], None] = lambda step: None,
     warn: Callable[[str], None] = lambda message: None,
+    info: Callable[[str], None] = lambda message: None,
 ) -> MeshResult:
-    """``label-volumes mesh``: meshes alone, into OUT (a folder, or a .glb file), atomically."""
-    from ..labelcheck import check_label_field
+    """``label-volumes mesh``: meshes alone, into OUT (a folder, or a .glb file), atomically.
+
+    ``level`` or ``voxel_size`` choose an OME-Zarr pyramid level (as for ``convert``); ``info``
+    hears what the reader chose."""
     from ..output import atomic_file, atomic_folder, check_output_file, check_output_folder
     from ..readers import read_label_field
     from ..tables.read import read_color_table
-    from ..tables.structures import resolve_structures, select_labels
+    from ..tables.structures import resolve_structures
 
     start = time.perf_counter()
     options = options or MeshOptions()
@@ -157,22 +178,48 @@ def make_meshes(
     else:
         check_output_folder(out, force, Path(source), colors)
     table = read_color_table(colors) if colors is not None else None
-    field = read_label_field(source)
-    if labels is None and not treat_as_labels:
-        check_label_field(field.labels, source)  # an MRI given by mistake: refuse it quickly
-    field = field.right_handed()
-    present = select_labels([int(v) for v in present_labels(field.labels)], labels, warn)
+    field = read_label_field(source, level=level, voxel_size=voxel_size)
+    for line in field.notes:
+        info(line)
+    present, meshes = _field_meshes(field, labels, treat_as_labels, options, progress, warn)
     named, warnings = resolve_structures(present, table, field.segments or None)
     for message in warnings:
         warn(message)
     rows = [(label, *named[label]) for label in present]
     if single:
         with atomic_file(out, force) as tmp:
-            written = write_meshes(
-                field, rows, tmp.parent, options, subdir="", glb_name=tmp.name, progress=progress
+            written = write_mesh_files(
+                meshes, rows, tmp.parent, options, subdir="", glb_name=tmp.name, progress=progress
             )
     else:
         with atomic_folder(out, force) as tmp:
-            written = write_meshes(field, rows, tmp, options, subdir="", progress=progress)
+            written = write_mesh_files(meshes, rows, tmp, options, subdir="", progress=progress)
     triangles = sum(w.triangle_count for w in written.values())
     return MeshResult(out, len(written), triangles, time.perf_counter() - start)
+
+
+def _field_meshes(
+    field: LabelField,
+    labels: set[int] | None,
+    treat_as_labels: bool,
+    options: MeshOptions,
+    progress: Callable[[str], None],
+    warn: Callable[[str], None],
+) -> tuple[list[int], dict[int, Mesh]]:
+    """The labels to mesh (those present, or of ``labels``, warning about the rest) and their
+    meshes. A field in memory is checked first (an MRI given by mistake is refused quickly); a
+    chunked one is read once, its labels found while it is meshed."""
+    from ..grids.chunked import ChunkedLabels
+    from ..labelcheck import check_label_field
+    from ..tables.structures import select_labels
+
+    mesh = {"smoothing": options.smoothing, "decimate": options.decimate, "progress": progress}
+    if isinstance(field.labels, ChunkedLabels):
+        meshes = extract_meshes(field.right_handed(), labels, **mesh)
+        found = sorted(meshes) or ([0] if labels else [])  # 0: none asked for, not "all 0"
+        return select_labels(found, labels, warn), meshes
+    if labels is None and not treat_as_labels:
+        check_label_field(field.labels, field.source or Path())
+    field = field.right_handed()
+    present = select_labels([int(v) for v in present_labels(field.labels)], labels, warn)
+    return present, extract_meshes(field, present, **mesh)

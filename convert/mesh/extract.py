@@ -1,12 +1,14 @@
 """Per-structure surface meshes from a label field, with boundaries neighbours share exactly.
 
-One pass of VTK's ``vtkSurfaceNets3D`` over every label gives one quad mesh of all interfaces:
-each face lies between two labels (``BoundaryLabels``: the first is on the side its normal points
-away from, 0 is the background). Smoothing runs once on that whole mesh (windowed sinc on the
-quads, non-manifold junctions included), so a vertex two structures share moves once and their
-surfaces stay welded: no gaps, no overlaps. Each structure's mesh is then its faces (flipped
-where it is the second label), triangulated, re-indexed and placed in world mm by the field's
-(right-handed) index-to-world matrix, so normals point outward whatever the file's handedness.
+One pass of VTK's ``vtkSurfaceNets3D`` over every label gives one quad mesh of all interfaces
+(of a chunked field, OME-Zarr or BrainGlobe version 3: slab by slab, welded into the same mesh
+by :mod:`.chunked`): each face lies between two labels (``BoundaryLabels``: the first is on the
+side its normal points away from, 0 is the background). Smoothing runs once on that whole mesh
+(windowed sinc on the quads, non-manifold junctions included), so a vertex two structures share
+moves once and their surfaces stay welded: no gaps, no overlaps. Each structure's mesh is then
+its faces (flipped where it is the second label), triangulated, re-indexed and placed in world
+mm by the field's (right-handed) index-to-world matrix, so normals point outward whatever the
+file's handedness.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ArgumentError
-from ..labelfield import LabelField
+from ..labelfield import LabelField, present_labels
 from . import split as mesh_split
 
 #: Windowed-sinc iterations by default (measured on the seed atlas: mean angle between
@@ -76,13 +78,15 @@ def check_mesh_options(smoothing: int, decimate: float | None) -> None:
 
 def extract_meshes(
     field: LabelField,
-    labels: Iterable[int],
+    labels: Iterable[int] | None,
     *,
     smoothing: int = DEFAULT_MESH_SMOOTHING,
     decimate: float | None = None,
     progress: Callable[[str], None] = lambda step: None,
 ) -> dict[int, Mesh]:
-    """One closed, outward-facing mesh in world mm for each of ``labels`` present in ``field``.
+    """One closed, outward-facing mesh in world mm for each of ``labels`` (None: every label)
+    present in ``field``, in memory or chunked (:class:`~..grids.chunked.ChunkedLabels`: read
+    once, a slab of chunks at a time, with the same result).
 
     ``field`` must be right-handed (:meth:`LabelField.right_handed`). ``decimate`` keeps about
     that fraction of the triangles of every shared interface, with interface borders (the
@@ -91,9 +95,8 @@ def extract_meshes(
     from . import surface_nets
 
     check_mesh_options(smoothing, decimate)
-    wanted = sorted({int(v) for v in labels})
-    progress("surface nets")
-    points, quads, pairs = surface_nets.label_surfaces(field.labels, wanted)
+    wanted = None if labels is None else sorted({int(v) for v in labels})
+    points, quads, pairs = _interfaces(field, wanted, progress)
     if smoothing:
         progress("smoothing")
     points = surface_nets.smooth(points, quads, smoothing, PASS_BAND)
@@ -107,5 +110,28 @@ def extract_meshes(
             decimate,
         )
     progress("placing")
+    if wanted is None:
+        wanted = np.unique(pairs[pairs != 0]).tolist()
     placed = mesh_split.structure_meshes(points, faces, face_pairs, wanted, field.index_to_world())
     return {label: Mesh(*arrays) for label, arrays in placed.items()}
+
+
+def _interfaces(
+    field: LabelField, wanted: list[int] | None, progress: Callable[[str], None]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The unsmoothed shared mesh of ``wanted`` labels (None: all) of an in-memory or a
+    chunked field: points in index space, quads and their label pairs."""
+    from ..grids.chunked import ChunkedLabels
+
+    if wanted is not None and not wanted:  # VTK given no labels would choose its own
+        return np.zeros((0, 3), np.float32), np.zeros((0, 4), np.int64), np.zeros((0, 2), np.int64)
+    if isinstance(field.labels, ChunkedLabels):
+        from .chunked import chunked_surfaces
+
+        return chunked_surfaces(field.labels, wanted, progress)
+    from . import surface_nets
+
+    progress("surface nets")
+    if wanted is None:
+        wanted = present_labels(field.labels).tolist()
+    return surface_nets.label_surfaces(field.labels, wanted)

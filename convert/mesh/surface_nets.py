@@ -43,9 +43,10 @@ def label_surfaces(
     use_all_cores()
     image = vtkImageData()
     image.SetDimensions(*labels.shape)
+    if labels.dtype.kind == "u" and labels.dtype.itemsize == 4:
+        # VTK wraps uint32 scalars poorly in SetLabel's doubles; one copy, in VTK's order
+        labels = labels.astype(np.int64, order="F")
     flat = np.ravel(labels, order="F")
-    if flat.dtype.kind == "u" and flat.dtype.itemsize == 4:
-        flat = flat.astype(np.int64)  # VTK wraps uint32 scalars poorly in SetLabel's doubles
     image.GetPointData().SetScalars(nps.numpy_to_vtk(flat, deep=False))
     nets = vtkSurfaceNets3D()
     nets.SetInputData(image)

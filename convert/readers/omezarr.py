@@ -14,6 +14,10 @@ anatomical orientations (BrainGlobe's version 3 atlases) they are used instead: 
 
 The voxels are not read here: the field's ``labels`` is a :class:`~..chunked.ChunkedLabels`
 that the converter reads chunk by chunk.
+
+An OME-Zarr image (``image.ome.zarr``: intensities in its own ``multiscales``, label images in
+its ``labels/`` group) given instead of one of its label images is refused, naming them
+(:func:`label_images`, :func:`image_message`).
 """
 
 from __future__ import annotations
@@ -54,6 +58,26 @@ def is_omezarr(path: Path) -> bool:
     return path.is_dir() and is_zarr_group(path) and "multiscales" in group_attributes(path)
 
 
+def label_images(path: Path) -> list[str]:
+    """The label images of an OME-Zarr image: those its ``labels/`` group lists (NGFF
+    ``labels``), else the multiscale groups found there; empty where it has none."""
+    group = path / "labels"
+    if not group.is_dir():
+        return []
+    listed = group_attributes(group).get("labels") if is_zarr_group(group) else None
+    if isinstance(listed, list) and listed:
+        return [str(name) for name in listed]
+    return sorted(p.name for p in group.iterdir() if is_omezarr(p))
+
+
+def image_message(path: Path, names: list[str]) -> str:
+    """The one line refusing an OME-Zarr image given where one of its label images is meant."""
+    return (
+        f"{path} is an OME-Zarr image, not a label image: pick one of its labels/: "
+        f"{', '.join(names)}"
+    )
+
+
 def budget_bytes() -> int:
     """The memory budget for the default pyramid level (``$LABEL_VOLUMES_LEVEL_BUDGET_GB``)."""
     text = os.environ.get(BUDGET_ENV, "")
@@ -71,6 +95,9 @@ def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | No
         labels = attrs.get("labels")
         hint = f": give one of its label images ({', '.join(labels)})" if labels else ""
         raise InputError(f"{path} is a Zarr group without multiscales{hint}")
+    names = label_images(path)
+    if names:  # the image itself (intensities), not one of its label images
+        raise InputError(image_message(path, names))
     ms = attrs["multiscales"][0]
     axes = [a if isinstance(a, dict) else {"name": a, "type": "space"} for a in ms["axes"]]
     space = [n for n, a in enumerate(axes) if a.get("type") == "space"]
@@ -137,7 +164,9 @@ def _choose_level(
         if not size > 0:
             raise ArgumentError(f"--voxel-size {size}: must be a positive number of mm")
         fits = [n for n, s in enumerate(scales) if float(np.max(s)) <= size * (1 + 1e-6)]
-        n = fits[-1] if fits else 0
+        if not fits:
+            return 0, says(0, f"no level is as fine as --voxel-size {size:g} mm: using the finest")
+        n = fits[-1]
         return n, says(n, f"the coarsest with voxels of at most {size:g} mm (--voxel-size)")
     budget = budget_bytes()
     for n, a in enumerate(arrays):

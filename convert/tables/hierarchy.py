@@ -2,20 +2,24 @@
 
 Every structure and group of schema 3 has a ``parent`` and an ``id_path`` (root first, own label
 last); a flat atlas (a plain label field) is a forest of single structures. Used by the
-selectors (``'Isocortex/**'``: a structure and everything below it, by acronym or name) and by
+selectors (:func:`structures_selected`: ``'Isocortex/**'`` a structure and everything below it,
+``'Isocortex/*'`` its children, ``grey`` a group's subtree; by label, acronym or name) and by
 the panel's tree; no bpy.
 """
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 from fnmatch import fnmatchcase
 
 from ..manifest import Manifest
 
 __all__ = [
+    "CHILDREN",
     "SUBTREE",
     "TreeRow",
+    "did_you_mean",
     "matching_labels",
     "structures_selected",
     "subtree_structures",
@@ -24,6 +28,8 @@ __all__ = [
 
 #: The selector suffix meaning "and everything below".
 SUBTREE = "/**"
+#: The selector suffix meaning "its direct children".
+CHILDREN = "/*"
 
 
 @dataclass(frozen=True)
@@ -101,9 +107,61 @@ def subtree_structures(manifest: Manifest, roots: set[int]) -> list[int]:
     return out
 
 
-def structures_selected(manifest: Manifest, selector: str) -> list[int] | None:
-    """The structure labels a ``NAME/**`` selector picks, or None for another kind."""
+def structures_selected(manifest: Manifest, selector: str) -> list[int]:
+    """The labels of the structures (with voxels) a selector picks, in manifest order.
+
+    ``NAME`` (a label, an acronym, a name or a glob of them; case-insensitive) picks the
+    structures it matches, and for each group it matches (a parent without voxels of its own:
+    ``grey``) that group's subtree, as ``grey/**`` does. ``NAME/**`` picks what NAME matches
+    and everything below. ``NAME/*`` picks the direct children of what NAME matches, a child
+    group again standing for its subtree; where NAME matches nothing, the whole selector is a
+    plain glob (``VISp2/*`` finds the acronym ``VISp2/3``).
+    """
     selector = selector.strip()
-    if not selector.endswith(SUBTREE):
-        return None
-    return subtree_structures(manifest, matching_labels(manifest, selector[: -len(SUBTREE)]))
+    if selector.endswith(SUBTREE):
+        return subtree_structures(manifest, matching_labels(manifest, selector[: -len(SUBTREE)]))
+    nodes = _nodes(manifest)
+    if selector.endswith(CHILDREN):
+        heads = matching_labels(manifest, selector[: -len(CHILDREN)])
+        if heads:
+            children = {v for v, (_, _, parent, _) in nodes.items() if parent in heads}
+            return _standing_for(manifest, nodes, children)
+    return _standing_for(manifest, nodes, matching_labels(manifest, selector))
+
+
+def _standing_for(manifest: Manifest, nodes: dict, labels: set[int]) -> list[int]:
+    """The structures among ``labels``, and those below each group among them."""
+    groups = {v for v in labels if nodes[v][3]}
+    return [
+        s.label
+        for s in manifest.structures
+        if s.label in labels or any(v in groups for v in s.id_path or ())
+    ]
+
+
+def did_you_mean(manifest: Manifest, selector: str) -> str:
+    """``"; did you mean 'A', 'B' or 'C'?"``: up to three names or acronyms of the atlas
+    close to the selector's NAME (difflib's similarity, at least 0.6, case-insensitive; the
+    closest first), then those holding NAME (of 3 characters or more, not a glob: ``cortex``
+    finds ``left_cerebral_cortex``), where NAME matches no structure or group; else ``""``."""
+    name = selector.strip()
+    for suffix in (SUBTREE, CHILDREN):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+            break
+    if name.isdigit() or matching_labels(manifest, name):
+        return ""
+    spellings: dict[str, str] = {}  # lowered -> as the atlas writes it
+    for row in tree_rows(manifest):  # groups with nothing below them are no help
+        for text in (row.name, row.acronym):
+            if text:
+                spellings.setdefault(text.lower(), text)
+    query = name.lower()
+    close = difflib.get_close_matches(query, list(spellings), 3)
+    if len(query) >= 3 and not any(c in query for c in "*?["):
+        close += [t for t in spellings if query in t and t not in close]
+    if not close:
+        return ""
+    quoted = [repr(spellings[t]) for t in close[:3]]
+    either = quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
+    return f"; did you mean {either}?"

@@ -16,21 +16,24 @@ Dialects (auto-detected by :func:`read_color_table`, reported in ``ColorTable.di
 ``itksnap``
     ITK-SNAP label description file: ``IDX -R- -G- -B- -A-- VIS MSH "LABEL"`` with ``#``
     comments; A is a 0..1 opacity, the label is quoted and may contain spaces.
+``names`` / ``bids``
+    Name-only ``index,name`` tables and BIDS ``*_dseg.tsv`` (:mod:`.columns`): entries may have
+    no colour (``TableEntry.color`` None), and get generated ones.
 
 All colours in the result are sRGB in 0..1. Every problem raises :class:`ColorTableError` with
-a one-line message ``"<path>:<line>: <what is wrong>"``.
+a one-line message ``"<path>:<line>: <what is wrong>"`` (built by :class:`.rows.RowParser`).
 """
 
 from __future__ import annotations
 
 import csv
-import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..colors import rgb255_to_unit
 from ..errors import ColorTableError
+from .columns import is_bids_header, names_separator, parse_bids, parse_names
+from .rows import RowParser, TableEntry, is_csv_header, is_number
 
 __all__ = [
     "DIALECTS",
@@ -39,17 +42,7 @@ __all__ = [
     "read_color_table",
 ]
 
-DIALECTS = ("seed", "slicer", "freesurfer", "slicer-or-freesurfer", "itksnap")
-
-
-@dataclass
-class TableEntry:
-    """One row of a colour table: ``color`` is sRGB in 0..1, ``line`` is 1-based in the file."""
-
-    label: int
-    name: str
-    color: tuple[float, float, float]
-    line: int
+DIALECTS = ("seed", "slicer", "freesurfer", "slicer-or-freesurfer", "itksnap", "names", "bids")
 
 
 @dataclass
@@ -63,72 +56,6 @@ class ColorTable:
 
 # --------------------------------------------------------------------------------------------
 # Reading
-
-
-class _Parser:
-    """Per-file parsing state; builds the error messages that name the file and line."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.entries: dict[int, TableEntry] = {}
-        self.alphas: list[tuple[int, float]] = []
-
-    def error(self, line: int, what: str) -> ColorTableError:
-        what = " ".join(what.split())  # one line, whatever the input contained
-        return ColorTableError(f"{self.path}:{line}: {what}")
-
-    # --- field parsers ---
-
-    def index(self, text: str, line: int) -> int:
-        t = text.strip()
-        if not re.fullmatch(r"[+-]?\d+", t):
-            raise self.error(line, f"label index {t!r} is not an integer")
-        value = int(t)
-        if value < 0:
-            raise self.error(line, f"label index {value} is negative")
-        return value
-
-    def number(self, text: str, line: int, what: str) -> float:
-        t = text.strip()
-        try:
-            value = float(t)
-        except ValueError:
-            raise self.error(line, f"{what} {t!r} is not a number") from None
-        if not math.isfinite(value):
-            raise self.error(line, f"{what} {t!r} is not a finite number")
-        return value
-
-    def channels(self, fields: list[str], line: int) -> tuple[float, float, float]:
-        rgb = []
-        for text, channel in zip(fields, ("red", "green", "blue"), strict=True):
-            value = self.number(text, line, f"{channel} value")
-            if not 0.0 <= value <= 255.0:
-                raise self.error(line, f"{channel} value {text.strip()} is outside 0..255")
-            rgb.append(value)
-        return rgb255_to_unit(*rgb)
-
-    def alpha(self, text: str, line: int, high: float) -> float:
-        value = self.number(text, line, "alpha value")
-        if not 0.0 <= value <= high:
-            limit = "0..1" if high == 1.0 else "0..255"
-            raise self.error(line, f"alpha value {text.strip()} is outside {limit}")
-        return value
-
-    def name(self, text: str, line: int) -> str:
-        name = text.strip()
-        if len(name) >= 2 and name[0] == name[-1] and name[0] in "\"'":
-            name = name[1:-1].strip()
-        if not name:
-            raise self.error(line, "the structure name is empty")
-        return name
-
-    def add(self, label: int, name: str, color: tuple[float, float, float], line: int) -> None:
-        previous = self.entries.get(label)
-        if previous is not None:
-            raise self.error(
-                line, f"duplicate label index {label} (first defined on line {previous.line})"
-            )
-        self.entries[label] = TableEntry(label=label, name=name, color=color, line=line)
 
 
 def _decode(path: Path, data: bytes) -> str:
@@ -167,30 +94,10 @@ def _data_lines(text: str) -> list[tuple[int, str]]:
     return out
 
 
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
-_HEADER_WORDS = {"index", "idx", "id", "label", "labels", "value", "name", "r", "g", "b", "a"}
-
-
-def _is_csv_header(fields: list[str]) -> bool:
-    cells = [f.strip().strip('"').lower() for f in fields]
-    if any(_is_number(c) for c in cells):
-        return False
-    return (cells[0] if cells else "") in _HEADER_WORDS or all(
-        re.fullmatch(r"[a-z_ ]*", c) for c in cells
-    )
-
-
-def _parse_seed(p: _Parser, lines: list[tuple[int, str]]) -> None:
+def _parse_seed(p: RowParser, lines: list[tuple[int, str]]) -> None:
     for position, (number, text) in enumerate(lines):
         fields = next(csv.reader([text], skipinitialspace=True))
-        if position == 0 and _is_csv_header(fields):
+        if position == 0 and is_csv_header(fields):
             continue
         if len(fields) not in (5, 6):
             raise p.error(
@@ -201,7 +108,7 @@ def _parse_seed(p: _Parser, lines: list[tuple[int, str]]) -> None:
         _add_row(p, fields, number)
 
 
-def _add_row(p: _Parser, fields: list[str], number: int) -> None:
+def _add_row(p: RowParser, fields: list[str], number: int) -> None:
     """Add an ``index name R G B [A]`` row (0..255 channels), as the seed and Slicer write."""
     label = p.index(fields[0], number)
     name = p.name(fields[1], number)
@@ -211,7 +118,7 @@ def _add_row(p: _Parser, fields: list[str], number: int) -> None:
     p.add(label, name, color, number)
 
 
-def _parse_slicer(p: _Parser, lines: list[tuple[int, str]]) -> None:
+def _parse_slicer(p: RowParser, lines: list[tuple[int, str]]) -> None:
     for number, text in lines:
         fields = text.split()
         if len(fields) not in (5, 6):
@@ -222,7 +129,7 @@ def _parse_slicer(p: _Parser, lines: list[tuple[int, str]]) -> None:
         _add_row(p, fields, number)
 
 
-def _parse_itksnap(p: _Parser, lines: list[tuple[int, str]]) -> None:
+def _parse_itksnap(p: RowParser, lines: list[tuple[int, str]]) -> None:
     for number, text in lines:
         quote = text.find('"')
         if quote >= 0:
@@ -257,12 +164,16 @@ def _detect(path: Path, text: str, lines: list[tuple[int, str]]) -> str:
     first_number, first = lines[0]
     if "itk-snap label description" in head:
         return "itksnap"
+    if "\t" in first and is_bids_header(first):
+        return "bids"
     fields = first.split()
     itk_like = len(fields) >= 8 or '"' in first
-    if itk_like and len(fields) >= 5 and all(_is_number(f) for f in fields[1:4]):
+    if itk_like and len(fields) >= 5 and all(is_number(f) for f in fields[1:4]):
         return "itksnap"
-    if len(fields) in (5, 6) and all(_is_number(f) for f in fields[2:5]):
+    if len(fields) in (5, 6) and all(is_number(f) for f in fields[2:5]):
         return "slicer-or-freesurfer"
+    if names_separator(lines) is not None:
+        return "names"
     if "," in first:
         return "seed"
     if len(fields) >= 2 and re.fullmatch(r"[+-]?\d+", fields[0]):
@@ -270,7 +181,7 @@ def _detect(path: Path, text: str, lines: list[tuple[int, str]]) -> str:
     raise ColorTableError(
         f"{path}:{first_number}: unrecognised colour table format: expected "
         "'index,name,R,G,B' (CSV), 'index name R G B A' (Slicer/FreeSurfer) or "
-        "an ITK-SNAP label description line"
+        "an ITK-SNAP label description line, 'index,name' or a BIDS dseg.tsv header"
     )
 
 
@@ -309,9 +220,13 @@ def read_color_table(path: str | Path) -> ColorTable:
     if not lines:
         raise ColorTableError(f"{path}:1: colour table is empty (no entries)")
     dialect = _detect(path, text, lines)
-    parser = _Parser(path)
+    parser = RowParser(path)
     if dialect == "seed":
         _parse_seed(parser, lines)
+    elif dialect == "names":
+        parse_names(parser, lines, names_separator(lines) or ",")
+    elif dialect == "bids":
+        parse_bids(parser, lines)
     elif dialect == "itksnap":
         _parse_itksnap(parser, lines)
     else:

@@ -82,18 +82,19 @@ def _name_labels(
     labels: list[int], table: ColorTable | None, segments: dict
 ) -> tuple[dict[int, Named], list[int]]:
     """Each label's name and colour: the table's entry, else the segment's name and colour,
-    else ``label_<n>``; a label left without a colour gets a generated one, distinct from the
-    table's and the segments' colours. Returns ``({label: (name, srgb)}, the labels whose
-    colour was generated)``, the result in label order."""
+    else ``label_<n>``; a label left without a colour (a name-only table's too) gets a
+    generated one, distinct from the table's and the segments' colours. Returns
+    ``({label: (name, srgb)}, the labels whose colour was generated)``, the result in label
+    order."""
     result: dict[int, Named] = {}
     needs_color: list[int] = []
     for label in labels:
         entry = table.entries.get(label) if table is not None else None
-        if entry is not None:
+        if entry is not None and entry.color is not None:
             result[label] = (entry.name, tuple(entry.color))
             continue
         seg_name, seg_color = _segment_parts(segments.get(label))
-        name = seg_name or f"label_{label}"
+        name = entry.name if entry is not None else seg_name or f"label_{label}"
         if seg_color is not None:
             result[label] = (name, seg_color)
         else:
@@ -110,7 +111,7 @@ def _colors_in_use(table: ColorTable | None, segments: dict) -> list[tuple[float
     segments'."""
     avoid: list[tuple[float, float, float]] = []
     if table is not None:
-        avoid.extend(e.color for e in table.entries.values())
+        avoid.extend(e.color for e in table.entries.values() if e.color is not None)
     for _, color in (_segment_parts(v) for v in segments.values()):
         if color is not None:
             avoid.append(color)

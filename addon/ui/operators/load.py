@@ -1,5 +1,5 @@
-"""Loading operators: import a label field (converted into the cache, modal with progress) and
-load an already converted atlas folder.
+"""Loading operators: import a label field (converted into the cache, modal with progress),
+load an already converted atlas folder, and remove an atlas with everything of it.
 
 :class:`ConversionJob` is the plain (bpy-free) part of the import: a cancellable conversion into
 the atlas cache, stepped by the operator's modal timer.
@@ -13,14 +13,22 @@ import bpy
 from bpy.props import BoolProperty, FloatProperty, StringProperty
 
 from ....convert import cache
+from ....convert.errors import ArgumentError, InputError
 from ....convert.grids.smoothing import DEFAULT_SMOOTH
+from ....convert.labelcheck import (
+    IMPORT_OPERATOR,
+    INSIST_OPTION,
+    LABELS_OPTION,
+    IntensityImageError,
+)
 from ....convert.manifest import is_atlas_folder
 from ....convert.readers import file_browser_glob
 from ...properties import groups as props
 from ...properties import sync
 from ...scene import atlas as atlas_mod
 from ...scene import camera
-from .common import ERRORS, UNDOABLE, Guarded, abspath
+from ...scene.objects import ATLAS_PROP
+from .common import ERRORS, UNDOABLE, Guarded, NeedsAtlas, abspath, root_or_error
 
 LABEL_FIELD_GLOB = file_browser_glob()  # from the readers' table of formats
 
@@ -32,20 +40,31 @@ class ConversionJob:
     (at once when the cache already holds it). Errors propagate from ``step()``; the
     converter has then already removed what it wrote. A cache hit counts as a use of its
     folder; a finished conversion also applies the cache's cap (:func:`cache.record_use`).
+    ``labels`` and ``treat_as_labels`` are the command line's ``--labels`` and
+    ``--treat-as-labels``; a field refused as an intensity image is refused in the words of
+    the import operator's options.
     """
 
-    def __init__(self, source: Path, colors: Path | None = None, smooth: float | None = None):
+    def __init__(
+        self,
+        source: Path,
+        colors: Path | None = None,
+        smooth: float | None = None,
+        labels: set[int] | None = None,
+        treat_as_labels: bool = False,
+    ):
         from ....convert.pipeline import ConvertOptions, iter_convert
 
         self.source = Path(source)
         self.colors = Path(colors) if colors else None
         self.smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
-        self.folder = cache.cache_folder(self.source, self.colors, self.smooth)
+        self.folder = cache.cache_folder(self.source, self.colors, self.smooth, labels)
         self.name = atlas_mod.stem(self.source)
         self.done, self.total, self.what = 0, 0, f"reading {self.source.name}"
         self._steps = None
         if not is_atlas_folder(self.folder):
-            options = ConvertOptions(colors=self.colors, smooth=self.smooth, force=True)
+            options = ConvertOptions(colors=self.colors, smooth=self.smooth, labels=labels,
+                                     treat_as_labels=treat_as_labels, force=True)  # fmt: skip
             self._steps = iter_convert(self.source, self.folder, options)
         else:
             cache.record_use(self.folder, converted=False)
@@ -67,6 +86,9 @@ class ConversionJob:
             self._steps = None
             cache.record_use(self.folder, converted=True)
             return True
+        except IntensityImageError as exc:
+            self._steps = None
+            raise InputError(exc.worded(IMPORT_OPERATOR)) from None
         except BaseException:
             self._steps = None
             raise
@@ -83,6 +105,19 @@ class ConversionJob:
         if self._steps is not None:
             self._steps.close()
             self._steps = None
+
+
+def labels_option(text: str) -> set[int] | None:
+    """The import's Labels field (``1,4,10-20``) as the command line's ``--labels`` reads it;
+    None where it is empty (every label). Its errors name the field, not the flag."""
+    from ....convert.pipeline import parse_label_list
+
+    if not text.strip():
+        return None
+    try:
+        return parse_label_list(text)
+    except ArgumentError as exc:  # "--labels: <why>"
+        raise ArgumentError(f"{LABELS_OPTION}: {str(exc).removeprefix('--labels: ')}") from None
 
 
 def after_load(context: Any, atlas: atlas_mod.Atlas) -> None:
@@ -126,6 +161,19 @@ class LABEL_VOLUMES_OT_import_label_field(Guarded, bpy.types.Operator):
         soft_max=3.0,
         default=DEFAULT_SMOOTH,
     )
+    labels: StringProperty(
+        name=LABELS_OPTION,
+        description="Convert only these labels, like 1,4,10-20 (empty: every label); a field "
+        "that looks like an intensity image is then converted as asked",
+        options={"SKIP_SAVE"},
+    )
+    treat_as_labels: BoolProperty(
+        name=INSIST_OPTION,
+        description="Convert the field even where it looks like an intensity image (MRI, CT): "
+        "every distinct value becomes a structure",
+        default=False,
+        options={"SKIP_SAVE"},
+    )
     modal: BoolProperty(
         name="Modal",
         description="Convert in steps with progress and Esc to cancel (set by the file browser)",
@@ -140,6 +188,8 @@ class LABEL_VOLUMES_OT_import_label_field(Guarded, bpy.types.Operator):
         layout = self.layout
         layout.prop(self, "color_table")
         layout.prop(self, "smooth")
+        layout.prop(self, "labels")
+        layout.prop(self, "treat_as_labels")
 
     def invoke(self, context: Any, event: Any) -> set[str]:
         self.modal = True
@@ -152,7 +202,8 @@ class LABEL_VOLUMES_OT_import_label_field(Guarded, bpy.types.Operator):
         # The property is a 32-bit float: 0.6 reads back as 0.6000000238..., which would give
         # another cache key than the converter's 0.6. Six significant digits undo that.
         smooth = float(f"{self.smooth:.6g}") if self.properties.is_property_set("smooth") else None
-        return ConversionJob(source, colors, smooth)
+        labels = labels_option(self.labels)
+        return ConversionJob(source, colors, smooth, labels, self.treat_as_labels)
 
     def run(self, context: Any) -> set[str]:
         job = self._job_from_props()
@@ -248,4 +299,34 @@ class LABEL_VOLUMES_OT_load_atlas(Guarded, bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (LABEL_VOLUMES_OT_import_label_field, LABEL_VOLUMES_OT_load_atlas)
+class LABEL_VOLUMES_OT_remove_atlas(Guarded, NeedsAtlas, bpy.types.Operator):
+    """Remove the atlas from the file with everything of it: root, structures, surfaces,
+    clips, materials and collection (by its root's name, default the panel's atlas)"""
+
+    bl_idname = "label_volumes.remove_atlas"
+    bl_label = "Remove Atlas"
+    bl_options = UNDOABLE
+
+    name: StringProperty(name="Atlas", description="The atlas root's name", options={"SKIP_SAVE"})
+
+    def run(self, context: Any) -> set[str]:
+        root = bpy.data.objects.get(self.name) if self.name else root_or_error(context)
+        if not props.is_atlas_root(root):
+            raise InputError(f"{self.name!r} is not an atlas root")
+        shown = next((c.name for c in root.users_collection if ATLAS_PROP in c), None)
+        shown = shown or root.name
+        count = atlas_mod.remove_atlas(root)
+        scene = context.scene
+        if scene.label_volumes.atlas is None:  # the panel shows another atlas, if any
+            scene.label_volumes.atlas = next(
+                (o for o in scene.objects if props.is_atlas_root(o)), None
+            )
+        self.report({"INFO"}, f"removed the atlas {shown} ({count} structures)")
+        return {"FINISHED"}
+
+
+classes = (
+    LABEL_VOLUMES_OT_import_label_field,
+    LABEL_VOLUMES_OT_load_atlas,
+    LABEL_VOLUMES_OT_remove_atlas,
+)

@@ -9,14 +9,15 @@ from ...plan.output_paths import check_writable
 from ...properties import groups as props
 from ...render.settings import preset_pending
 from ...render.still import render_still
-from ...scene import camera, objects
+from ...scene import objects
+from ...scene.atlas import atlas_from_root
+from ...scene.build import place_camera
 from ...scene.export import export_root
 from .common import (
     REGISTER_ONLY,
     Guarded,
     NeedsAtlas,
     abspath,
-    bounds,
     render_output_path,
     root_or_error,
 )
@@ -44,7 +45,7 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
     )
 
     def run(self, context: Any) -> set[str]:
-        from ...render.job_scene import panel_render_settings, prepare_render
+        from ...render.job_scene import combined_volumes, panel_render_settings, prepare_render
 
         scene = context.scene
         settings = scene.label_volumes
@@ -55,11 +56,11 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
         apply = self.apply_preset or preset_pending(scene, wanted)
         prepare_render(scene, wanted, apply_preset=apply, keep_world=True)
         if scene.camera is None and root is not None:
-            lo, hi = bounds(root)
-            camera.frame_bounds_camera(scene, lo, hi, objects.world_matrix(root))
+            place_camera(scene, atlas_from_root(root), None)  # framing what the render shows
         check_writable(path, "image")  # a file where a folder should be, named as such
         path.parent.mkdir(parents=True, exist_ok=True)
-        written = render_still(scene, path)
+        with combined_volumes(scene):
+            written = render_still(scene, path)
         self.report({"INFO"}, f"rendered {written}{note}")
         return {"FINISHED"}
 

@@ -8,7 +8,8 @@ from bpy.props import EnumProperty
 from ...plan import views
 from ...scene import atlas as atlas_mod
 from ...scene import camera, objects
-from .common import UNDOABLE, Guarded, NeedsAtlas, bounds, root_or_error, show_camera
+from ...scene.build import place_camera
+from .common import UNDOABLE, Guarded, NeedsAtlas, root_or_error, show_camera
 
 VIEW_ITEMS = [
     (k, k.capitalize(), f"Look at the atlas from the {k} side") for k in views.STANDARD_VIEWS
@@ -19,7 +20,8 @@ VIEW_ITEMS = [
 
 
 class LABEL_VOLUMES_OT_frame_atlas(Guarded, NeedsAtlas, bpy.types.Operator):
-    """Place the camera so that the whole atlas is in view (the seed's oblique view)"""
+    """Place the camera on the seed's oblique view, framing what the render shows (hidden
+    structures and what the clips cut away left out)"""
 
     bl_idname = "label_volumes.frame_atlas"
     bl_label = "Frame Atlas"
@@ -27,8 +29,7 @@ class LABEL_VOLUMES_OT_frame_atlas(Guarded, NeedsAtlas, bpy.types.Operator):
 
     def run(self, context: Any) -> set[str]:
         root = root_or_error(context)
-        lo, hi = bounds(root)
-        camera.frame_bounds_camera(context.scene, lo, hi, objects.world_matrix(root))
+        place_camera(context.scene, atlas_mod.atlas_from_root(root), None)
         show_camera(context)
         return {"FINISHED"}
 
