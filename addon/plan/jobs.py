@@ -33,6 +33,9 @@ from .vtk_camera import DEFAULT_VIEW_ANGLE_DEG
 
 __all__ = [
     "COMPOSITINGS",
+    "DEFAULT_DEVICE",
+    "DEVICES",
+    "DEVICE_HELP",
     "MAX_SIZE",
     "SHADINGS",
     "TURNTABLE_AXIS_NAMES",
@@ -50,6 +53,15 @@ VIEWS: tuple[str, ...] = tuple(STANDARD_VIEWS)
 #: What a turntable may turn about (``--turntable-axis``).
 TURNTABLE_AXIS_NAMES: tuple[str, ...] = tuple(TURNTABLE_AXES)
 MAX_SIZE = 16384
+#: Where a render runs (``--device``; see :mod:`..render.device`) and the default: the CPU,
+#: where the presets were measured.
+DEVICE_HELP: dict[str, str] = {
+    "cpu": "the CPU (the presets were measured there)",
+    "gpu": "Cycles' best GPU backend (OptiX, CUDA, HIP, oneAPI, Metal); refused if there is none",
+    "auto": "a GPU where there is one, else the CPU (the progress says which)",
+}
+DEVICES: tuple[str, ...] = tuple(DEVICE_HELP)
+DEFAULT_DEVICE = "cpu"
 
 
 @dataclass(frozen=True)
@@ -70,6 +82,7 @@ class RenderSettings:
     compositing: str = "linear"
     threads: int | None = None
     denoise: bool | None = None
+    device: str = DEFAULT_DEVICE
 
     def check(self) -> None:
         """Raise ArgumentError (one line) on any value a render cannot use."""
@@ -85,6 +98,8 @@ class RenderSettings:
             raise ArgumentError(f"samples must be a whole number >= 1, got {self.samples!r}")
         if self.threads is not None and not (is_whole(self.threads) and self.threads >= 1):
             raise ArgumentError(f"threads must be a whole number >= 1, got {self.threads!r}")
+        if self.device not in DEVICES:
+            raise ArgumentError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
         if self.compositing not in COMPOSITINGS:
             raise ArgumentError(
                 f"compositing must be one of {', '.join(COMPOSITINGS)}, got {self.compositing!r}"
@@ -119,6 +134,7 @@ class RenderJob:
     colors: Path | None = None
     size: tuple[int, int] = DEFAULT_SIZE
     samples: int | None = None
+    device: str = DEFAULT_DEVICE
     preset: str = DEFAULT_PRESET
     shading: str = "emission"
     compositing: str = "linear"
@@ -164,6 +180,7 @@ class RenderJob:
             transparent=self.transparent,
             lit=self.shading == "lit",
             compositing=self.compositing,
+            device=self.device,
         )
 
 

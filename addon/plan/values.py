@@ -13,6 +13,7 @@ from .animation import ANIMATION_KEYS, parse_keys
 from .checks import check_job
 from .jobs import (
     COMPOSITINGS,
+    DEVICES,
     MAX_SIZE,
     SHADINGS,
     TURNTABLE_AXIS_NAMES,
@@ -49,6 +50,8 @@ _CHOICES: dict[str, tuple[str, ...]] = {
 }  # fmt: skip
 _CHOICES["look"] = DISPLAY_MODES
 KEYS["turntable_axis"] = "choice"
+KEYS["device"] = "choice"
+_CHOICES["device"] = DEVICES
 _CHOICES["turntable_axis"] = TURNTABLE_AXIS_NAMES
 
 

@@ -35,6 +35,7 @@ from bpy.props import (
 
 from ...convert.manifest import Manifest
 from ..plan import looks
+from ..plan.jobs import DEFAULT_DEVICE, DEVICE_HELP
 from ..plan.presets import DEFAULT_BACKGROUND, DEFAULT_PRESET, DEFAULT_SIZE, preset_items
 from ..plan.transfer import MAX_ALPHA
 from ..scene import objects, surfaces
@@ -48,6 +49,9 @@ SHADING_ITEMS = [
     ("lit", "Lit", "Colour is the scattering albedo, lit by lights and the world"),
 ]
 PRESET_ITEMS = preset_items()  # names and tooltips from the one preset table
+DEVICE_ITEMS = [
+    (d, d.upper() if len(d) == 3 else d.capitalize(), h) for d, h in DEVICE_HELP.items()
+]
 
 # --- lookups --------------------------------------------------------------------------------
 
@@ -303,6 +307,13 @@ class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
         description="The atlas (its root empty) the panel shows",
     )
     render_preset: EnumProperty(name="Preset", items=PRESET_ITEMS, default=DEFAULT_PRESET)
+    render_device: EnumProperty(
+        name="Device",
+        items=DEVICE_ITEMS,
+        default=DEFAULT_DEVICE,
+        description="Where Cycles renders (set with the preset; another device than the CPU "
+        "on every render)",
+    )
     render_size: IntVectorProperty(
         name="Size", description="Render width and height in pixels", size=2, min=1,
         soft_max=4096, default=DEFAULT_SIZE,

@@ -23,6 +23,7 @@ def store_panel_state(scene: Any, atlas: Atlas, job: RenderJob) -> None:
     s = scene.label_volumes
     s.atlas = atlas.root
     s.render_preset = job.preset
+    s.render_device = job.device
     s.render_size = job.size
     s.background = job.background
     s.transparent = job.transparent

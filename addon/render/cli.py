@@ -20,7 +20,17 @@ from typing import Any
 
 from ...convert.errors import ArgumentError
 from ..plan.frames import parse_frame_range, parse_shard
-from ..plan.jobs import COMPOSITINGS, SHADINGS, TURNTABLE_AXIS_NAMES, VIEWS, RenderJob, image_paths
+from ..plan.jobs import (
+    COMPOSITINGS,
+    DEFAULT_DEVICE,
+    DEVICE_HELP,
+    DEVICES,
+    SHADINGS,
+    TURNTABLE_AXIS_NAMES,
+    VIEWS,
+    RenderJob,
+    image_paths,
+)
 from ..plan.looks import (
     DEFAULT_ALPHA,
     DEFAULT_SURFACE_ALPHA,
@@ -67,6 +77,12 @@ def _add_source_and_output(p: argparse.ArgumentParser) -> None:
 def _add_look(p: argparse.ArgumentParser) -> None:
     """How it looks: samples, preset, shading, compositing, opacity, per-structure specs."""
     p.add_argument("--samples", type=int, metavar="N", help="samples per pixel (preset's)")
+    p.add_argument(
+        "--device",
+        choices=DEVICES,
+        help=f"where to render (default {DEFAULT_DEVICE}): "
+        + "; ".join(f"{d}: {h}" for d, h in DEVICE_HELP.items()),
+    )
     p.add_argument(
         "--preset",
         choices=PRESET_NAMES,

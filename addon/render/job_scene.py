@@ -16,14 +16,17 @@ from typing import Any
 from ...convert.cache import convert_into_cache
 from ...convert.manifest import is_atlas_folder
 from ...convert.progress import Say, say_nothing
-from ..plan.jobs import RenderJob, RenderSettings
+from ..plan.jobs import DEFAULT_DEVICE, RenderJob, RenderSettings
 from ..plan.presets import RenderPreset
 from ..scene import atlas as atlas_mod
 from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from ..scene.build import apply_clips, apply_looks, ensure_default_light
 from ..scene.combined.volume import atlas_roots, discard_combined, prepare_volumes
+from .device import DEVICE_PROP
 from .settings import configure_render
+
+DEVICE_SAID_PROP = "lv_device_said"  # on the scene: the device line last said
 
 __all__ = ["build_scene", "combined_volumes", "panel_render_settings", "prepare_render"]
 
@@ -50,6 +53,7 @@ def build_scene(
     surfaces.ensure_surfaces(atlas.root, say=say)  # where shown as surface or both
     apply_clips(atlas, job)
     prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
+    _tell_device(scene, job, say)
     prepare_volumes(scene, say)  # the scene is the command line's own: nothing to give back
     surfaces.prepare_scene(scene, atlas.root)
     return atlas
@@ -61,6 +65,14 @@ def _load(job: RenderJob, scene: Any, say: Say) -> atlas_mod.Atlas:
         return atlas_mod.load_atlas(job.source, scene=scene)
     folder = convert_into_cache(job.source, job.colors, say)
     return atlas_mod.load_atlas(folder, scene=scene, name=atlas_mod.stem(job.source))
+
+
+def _tell_device(scene: Any, job: RenderJob, say: Say) -> None:
+    """Say which device renders (once per scene) where the job let Label Volumes choose."""
+    line = scene.get(DEVICE_PROP)
+    if job.device != DEFAULT_DEVICE and line and scene.get(DEVICE_SAID_PROP) != line:
+        say(line)
+        scene[DEVICE_SAID_PROP] = line
 
 
 def prepare_render(
@@ -110,6 +122,7 @@ def panel_render_settings(scene: Any, root: Any | None) -> RenderSettings:
     return RenderSettings(
         preset=s.render_preset,
         size=(int(s.render_size[0]), int(s.render_size[1])),
+        device=str(s.render_device),
         background=None if transparent else tuple(float(c) for c in s.background),
         transparent=transparent,
         lit=any(r.label_volumes.shading == "lit" for r in shown),

@@ -2,11 +2,12 @@
 
 :func:`configure_render` sets a scene up for Cycles from :class:`..plan.jobs.RenderSettings`: the
 image size, film and neutral colour management (Standard, look None, exposure 0, gamma 1) always;
-the preset's sampling (CPU, biased ray marching, ``volume_biased``: Cycles 5.0's default
-null-scattering integrator is far slower and noisier for emission-absorption, bounces, filter)
-only where asked for; the world Background at the requested display colour (converted to
-scene-linear) unless the user's own world is to be kept. Everything is checked before the scene
-is touched. The presets and the measurements behind them live in :mod:`..plan.presets`.
+the device (:mod:`.device`) and the preset's sampling (biased ray marching, ``volume_biased``:
+Cycles 5.0's default null-scattering integrator is far slower and noisier for
+emission-absorption, bounces, filter) only where asked for; the world Background at the
+requested display colour (converted to scene-linear) unless the user's own world is to be
+kept. Everything is checked before the scene is touched. The presets and the measurements
+behind them live in :mod:`..plan.presets`.
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ from typing import Any
 
 from ...convert.colors import srgb_to_linear
 from ...convert.errors import RenderError
-from ..plan.jobs import RenderSettings
+from ..plan.jobs import DEFAULT_DEVICE, RenderSettings
 from ..plan.output_paths import image_format
 from ..plan.presets import BOUNCES, PRESETS, RenderPreset
+from .device import use_device
 
 __all__ = [
     "APPLIED_PRESET_PROP",
@@ -151,9 +153,10 @@ def configure_render(
     colours come out as written (``display`` compositing writes the film Raw), RGBA output for
     a transparent film, and ``settings.samples``/``threads`` where given.
 
-    * ``apply_preset``: also set the preset's sampling (CPU, samples, denoising, biased ray
-      marching and its step rate, bounces for the shading, pixel filter, seed, 8-bit PNG
-      output for plain F12 renders) and record it
+    * ``apply_preset``: also set the device (``settings.device``, :mod:`.device`; another
+      device than the default is set in any case) and the preset's sampling (samples,
+      denoising, biased ray marching and its step rate, bounces for the shading, pixel
+      filter, seed, 8-bit PNG output for plain F12 renders) and record it
       on the scene (:func:`applied_preset`). False keeps the scene's own Cycles settings (a
       user's 64 samples stay 64); see :func:`preset_pending`.
     * ``keep_world``: keep a world node tree the user built (:func:`is_plain_world` is False)
@@ -164,6 +167,8 @@ def configure_render(
     settings.check()
     p = _preset_in_effect(settings)
     _set_image(scene.render, settings, apply_preset)
+    if apply_preset or settings.device != DEFAULT_DEVICE:  # the device, as the preset's once
+        use_device(scene, settings.device)
     if apply_preset:
         _apply_preset(scene, p, settings)
     else:
@@ -238,7 +243,6 @@ def _set_output(img: Any, settings: RenderSettings, apply_preset: bool) -> None:
 
 def _apply_preset(scene: Any, p: RenderPreset, settings: RenderSettings) -> None:
     cy = scene.cycles
-    cy.device = "CPU"
     cy.samples = p.samples
     cy.use_adaptive_sampling = p.use_adaptive_sampling
     if p.use_adaptive_sampling:

@@ -215,6 +215,7 @@ class VIEW3D_PT_label_volumes_render(_AtlasSubPanel, bpy.types.Panel):
         col = layout.column()
         col.use_property_split = True
         col.prop(settings, "render_preset")
+        col.prop(settings, "render_device")
         col.prop(settings, "render_size")
         col.prop(settings, "background")
         col.prop(settings, "transparent")
