@@ -259,7 +259,7 @@ def render(
     job = job_from_values(values, Path.cwd(), _WHERE)
     from .addon.render.batch import BatchOptions, run_batch  # the command line's batch
 
-    say(run_batch([job], BatchOptions(), say))
+    say(run_batch([job], BatchOptions(fail_fast=True), say).summary)  # its error raises
     return image_paths(job)
 
 

@@ -9,6 +9,7 @@ through the bpy module. Domain errors print one line and exit 1; bad arguments e
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import textwrap
@@ -320,7 +321,21 @@ def build_parser() -> _Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code.
+
+    As the process's own entry (``argv`` None: the ``label-volumes`` command, ``python -m``)
+    a process that loaded Blender ends at once with that code once its streams are flushed:
+    Blender's exit would print its stored reports and "Not freed memory blocks" on stdout
+    after the summary line, and spend time freeing what the process gives back anyway."""
+    code = _main(argv)
+    if argv is None and "bpy" in sys.modules:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     forget_inherited_ocio()  # started by a process with bpy 5.2 imported: keep stdout clean
     # --debug is accepted anywhere on the line, also after the sub-command.

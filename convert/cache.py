@@ -13,6 +13,7 @@ removed, so a cache root pointed at a folder of other files loses nothing else. 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ArgumentError, InputError
+from .grids.combine import COMBINED_DIR
 from .grids.smoothing import DEFAULT_SMOOTH
 from .manifest import MANIFEST_NAME, SCHEMA_VERSION, is_atlas_folder
 from .progress import Say, terminal_progress
@@ -132,6 +134,8 @@ def convert_into_cache(source: Path, colors: Path | None, say: Say) -> Path:
             bar(done, total, what)
 
         cached_conversion(source, colors, progress=progress)
+    else:
+        record_use(folder)  # a render counts as a use: the cap and --older-than keep it
     return folder
 
 
@@ -190,7 +194,8 @@ def prune(
 
 
 def clear(older_than_days: float | None = None, root: Path | None = None) -> list[CacheEntry]:
-    """Remove every atlas of the cache, or those not used for ``older_than_days``; returns them."""
+    """Remove every atlas of the cache, or those not used for ``older_than_days``, and the
+    combined-volume grids of renders (``combined/``) as old; returns the atlases removed."""
     if older_than_days is not None and not (
         math.isfinite(older_than_days) and older_than_days >= 0
     ):
@@ -201,6 +206,11 @@ def clear(older_than_days: float | None = None, root: Path | None = None) -> lis
         if cutoff is None or entry.last_used < cutoff:
             _remove(entry.folder)
             removed.append(entry)
+    combined = (cache_root() if root is None else Path(root)) / COMBINED_DIR
+    for grids in combined.glob("*.vdb") if combined.is_dir() else ():
+        with contextlib.suppress(OSError):
+            if cutoff is None or grids.stat().st_mtime < cutoff:
+                grids.unlink()
     return removed
 
 

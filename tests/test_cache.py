@@ -72,6 +72,27 @@ def test_using_a_cached_atlas_counts_as_a_use(root):
     assert cache.entries()[0].last_used > time.time() - 60
 
 
+@pytest.mark.render
+def test_a_render_of_a_cached_field_counts_as_a_use(root, capsys, tmp_path):
+    """``render FIELD`` records the cache hit, so --older-than 30 keeps an atlas rendered now."""
+    args = ["render", str(SAMPLE_LABELS), "--colors", str(SAMPLE_COLORS), "--size", "16", "16",
+            "--preset", "draft", "-o"]  # fmt: skip
+    code, _, err = run(capsys, *args, str(tmp_path / "a.png"))
+    assert code == 0, err
+    (entry,) = cache.entries()
+    stamp = time.time() - 40 * DAY
+    os.utime(entry.folder, (stamp, stamp))
+    code, _, err = run(capsys, *args, str(tmp_path / "b.png"))
+    assert code == 0 and "converting" not in err, err  # a hit
+    assert cache.entries()[0].last_used > time.time() - 60
+    (grids,) = (root / "combined").glob("*.vdb")  # the render's combined volume
+    os.utime(grids, (stamp, stamp))  # not used for 40 days
+    code, _, err = run(capsys, "cache", "clear", "--older-than", "30")
+    assert code == 0, err
+    assert [e.folder for e in cache.entries()] == [entry.folder]
+    assert not grids.exists()
+
+
 def test_the_cap_comes_from_the_environment(root, monkeypatch):
     assert cache.max_bytes() == int(cache.DEFAULT_MAX_GB * 1e9)
     monkeypatch.setenv(cache.CAP_ENV, "0.5")

@@ -14,6 +14,7 @@ of the frame's settings (:func:`settings_hash`); a rerun skips an image whose si
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -27,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ...convert import __version__
-from ...convert.errors import ArgumentError
+from ...convert.errors import ArgumentError, OutputError
 from .animation import ANIMATION_KEYS, frame_count, interpolate, is_animated, structure_values
 from .jobs import RenderJob, StructureSpec, image_paths
 
@@ -224,8 +225,13 @@ def write_sidecar(frame: Frame) -> Path | None:
     path = sidecar_path(frame.path)
     record = {"frame": frame.frame, "settings": settings_hash(frame), "version": __version__}
     tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(json.dumps(record) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(record) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     return path
 
 

@@ -22,9 +22,10 @@ from ...convert.progress import Say
 from ..plan.frames import Frame, batch_frames, is_done, select_frames, sidecar_path
 from ..plan.jobs import RenderJob
 from .blender_output import hidden_output
+from .cancel import InFlight, stop_on_signals
 from .movie import check_movies, movies_of, ready, write_movie
 
-__all__ = ["BatchOptions", "Progress", "run_batch"]
+__all__ = ["BatchOptions", "BatchResult", "Progress", "run_batch"]
 
 
 @dataclass
@@ -38,6 +39,8 @@ class BatchOptions:
     task_frames: int | None = None
     verbose: bool = False
     rerender: bool = False  # render animation frames even where already rendered
+    #: Stop at the first job that fails (raising its error) instead of going on with the rest.
+    fail_fast: bool = False
 
     def check(self) -> None:
         """Refuse (ArgumentError, one line) options that contradict each other, before any
@@ -52,9 +55,19 @@ class BatchOptions:
             )
 
 
-def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str:
+@dataclass(frozen=True)
+class BatchResult:
+    """What a batch did: its summary line and one line per job that failed (empty: none)."""
+
+    summary: str
+    failures: tuple[str, ...] = ()
+
+
+def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> BatchResult:
     """Render the selected frames of ``jobs`` and the movies they complete; returns the
-    summary line (``rendered 6 images in 4.2 s: ...``)."""
+    summary line (``rendered 6 images in 4.2 s: ...``) and, rendering in this process, a
+    line for each job that failed while the others went on (``options.fail_fast``: the
+    first failure raises instead; worker processes and Dask stop at the first)."""
     options.check()
     start = time.perf_counter()
     everything = batch_frames(jobs)
@@ -82,15 +95,20 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str
 
             run_dask(todo, options.dask, options.task_frames, options.verbose, progress)
         else:
-            from .workers import chunks, run_workers
+            from .workers import chunks, run_workers, stop_workers
 
-            run_workers(chunks(todo, math.ceil(len(todo) / options.workers)), options.verbose,
-                        progress)  # fmt: skip
+            flight = InFlight(progress)
+            with stop_on_signals(flight, on_stop=stop_workers):
+                run_workers(chunks(todo, math.ceil(len(todo) / options.workers)),
+                            options.verbose, flight)  # fmt: skip
     elif todo:
         from .frame_loop import render_frames  # bpy: imported where this process renders
 
-        with hidden_output(hide=not options.verbose):
-            render_frames(todo, say=say, on_frame=progress, skip_done=False)
+        flight = InFlight(progress)
+        alone = len(jobs) == 1  # nothing to go on with: its error is the one line
+        on_failure = None if options.fail_fast or alone else progress.failed
+        with hidden_output(hide=not options.verbose), stop_on_signals(flight):
+            render_frames(todo, say=say, on_frame=flight, skip_done=False, on_failure=on_failure)
     made = [m for m in movies if m.ready() and not m.is_current()]
     for movie in made:
         say(f"assembling {movie.path} ({len(movie.frames)} frames, {float(movie.rate):g} fps)")
@@ -98,7 +116,8 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> str
     for movie in (m for m in movies if not m.ready()):
         missing = sum(not ready(f) for f in movie.frames)
         say(f"movie {movie.path}: not assembled yet, {missing} of its frames still to render")
-    return progress.summary(time.perf_counter() - start, [m.path for m in made])
+    summary = progress.summary(time.perf_counter() - start, [m.path for m in made])
+    return BatchResult(summary, tuple(progress.failures))
 
 
 class Progress:
@@ -110,11 +129,14 @@ class Progress:
         #: The frames rendered, as (frame number in the batch, image), in completion order.
         self.rendered: list[tuple[int, Path]] = []
         self.skipped = 0
+        #: One line per job that failed, and the frames of those jobs left unrendered.
+        self.failures: list[str] = []
+        self.not_rendered = 0
         self.lock = threading.Lock()
 
     def __call__(self, frame: Frame, what: str, where: str = "") -> None:
         with self.lock:
-            done = len(self.rendered) + self.skipped
+            done = len(self.rendered) + self.skipped + self.not_rendered
             w, h = frame.job.size
             if what == "start":
                 self.say(f"[{done + 1}/{self.total}] rendering {frame.path} ({w}x{h}, "
@@ -125,6 +147,14 @@ class Progress:
                     self.say(f"[{done + 1}/{self.total}] rendered {frame.path}{where}")
             elif what == "skipped":
                 self.skipped += 1
+
+    def failed(self, frame: Frame, exc: Exception) -> None:
+        """Note that ``frame``'s job failed (its other frames are not rendered), and why."""
+        job = frame.job
+        self.not_rendered += 1  # its other frames are not counted: they were never started
+        name = f"{job.source.name} -> {frame.path.name}"
+        self.failures.append(f"job {frame.job_index + 1} ({name}) failed: {exc}")
+        self.say(f"error: job {frame.job_index + 1} ({name}): {exc}; going on with the others")
 
     def summary(self, seconds: float, movies: Sequence[Path]) -> str:
         """The closing line: images rendered (the first three in frame order), skipped ones,

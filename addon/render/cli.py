@@ -197,6 +197,12 @@ def add_farm_arguments(p: argparse.ArgumentParser) -> None:
         "--rerender", action="store_true", help="render frames again even where already rendered"
     )
     g.add_argument(
+        "--fail-fast",
+        action="store_true",
+        help="stop at the first job that fails (default: render the other jobs, list the "
+        "failures and exit 1)",
+    )
+    g.add_argument(
         "--task-frames", type=int, metavar="N", help="frames per Dask task (about 2 per worker)"
     )
 
@@ -283,6 +289,7 @@ def batch_options(args: argparse.Namespace) -> BatchOptions:
         task_frames=args.task_frames,
         verbose=args.verbose,
         rerender=args.rerender,
+        fail_fast=args.fail_fast,
     )
     options.check()
     return options
@@ -293,8 +300,18 @@ def run_render(args: argparse.Namespace) -> int:
     stdout."""
     options = batch_options(args)
     jobs = jobs_from_args(args)
-    print(run_batch(jobs, options, _say_on_stderr))
-    return 0
+    result = run_batch(jobs, options, _say_on_stderr)
+    print(result.summary)
+    if not result.failures:
+        return 0
+    n = len(result.failures)
+    print(f"label-volumes: error: {n} job{'s' if n > 1 else ''} of {len(jobs)} failed, the "
+          "others rendered:", file=sys.stderr)  # fmt: skip
+    for line in result.failures:
+        print(f"  {line}", file=sys.stderr)
+    print("  (once fixed, run the same command again: animation frames already rendered are "
+          "skipped; --fail-fast stops at the first failure)", file=sys.stderr)  # fmt: skip
+    return 1
 
 
 def _say_on_stderr(line: str) -> None:

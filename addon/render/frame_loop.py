@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ...convert.errors import LabelVolumesError
 from ...convert.progress import Say, say_nothing, terminal_progress
 from ..plan.frames import Frame, batch_frames, is_done, write_sidecar
 from ..plan.jobs import RenderJob
@@ -30,11 +31,13 @@ from ..scene.combined.volume import discard_combined
 from .blank import blank_line, shows_only_background
 from .job_scene import build_scene
 
-__all__ = ["OnFrame", "render_frames", "render_jobs", "save_blend"]
+__all__ = ["OnFailure", "OnFrame", "render_frames", "render_jobs", "save_blend"]
 
 #: Told of each frame: (frame, "start"), then (frame, "done"); or (frame, "skipped") where it
 #: was rendered before with the same settings.
 OnFrame = Callable[[Frame, str], None]
+#: Told of a frame whose job failed, and why.
+OnFailure = Callable[[Frame, LabelVolumesError], None]
 
 
 def _nothing(frame: Frame, what: str) -> None:
@@ -46,11 +49,15 @@ def render_frames(
     say: Say = say_nothing,
     on_frame: OnFrame = _nothing,
     skip_done: bool = True,
+    on_failure: OnFailure | None = None,
 ) -> list[Path]:
     """Render ``frames`` (skipping those already rendered with the same settings); returns
     the images written. Blender is reset first, unless every frame is already done.
 
-    ``say`` gets the lines of the scene build (a label field converted into the cache).
+    ``say`` gets the lines of the scene build (a label field converted into the cache). A
+    frame that fails (a bad source, a failed write: :class:`LabelVolumesError`) raises, or,
+    with ``on_failure``, is told to it and the batch goes on with the next job's frames (the
+    failed job's other frames are not tried; Blender is reset).
     """
     todo = []
     for f in frames:
@@ -63,33 +70,50 @@ def render_frames(
     import bpy
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    scene = bpy.data.scenes[0]
     loaded: dict = {}
     written: list[Path] = []
+    failed: set[int] = set()  # jobs that failed: their other frames are not tried
     with panel_properties():
         for frame in todo:
-            job = frame.job
-            atlas = build_scene(job, scene, loaded, say)
-            cam = job_camera(atlas, job)
-            if frame.orbit_deg is not None:
-                if cam is None:
-                    place_camera(scene, atlas, None, steady=True)
-                    cam = camera_as_vtk(scene, atlas)
-                axis = turntable_axis(job.turntable_axis, atlas.manifest.space)
-                cam = orbit_camera(cam, frame.orbit_deg, axis)
-            place_camera(scene, atlas, cam, steady=frame.animated)
-            frame.path.parent.mkdir(parents=True, exist_ok=True)
-            on_frame(frame, "start")
-            written.append(_render(scene, frame))
-            _tell_if_blank(frame, atlas)
-            if frame.save_blend is not None:
-                discard_combined(atlas.root)  # the file renders without the render cache
-                store_panel_state(scene, atlas, job)
-                frame.save_blend.parent.mkdir(parents=True, exist_ok=True)
-                say(f"saving {frame.save_blend}")
-                save_blend(frame.save_blend)  # without Blender's 'Info: Saved as ...'
-            on_frame(frame, "done")
+            if frame.job_index in failed:
+                continue
+            try:
+                written.append(_render_frame(frame, bpy.data.scenes[0], loaded, say, on_frame))
+            except LabelVolumesError as exc:
+                if on_failure is None:
+                    raise
+                on_failure(frame, exc)
+                failed.add(frame.job_index)
+                bpy.ops.wm.read_factory_settings(use_empty=True)  # nothing of it stays
+                loaded.clear()
     return written
+
+
+def _render_frame(frame: Frame, scene: Any, loaded: dict, say: Say, on_frame: OnFrame) -> Path:
+    """Build the frame's scene, place the camera, render the image and (the last frame of a
+    job with ``save_blend``) save the scene; returns the image."""
+    job = frame.job
+    atlas = build_scene(job, scene, loaded, say)
+    cam = job_camera(atlas, job)
+    if frame.orbit_deg is not None:
+        if cam is None:
+            place_camera(scene, atlas, None, steady=True)
+            cam = camera_as_vtk(scene, atlas)
+        axis = turntable_axis(job.turntable_axis, atlas.manifest.space)
+        cam = orbit_camera(cam, frame.orbit_deg, axis)
+    place_camera(scene, atlas, cam, steady=frame.animated)
+    frame.path.parent.mkdir(parents=True, exist_ok=True)
+    on_frame(frame, "start")
+    path = _render(scene, frame)
+    _tell_if_blank(frame, atlas)
+    if frame.save_blend is not None:
+        discard_combined(atlas.root)  # the file renders without the render cache
+        store_panel_state(scene, atlas, job)
+        frame.save_blend.parent.mkdir(parents=True, exist_ok=True)
+        say(f"saving {frame.save_blend}")
+        save_blend(frame.save_blend)  # without Blender's 'Info: Saved as ...'
+    on_frame(frame, "done")
+    return path
 
 
 def _render(scene: Any, frame: Frame) -> Path:

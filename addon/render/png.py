@@ -54,3 +54,30 @@ def to_levels(image: np.ndarray) -> np.ndarray:
     """RGB as float64 in 8-bit levels (0..255; 16-bit images are scaled)."""
     scale = 255.0 / 65535.0 if image.dtype == np.uint16 else 1.0
     return image[..., :3].astype(np.float64) * scale
+
+
+def png_complete(path: str | Path) -> bool:
+    """Whether the file is a whole PNG: the signature, then chunks whose lengths and CRCs hold,
+    up to and including IEND (a write cut short by a full disk fails this)."""
+    import zlib
+
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return False
+    if not data.startswith(b"\x89PNG\r\n\x1a\n"):
+        return False
+    at = 8
+    while at + 12 <= len(data):
+        length = int.from_bytes(data[at : at + 4], "big")
+        kind = data[at + 4 : at + 8]
+        end = at + 12 + length
+        if end > len(data):
+            return False
+        crc = int.from_bytes(data[end - 4 : end], "big")
+        if zlib.crc32(data[at + 4 : end - 4]) != crc:
+            return False
+        if kind == b"IEND":
+            return True
+        at = end
+    return False

@@ -7,6 +7,8 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import shutil
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -82,18 +84,55 @@ def render_still(
             result = _render_operator(scene)
         if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
+        _check_complete(tmp, dest, fmt)
         if overscan:
             _crop(tmp, overscan, fmt)
+            _check_complete(tmp, dest, fmt)
         os.replace(tmp, dest)
     except RenderError:
         raise
     except (RuntimeError, OSError) as exc:
+        saving = _SAVE_ERROR.search(str(exc))  # Blender's own: "... (File too large) cannot save"
+        if saving:
+            raise RenderError(f"cannot write {dest}: {saving[1]}") from exc
         raise RenderError(f"rendering {dest} failed: {exc}") from exc
     finally:
         render.filepath, render.use_file_extension = old
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     return dest
+
+
+def _check_complete(tmp: Path, dest: Path, fmt: ImageFormat) -> None:
+    """Raise RenderError where the image file written is not whole (a full disk or a file size
+    limit cuts a write short, and neither Blender nor VTK's writer says so): a PNG's chunks
+    and CRCs up to IEND, a JPEG's end marker, an EXR or TIFF that Blender reads back."""
+    if fmt.file_format == "PNG":
+        from .png import png_complete
+
+        whole = png_complete(tmp)
+    elif fmt.file_format == "JPEG":
+        whole = tmp.read_bytes().rstrip(b"\0")[-2:] == b"\xff\xd9"
+    else:
+        whole = _loads(tmp)
+    if not whole:
+        free = shutil.disk_usage(tmp.parent).free
+        raise RenderError(
+            f"cannot write {dest}: the image came out incomplete ({tmp.stat().st_size} bytes "
+            f"written, {free} bytes free on its disk: full, or over a file size limit)"
+        )
+
+
+def _loads(path: Path) -> bool:
+    """Whether Blender reads the image file back (an EXR or TIFF cut short it does not)."""
+    import imbuf
+
+    try:
+        image = imbuf.load(str(path))
+    except (OSError, ValueError):
+        return False
+    image.free()
+    return True
 
 
 def _literal(path: str) -> str:
@@ -171,12 +210,24 @@ def _crop(path: Path, margin: int, fmt: ImageFormat) -> None:
 
 
 def _render_operator(scene: Any) -> set[str]:
-    """Blender's render operator, writing the still to ``scene.render.filepath``."""
+    """Blender's render operator, writing the still to ``scene.render.filepath``.
+
+    Blender prints an operator's reports through Python's ``sys.stdout``, which the command
+    line's :func:`.blender_output.hidden_output` keeps pointing at the terminal for its own
+    lines: during the call they go to the process's file descriptor 1 instead, where Blender's
+    other output goes (hidden there, shown with ``--verbose``)."""
     import bpy
 
-    return bpy.ops.render.render(write_still=True, scene=scene.name)
+    own = sys.__stdout__ or sys.stdout
+    try:
+        with contextlib.redirect_stdout(own):
+            return bpy.ops.render.render(write_still=True, scene=scene.name)
+    finally:
+        with contextlib.suppress(OSError, ValueError):
+            own.flush()
 
 
+_SAVE_ERROR = re.compile(r"\(([^()]*)\) cannot save")
 _SAMPLE = re.compile(r"\bSample (\d+)/(\d+)")
 _REMAINING = re.compile(r"\bRemaining: ([\d:.]+)")
 

@@ -24,7 +24,21 @@ from ..plan.frames import Frame
 #: Told of a frame's events with where it rendered: (frame, "done", " (worker 2)").
 OnFrameAt = Callable[[Frame, str, str], None]
 
-__all__ = ["OnFrameAt", "WorkerTask", "chunks", "run_worker", "run_workers", "worker_command"]
+__all__ = [
+    "OnFrameAt",
+    "WorkerTask",
+    "chunks",
+    "run_worker",
+    "run_workers",
+    "stop_workers",
+    "worker_command",
+]
+
+#: The worker processes running now (to pass a stop on to: :func:`stop_workers`).
+_RUNNING: set[subprocess.Popen] = set()
+_RUNNING_LOCK = threading.Lock()
+#: How long a stopped worker may take to clean up and exit (s).
+STOP_WAIT_S = 1.5
 
 
 @dataclass(frozen=True)
@@ -80,6 +94,8 @@ def run_worker(
         ) as proc,
     ):  # fmt: skip
         assert proc.stdout is not None
+        with _RUNNING_LOCK:
+            _RUNNING.add(proc)
         for line in proc.stdout:
             try:
                 event = json.loads(line)
@@ -93,12 +109,29 @@ def run_worker(
             elif event.get("index") in by_index:
                 on(by_index[event["index"]], event["what"])
         proc.wait()
+        with _RUNNING_LOCK:
+            _RUNNING.discard(proc)
         stderr.seek(0)
         if proc.returncode != 0 and not error:
             tail = stderr.read().strip().splitlines()[-3:]
             error = f"worker exited with code {proc.returncode}: " + " | ".join(tail)
     if error:
         raise FarmError(error, code, reported)
+
+
+def stop_workers(signum: int) -> None:
+    """Send ``signum`` to every running worker (each stops at once and removes its image in
+    flight) and wait for them a moment; those still running then are killed."""
+    with _RUNNING_LOCK:
+        procs = list(_RUNNING)
+    for proc in procs:
+        with contextlib.suppress(OSError):
+            proc.send_signal(signum)
+    for proc in procs:
+        try:
+            proc.wait(timeout=STOP_WAIT_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
 
 
 def chunks(frames: Sequence[Frame], size: int) -> list[list[Frame]]:
@@ -133,6 +166,7 @@ def run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: OnFr
 def _worker_main(argv: Sequence[str]) -> int:
     """``python -m ...addon.render.workers TASK.pickle``: render, one JSON line a frame."""
     from .blender_output import hidden_output
+    from .cancel import InFlight, stop_on_signals
     from .frame_loop import render_frames
 
     with open(argv[0], "rb") as fh:
@@ -142,9 +176,10 @@ def _worker_main(argv: Sequence[str]) -> int:
         sys.stdout.write(json.dumps({"index": frame.index, "what": what}) + "\n")
         sys.stdout.flush()
 
+    flight = InFlight(on)
     try:
-        with hidden_output(hide=not task.verbose):
-            render_frames(task.frames, on_frame=on)
+        with hidden_output(hide=not task.verbose), stop_on_signals(flight):
+            render_frames(task.frames, on_frame=flight)
     except LabelVolumesError as exc:
         sys.stdout.write(json.dumps({"error": str(exc), "code": exc.exit_code}) + "\n")
         return exc.exit_code

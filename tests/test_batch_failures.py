@@ -1,0 +1,57 @@
+"""One bad subject does not stop a batch: the other jobs render, the failures are listed.
+
+A TOML batch of three ``[[render]]`` jobs whose second source is a truncated MetaImage: the
+first and third render, stderr lists the second with its one-line reason, the summary on
+stdout counts two images, and the exit code is 1. With ``--fail-fast`` the batch stops at the
+second job, as before.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from helpers import COLORS, SAMPLE, run
+
+pytestmark = pytest.mark.render
+
+
+@pytest.fixture
+def batch(tmp_path, monkeypatch):
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    bad = tmp_path / "truncated.mha"
+    data = Path(SAMPLE).read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    toml = tmp_path / "batch.toml"
+    jobs = [(SAMPLE, "one.png"), (bad, "two.png"), (SAMPLE, "three.png")]
+    toml.write_text(
+        f'colors = "{COLORS}"\nsize = [24, 24]\npreset = "draft"\n'
+        + "".join(f'\n[[render]]\nsource = "{s}"\noutput = "{o}"\n' for s, o in jobs)
+    )
+    return toml
+
+
+def test_a_bad_job_is_listed_and_the_others_render(capsys, batch):
+    code, out, err = run(capsys, "render", "--scene", str(batch))
+    folder = batch.parent
+    assert code == 1, err
+    assert (folder / "one.png").is_file() and (folder / "three.png").is_file()
+    assert not (folder / "two.png").exists()
+    assert out.startswith("rendered 2 images in ")
+    lines = err.splitlines()
+    assert "label-volumes: error: 1 job of 3 failed, the others rendered:" in lines
+    (failure,) = [line for line in lines if line.startswith("  job ")]
+    assert failure.startswith("  job 2 (truncated.mha -> two.png) failed: ")
+    assert "truncated.mha" in failure.split(" failed: ", 1)[1]  # the reader's own line
+    assert "Traceback" not in err
+
+
+def test_fail_fast_stops_at_the_first_failure(capsys, batch):
+    code, out, err = run(capsys, "render", "--scene", str(batch), "--fail-fast")
+    folder = batch.parent
+    assert code == 1 and out == ""
+    assert (folder / "one.png").is_file()
+    assert not (folder / "two.png").exists() and not (folder / "three.png").exists()
+    assert err.splitlines()[-1].startswith("label-volumes: error: ")
+    assert "truncated.mha" in err.splitlines()[-1]
