@@ -7,7 +7,8 @@ already converted (the cache warm), on the seed's scene (its camera and clip pla
 0.25 per 1 mm, emission, white):
 
 - VTK: the seed's own pipeline (its transfer functions, vtkFixedPointVolumeRayCastMapper,
-  offscreen), read, render and PNG written;
+  offscreen), read, render and PNG written; and the same without its gradient opacity
+  (which costs VTK a gradient pass over the volume);
 - ours: ``label-volumes render ... --preset final`` (one combined volume: what renders now);
 - ours as one volume object per structure (what rendered before the combined volume), the
   same scene in a process of this script's own (``--worker objects``);
@@ -55,7 +56,9 @@ for line in open(colors):
 for x, y in ((1, 0.0), (5, 0.1), (100, 1.0)):
     gof.AddPoint(x, y)
 prop = vtk.vtkVolumeProperty(); prop.SetColor(ctf); prop.SetScalarOpacity(otf)
-prop.SetGradientOpacity(gof); prop.ShadeOff(); prop.SetInterpolationTypeToLinear()
+if sys.argv[5:] != ["no-gradient"]:
+    prop.SetGradientOpacity(gof)
+prop.ShadeOff(); prop.SetInterpolationTypeToLinear()
 mapper = vtk.vtkFixedPointVolumeRayCastMapper(); mapper.SetInputConnection(reader.GetOutputPort())
 plane = vtk.vtkPlane(); plane.SetOrigin(0.25, 0.25, 255.25); plane.SetNormal(0, 0, -1)
 mapper.AddClippingPlane(plane)
@@ -147,10 +150,11 @@ def measure(args: argparse.Namespace, work: Path) -> dict:
     script.write_text(VTK_SCRIPT)
     vtk_cmd = [PY, str(script), str(SEED_SOURCE), str(SEED_COLORS), str(work / "vtk.png"),
                str(args.size)]  # fmt: skip
-    runs: dict[str, list[float]] = {"vtk": [], "ours": [], "objects": []}
+    runs: dict[str, list[float]] = {"vtk": [], "vtk_no_gradient": [], "ours": [], "objects": []}
     stages: dict[str, dict] = {}
     for _ in range(args.repeat):  # interleaved, so that load changes hit every kind alike
         runs["vtk"].append(timed(vtk_cmd))
+        runs["vtk_no_gradient"].append(timed([*vtk_cmd, "no-gradient"]))
         runs["ours"].append(timed(ours, env))
         whole, stages["objects"] = stages_of("objects", args.size, work, env)
         runs["objects"].append(whole)
@@ -159,6 +163,7 @@ def measure(args: argparse.Namespace, work: Path) -> dict:
     med = {k: statistics.median(v) for k, v in runs.items()}
     return {"runs": runs, "median": med, "stages": stages, "turntable_400px": turn["frames"],
             "ours_over_vtk": med["ours"] / med["vtk"],
+            "ours_over_vtk_no_gradient": med["ours"] / med["vtk_no_gradient"],
             "objects_over_vtk": med["objects"] / med["vtk"],
             "objects_over_ours": med["objects"] / med["ours"]}  # fmt: skip
 
@@ -176,8 +181,10 @@ def report(data: dict, size: int, load: float) -> list[str]:
         "| | time | ratio to VTK |",
         "| --- | --- | --- |",
         f"| VTK CPU ray caster (the seed's pipeline) | {m['vtk']:.2f} s | 1 |",
+        f"| VTK, the same without the seed's gradient opacity | {m['vtk_no_gradient']:.2f} s | |",
         f"| ours, one combined volume (`label-volumes render`, now) | {m['ours']:.2f} s "
-        f"| {data['ours_over_vtk']:.2f}x |",
+        f"| {data['ours_over_vtk']:.2f}x ({data['ours_over_vtk_no_gradient']:.2f}x the one "
+        "without gradient opacity) |",
         f"| ours, one volume object per structure (before) | {m['objects']:.2f} s "
         f"| {data['objects_over_vtk']:.2f}x ({data['objects_over_ours']:.2f}x ours) |",
         "",

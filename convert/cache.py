@@ -15,12 +15,17 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+
+try:
+    import fcntl
+except ImportError:  # Windows
+    fcntl = None  # type: ignore[assignment]
 import json
 import math
 import os
 import shutil
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,13 +110,33 @@ def cached_conversion(
 
     smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
     folder = cache_folder(source, colors, smooth)
-    converted = not is_atlas_folder(folder)
-    if converted:
-        options = ConvertOptions(colors=colors, smooth=smooth, force=True)
-        kwargs = {"progress": progress} if progress is not None else {}
-        convert(source, folder, options, **kwargs)
+    converted = False
+    if not is_atlas_folder(folder):
+        with conversion_lock(folder):  # another process converting it: wait, then use its
+            converted = not is_atlas_folder(folder)
+            if converted:
+                options = ConvertOptions(colors=colors, smooth=smooth, force=True)
+                kwargs = {"progress": progress} if progress is not None else {}
+                convert(source, folder, options, **kwargs)
     record_use(folder, converted=converted)
     return folder
+
+
+@contextlib.contextmanager
+def conversion_lock(folder: Path) -> Iterator[None]:
+    """Within the block, no other process converts into the cache folder ``folder``: an
+    exclusive lock (``flock``) on a hidden file beside it, waited for. Two renders of one new
+    label field at once then convert it once; the second finds the first's folder instead of
+    replacing it while the first loads it. Where ``fcntl`` is missing (Windows): no lock."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with open(folder.parent / f".{folder.name}.lock", "a", encoding="utf-8") as fh:
+        if fcntl is not None:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            if fcntl is not None:
+                fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def convert_into_cache(source: Path, colors: Path | None, say: Say) -> Path:

@@ -152,3 +152,31 @@ def test_bad_age_is_an_argument_error(root, capsys, days):
         err == f"label-volumes: error: --older-than {float(days):g}: give a number of days >= 0\n"
     )
     assert [p.name for p in root.iterdir()] == ["kept"]
+
+
+@pytest.mark.render
+def test_two_renders_of_one_new_field_at_once_convert_it_once(root, tmp_path):
+    """Two processes render one label field not yet in the cache at the same moment: one
+    converts, the other waits for it (a lock per cache folder) and uses its folder; neither
+    replaces the folder the other loads (which once failed 1 run in about 45)."""
+    import subprocess
+    import sys
+
+    import numpy as np
+    import SimpleITK as sitk
+
+    rng = np.random.default_rng(5)
+    labels = rng.integers(0, 40, (20, 20, 20)).repeat(8, 0).repeat(8, 1).repeat(8, 2)
+    field = tmp_path / "big.mha"  # 160^3, 39 labels: its conversion takes a while
+    sitk.WriteImage(sitk.GetImageFromArray(labels.astype(np.uint8)), str(field))
+    cmd = [sys.executable, "-m", "label_volumes", "render", str(field), "--size", "16", "16",
+           "--preset", "draft", "--opacity", "0.05", "-o"]  # fmt: skip
+    env = dict(os.environ, LABEL_VOLUMES_CACHE=str(root))
+    pipes = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, "env": env}
+    procs = [subprocess.Popen([*cmd, str(tmp_path / f"{n}.png")], **pipes) for n in (1, 2)]
+    results = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], results
+    said = [err.count("converting big.mha into the cache") for _, err in results]
+    assert sorted(said) == [0, 1]  # converted once; the other found it done
+    assert len(cache.entries()) == 1
+    assert not [p for p in root.iterdir() if ".partial-" in p.name or ".old-" in p.name]
