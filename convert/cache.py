@@ -110,6 +110,7 @@ def cached_conversion(
 
     smooth = DEFAULT_SMOOTH if smooth is None else float(smooth)
     folder = cache_folder(source, colors, smooth)
+    max_bytes()  # a bad $LABEL_VOLUMES_CACHE_MAX_GB is refused before, not after, converting
     converted = False
     if not is_atlas_folder(folder):
         with conversion_lock(folder):  # another process converting it: wait, then use its
@@ -127,14 +128,19 @@ def conversion_lock(folder: Path) -> Iterator[None]:
     """Within the block, no other process converts into the cache folder ``folder``: an
     exclusive lock (``flock``) on a hidden file beside it, waited for. Two renders of one new
     label field at once then convert it once; the second finds the first's folder instead of
-    replacing it while the first loads it. Where ``fcntl`` is missing (Windows): no lock."""
+    replacing it while the first loads it. The lock file goes when the block ends (one left
+    by a killed process goes with ``cache clear``). Where ``fcntl`` is missing (Windows): no
+    lock."""
     folder.parent.mkdir(parents=True, exist_ok=True)
-    with open(folder.parent / f".{folder.name}.lock", "a", encoding="utf-8") as fh:
+    lock = folder.parent / f".{folder.name}.lock"
+    with open(lock, "a", encoding="utf-8") as fh:
         if fcntl is not None:
             fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
-        finally:
+        finally:  # gone before it is let go: a process still waiting finds the folder made
+            with contextlib.suppress(OSError):
+                lock.unlink()
             if fcntl is not None:
                 fcntl.flock(fh, fcntl.LOCK_UN)
 
@@ -231,6 +237,7 @@ def clear(older_than_days: float | None = None, root: Path | None = None) -> lis
         if cutoff is None or entry.last_used < cutoff:
             _remove(entry.folder)
             removed.append(entry)
+    _remove_idle_locks(cache_root() if root is None else Path(root))
     combined = (cache_root() if root is None else Path(root)) / COMBINED_DIR
     for grids in combined.glob("*.vdb") if combined.is_dir() else ():
         with contextlib.suppress(OSError):
@@ -261,6 +268,18 @@ def _remove_leftovers(root: Path | None) -> list[CacheEntry]:
             removed.append(_entry(p))
             _remove(p)
     return removed
+
+
+def _remove_idle_locks(root: Path) -> None:
+    """Remove the conversion locks (:func:`conversion_lock`) of folders no longer in the
+    cache that no process holds."""
+    for lock in root.glob(".*.lock") if root.is_dir() else ():
+        if (root / lock.name[1 : -len(".lock")]).exists():
+            continue
+        with contextlib.suppress(OSError), open(lock, "a", encoding="utf-8") as fh:
+            if fcntl is not None:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # held: OSError, left alone
+            lock.unlink()
 
 
 def _remove(folder: Path) -> None:

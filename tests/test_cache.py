@@ -105,6 +105,18 @@ def test_the_cap_comes_from_the_environment(root, monkeypatch):
             cache.max_bytes()
 
 
+def test_a_bad_cap_is_refused_before_converting(root, monkeypatch, capsys, tmp_path):
+    monkeypatch.setenv(cache.CAP_ENV, "lots")
+    code, _, err = run(capsys, "render", str(SAMPLE_LABELS), "--colors", str(SAMPLE_COLORS),
+                       "-o", str(tmp_path / "x.png"), "--size", "16", "16")  # fmt: skip
+    assert code == 2
+    assert err.strip() == (
+        "label-volumes: error: $LABEL_VOLUMES_CACHE_MAX_GB: 'lots' is not a size in GB "
+        "(0 turns the cap off)"
+    )
+    assert not root.exists() or not any(root.iterdir())  # nothing converted
+
+
 def test_clear_removes_atlases_and_old_leftovers_only(root):
     fake_atlas(root, "recent", 10, days_ago=1)
     fake_atlas(root, "stale", 10, days_ago=40)

@@ -25,7 +25,7 @@ SAMPLE_VOXEL_MM = (0.8 * 0.8 * 1.2) ** (1 / 3)  # data/README.md: ElementSpacing
 BLANK = (
     "warning: {path} shows nothing but the background: every structure hidden or clipped "
     "away, the camera looking away from the atlas, or the opacity too low for the data's scale "
-    "({opacity:g} per {unit:g} mm here; its voxels are {voxel:g} mm)"
+    "({opacity:g} per {unit:.3g} mm here; its voxels are {voxel:.3g} mm)"
 )
 
 

@@ -56,5 +56,5 @@ def blank_line(
     return (
         f"warning: {path} shows nothing but the background: every structure hidden or clipped "
         "away, the camera looking away from the atlas, or the opacity too low for the data's "
-        f"scale ({opacity:g} per {unit_distance_mm:g} mm here; its voxels are {voxel_mm:g} mm)"
+        f"scale ({opacity:g} per {unit_distance_mm:.3g} mm here; its voxels are {voxel_mm:.3g} mm)"
     )
