@@ -64,6 +64,9 @@ class Structure:
     #: Its coarse shape: which of 8^3 cells over ``bbox_world`` hold voxels (hex of packed bits,
     #: see :func:`.grids.density.occupancy_bits`), or None (folders converted before it).
     occupancy: str | None = None
+    #: Its grid file's size in bytes as written, or None (folders converted before it). A file
+    #: of another size is damaged: refused before it is read (:func:`check_grid_files`).
+    file_bytes: int | None = None
 
 
 @dataclass
@@ -217,3 +220,20 @@ def read_manifest(folder: Path) -> Manifest:
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{path} is incomplete or malformed: {exc}") from None
+
+
+def check_grid_files(folder: Path, manifest: Manifest) -> None:
+    """Raise InputError where a structure's grid file is missing or not the size atlas.json
+    records: OpenVDB's reader (Blender's too) can hang and take all the memory there is on a
+    file cut short, so a damaged file is refused from its size, before anything reads it."""
+    for s in manifest.structures:
+        path = Path(folder) / s.file
+        try:
+            size = path.stat().st_size
+        except OSError:
+            raise InputError(f"the atlas's grid file is missing: {path}") from None
+        if s.file_bytes is not None and size != s.file_bytes:
+            raise InputError(
+                f"{path} is damaged: {size} bytes, where atlas.json records {s.file_bytes} bytes "
+                "(convert the atlas again)"
+            )

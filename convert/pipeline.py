@@ -256,7 +256,8 @@ def _write_atlas(
         rel = f"{STRUCTURES_DIR}/{g.label}_{safe_name(name)}.vdb"
         openvdb().write(str(folder / rel), grids=grids)
         entry = Structure(g.label, name, [float(c) for c in color], rel, g.count, block.bbox_world,
-                          occupancy=block.occupancy)  # fmt: skip
+                          occupancy=block.occupancy,
+                          file_bytes=(folder / rel).stat().st_size)  # fmt: skip
         entry.grids = [grid.name for grid in grids]
         return entry, (grids if options.combined else [])
 

@@ -104,7 +104,9 @@ def test_missing_grid_file_leaves_nothing_half_built(blender, sample_folder, tmp
     shutil.copytree(sample_folder, broken)
     victim = sorted((broken / "structures").iterdir())[-1]
     victim.unlink()
-    with pytest.raises(InputError, match=rf"^cannot load {re.escape(str(victim))}: "):
+    with pytest.raises(
+        InputError, match=rf"^the atlas's grid file is missing: {re.escape(str(victim))}$"
+    ):
         atlas_mod.load_atlas(broken)
     assert len(blender.data.objects) == 0 and len(blender.data.volumes) == 0
     assert len(blender.data.collections) == 0 and len(blender.data.materials) == 0

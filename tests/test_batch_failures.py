@@ -55,3 +55,27 @@ def test_fail_fast_stops_at_the_first_failure(capsys, batch):
     assert not (folder / "two.png").exists() and not (folder / "three.png").exists()
     assert err.splitlines()[-1].startswith("label-volumes: error: ")
     assert "truncated.mha" in err.splitlines()[-1]
+
+
+def test_selectors_matching_nothing_are_all_listed_before_any_render(capsys, tmp_path):
+    """Jobs 1 and 3 of three name structures their (converted) atlas lacks: both are listed
+    at once, each naming its job, with "did you mean", before anything renders (exit 2)."""
+    atlas = tmp_path / "atlas"
+    code, _, err = run(capsys, "convert", str(SAMPLE), "--colors", str(COLORS), "-o", str(atlas))
+    assert code == 0, err
+    toml = tmp_path / "batch.toml"
+    jobs = [("one.png", "left_cortx"), ("two.png", "left_*"), ("three.png", "nothing")]
+    toml.write_text(
+        f'source = "{atlas}"\nsize = [24, 24]\npreset = "draft"\n'
+        + "".join(
+            f'\n[[render]]\noutput = "{o}"\nstructure = {{ "{s}" = "hidden" }}\n' for o, s in jobs
+        )
+    )
+    code, out, err = run(capsys, "render", "--scene", str(toml))
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert lines[0] == "label-volumes: error: 2 selectors match no structure:"
+    assert lines[1].startswith("  job 1 (atlas -> one.png): --structure 'left_cortx' matches no "
+                               "structure; did you mean 'left_cerebral_cortex'")  # fmt: skip
+    assert lines[2] == "  job 3 (atlas -> three.png): --structure 'nothing' matches no structure"
+    assert not list(tmp_path.glob("*.png"))

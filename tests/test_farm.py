@@ -186,11 +186,48 @@ def test_a_dask_local_cluster_renders_the_same_frames_despite_a_killed_worker(se
 
 @pytest.mark.render
 @pytest.mark.farm
+def converted_sample(atlas: Path) -> Path:
+    """The sample converted into the folder ``atlas`` (by the command, in a process)."""
+    cmd = [sys.executable, "-m", "label_volumes", "convert", str(SAMPLE), "--colors",
+           str(COLORS), "-o", str(atlas)]  # fmt: skip
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    return atlas
+
+
+def test_a_selector_matching_nothing_is_refused_before_any_render(tmp_path):
+    """A structure selector that matches nothing in an atlas known before the render (a
+    converted folder; a label field in the cache) is refused before any process renders, in
+    one line, exit code 2, whichever way the batch runs."""
+    atlas = converted_sample(tmp_path / "atlas")
+    scene = SCENE.replace(f'source = "{SAMPLE}"\ncolors = "{COLORS}"', f'source = "{atlas}"')
+    (tmp_path / "sweep.toml").write_text(scene + 'structure = { "nomatch" = "hidden" }\n')
+    base = [
+        sys.executable,
+        "-m",
+        "label_volumes",
+        "render",
+        "--scene",
+        str(tmp_path / "sweep.toml"),
+    ]
+    for options in ((), ("--workers", "2"), ("--dask", "local:1")):
+        proc = subprocess.run([*base, *options], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.strip() == (
+            "label-volumes: error: --structure 'nomatch' matches no structure"
+        )
+    assert not list(tmp_path.glob("*.png"))
+
+
 def test_an_error_in_a_worker_ends_the_run_with_its_message_and_code(tmp_path):
-    """A structure selector that matches nothing is found while the scene is built: in a
-    worker process or a Dask task as in one process, one line and exit code 2 (the task is
-    not retried: it would fail the same way)."""
-    (tmp_path / "sweep.toml").write_text(SCENE + 'structure = { "nomatch" = "hidden" }\n')
+    """An atlas whose grid file is damaged (cut short: OpenVDB would hang on it, taking all
+    memory) is refused from its size while the scene is built: in a worker process or a Dask
+    task as in one process, one line and its exit code (1: bad input; the task is not
+    retried: it would fail the same way)."""
+    atlas = converted_sample(tmp_path / "atlas")
+    damaged = sorted((atlas / "structures").glob("*.vdb"))[0]
+    damaged.write_bytes(damaged.read_bytes()[:200])
+    scene = SCENE.replace(f'source = "{SAMPLE}"\ncolors = "{COLORS}"', f'source = "{atlas}"')
+    (tmp_path / "sweep.toml").write_text(scene)
     base = [
         sys.executable,
         "-m",
@@ -203,10 +240,12 @@ def test_an_error_in_a_worker_ends_the_run_with_its_message_and_code(tmp_path):
         ((), ""), (("--workers", "2"), r"worker \d: "), (("--dask", "local:1"), "a Dask task: "),
     ):  # fmt: skip
         proc = subprocess.run([*base, *options], capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 2, proc.stderr
+        assert proc.returncode == 1, proc.stderr
         last = proc.stderr.strip().splitlines()[-1]
         assert re.fullmatch(
-            f"label-volumes: error: {prefix}--structure 'nomatch' matches no structure", last
+            f"label-volumes: error: {prefix}{re.escape(str(damaged))} is damaged: 200 bytes, "
+            r"where atlas.json records \d+ bytes \(convert the atlas again\)",
+            last,
         ), proc.stderr
     assert not list(tmp_path.glob("*.png"))
 

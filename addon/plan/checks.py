@@ -5,17 +5,20 @@ interpolated frame included).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from ...convert.errors import ArgumentError, InputError
-from ...convert.manifest import is_atlas_folder
-from .animation import ANIMATION_KEYS, frame_count, is_animated
+from ...convert.errors import ArgumentError, InputError, LabelVolumesError
+from ...convert.manifest import Manifest, is_atlas_folder, read_manifest
+from ...convert.tables.hierarchy import did_you_mean, structures_selected
+from .animation import ANIMATION_KEYS, frame_count, is_animated, structure_values
 from .frames import frame_of
 from .jobs import RenderJob, image_paths
 from .output_paths import check_frame_name, check_writable, image_format
 from .vtk_camera import camera_problem
 
-__all__ = ["check_animation", "check_frames", "check_job"]
+__all__ = ["check_animation", "check_frames", "check_job", "selector_problems"]
 
 
 def check_job(job: RenderJob, where: str) -> None:
@@ -149,3 +152,43 @@ def check_frames(job: RenderJob, where: str) -> None:
                 raise ArgumentError(f"{where}: camera_path on frame {n}: {problem}")
         if job.clip_plane_path and np.linalg.norm(still.clip_planes[-1][3:]) < 1e-9:
             raise ArgumentError(f"{where}: clip_plane_path on frame {n}: the normal is zero")
+
+
+def selector_problems(jobs: Sequence[RenderJob]) -> list[str]:
+    """Every ``--structure`` selector (and animation key's) of ``jobs`` that matches no
+    structure of its job's atlas, one line each (naming the job where there are several),
+    with "did you mean": checked
+    before the first render where the atlas is known (a converted folder, or a label field
+    already in the cache); a field still to convert is checked when it is loaded."""
+    problems = []
+    for n, job in enumerate(jobs, start=1):
+        manifest = _known_manifest(job)
+        if manifest is None:
+            continue
+        selectors = [s.selector for s in job.structures]
+        if job.structure_keys:
+            selectors += [sel for sel, _, _ in structure_values(job.structure_keys, 0)]
+        for selector in dict.fromkeys(selectors):
+            if not structures_selected(manifest, selector):
+                hint = did_you_mean(manifest, selector)
+                which = (
+                    f"job {n} ({job.source.name} -> {job.output.name}): " if len(jobs) > 1 else ""
+                )
+                problems.append(f"{which}--structure {selector!r} matches no structure{hint}")
+    return problems
+
+
+def _known_manifest(job: RenderJob) -> Manifest | None:
+    """The manifest of the job's atlas where it is on disk already (else None)."""
+    from ...convert.cache import cache_folder
+
+    folder = job.source if is_atlas_folder(job.source) else None
+    if folder is None and job.source.is_file():
+        cached = cache_folder(job.source, job.colors)
+        folder = cached if is_atlas_folder(cached) else None
+    if folder is None:
+        return None
+    try:
+        return read_manifest(folder)
+    except (OSError, ValueError, LabelVolumesError):
+        return None

@@ -19,6 +19,7 @@ from pathlib import Path
 from ...convert.cache import convert_into_cache
 from ...convert.errors import ArgumentError
 from ...convert.progress import Say
+from ..plan.checks import selector_problems
 from ..plan.frames import Frame, batch_frames, is_done, select_frames, sidecar_path
 from ..plan.jobs import RenderJob
 from .blender_output import hidden_output
@@ -69,6 +70,7 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> Bat
     line for each job that failed while the others went on (``options.fail_fast``: the
     first failure raises instead; worker processes and Dask stop at the first)."""
     options.check()
+    _check_selectors(jobs)
     start = time.perf_counter()
     everything = batch_frames(jobs)
     movies = movies_of(jobs, everything)
@@ -170,6 +172,17 @@ class Progress:
         for movie in movies:
             line += f"; movie {movie}"
         return line
+
+
+def _check_selectors(jobs: Sequence[RenderJob]) -> None:
+    """Refuse, before the first render, every selector that matches nothing in its job's
+    atlas (where the atlas is known): all of them at once, one line each."""
+    problems = selector_problems(jobs)
+    if len(problems) == 1:
+        raise ArgumentError(problems[0])
+    if problems:
+        raise ArgumentError(f"{len(problems)} selectors match no structure:\n  "
+                            + "\n  ".join(problems))  # fmt: skip
 
 
 def _convert_sources(frames: Sequence[Frame], say: Say) -> None:

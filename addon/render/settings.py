@@ -199,8 +199,17 @@ def _preset_in_effect(settings: RenderSettings) -> RenderPreset:
     return p
 
 
+#: Image metadata Blender would write that changes from run to run (the file name too: a
+#: render is written to a hidden temporary of a new name each time): left out, so that the
+#: same render gives the same bytes (checksum-based pipelines), not only the same pixels.
+UNSTABLE_STAMPS = ("date", "time", "render_time", "memory", "hostname", "filename")
+
+
 def _set_image(render: Any, settings: RenderSettings, apply_preset: bool) -> None:
-    """Cycles, the image size at 100 %, the film, and the threads."""
+    """Cycles, the image size at 100 %, the film, the threads, no metadata that changes
+    between runs (:data:`UNSTABLE_STAMPS`)."""
+    for stamp in UNSTABLE_STAMPS:
+        setattr(render, f"use_stamp_{stamp}", False)
     render.engine = "CYCLES"
     render.resolution_x, render.resolution_y = (int(v) for v in settings.size)
     render.resolution_percentage = 100

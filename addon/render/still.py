@@ -85,7 +85,7 @@ def render_still(
         if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
         _check_complete(tmp, dest, fmt)
-        if overscan:
+        if overscan or fmt.file_format == "PNG":  # a PNG rewritten without Blender's metadata
             _crop(tmp, overscan, fmt)
             _check_complete(tmp, dest, fmt)
         os.replace(tmp, dest)
@@ -187,8 +187,9 @@ def _overscanned(scene: Any, margin: int):
 
 
 def _crop(path: Path, margin: int, fmt: ImageFormat) -> None:
-    """Cut ``margin`` pixels off every side of the image file, in its own format (PNG bit for
-    bit through :mod:`.png`, the others through Blender's image buffers)."""
+    """Cut ``margin`` pixels (0: none) off every side of the image file, in its own format
+    (PNG bit for bit through :mod:`.png`, which writes no metadata: the same render gives the
+    same bytes; the others through Blender's image buffers)."""
     if fmt.file_format == "PNG":
         from .png import read_png, write_png
 
@@ -196,7 +197,8 @@ def _crop(path: Path, margin: int, fmt: ImageFormat) -> None:
             image = read_png(path)
         except OSError as exc:
             raise RenderError(f"cannot read back the rendered image: {exc}") from exc
-        write_png(path, image[margin:-margin, margin:-margin])
+        h, w = image.shape[:2]
+        write_png(path, image[margin : h - margin, margin : w - margin])
         return
     import imbuf
 

@@ -14,7 +14,7 @@ from typing import Any
 
 from ...convert.cache import cached_conversion
 from ...convert.errors import InputError
-from ...convert.manifest import Manifest, is_atlas_folder, read_manifest
+from ...convert.manifest import Manifest, check_grid_files, is_atlas_folder, read_manifest
 from ..plan import looks
 from . import volume_material as materials
 from .look import set_structure_look
@@ -104,6 +104,7 @@ def load_atlas(
 
     folder = Path(folder).resolve()
     manifest = read_manifest(folder)
+    check_grid_files(folder, manifest)  # a damaged file refused before Blender reads it
     if unit_distance_mm is None:
         unit_distance_mm = manifest.unit_distance_mm
     scene = scene or bpy.data.scenes[0]

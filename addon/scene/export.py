@@ -98,6 +98,7 @@ def export_edited(
             vdb.write(str(tmp / s.file), grids=[g for g in (grid, level_set) if g is not None])
             edited = copy.copy(s)
             edited.color = [float(c) for c in look.color_srgb]
+            edited.file_bytes = (tmp / s.file).stat().st_size
             grids.append(grid)
             level_sets.append(level_set)
             structures.append(edited)
