@@ -237,8 +237,9 @@ def clear(older_than_days: float | None = None, root: Path | None = None) -> lis
         if cutoff is None or entry.last_used < cutoff:
             _remove(entry.folder)
             removed.append(entry)
-    _remove_idle_locks(cache_root() if root is None else Path(root))
-    combined = (cache_root() if root is None else Path(root)) / COMBINED_DIR
+    base = cache_root() if root is None else Path(root)
+    _remove_idle_locks(base)
+    combined = base / COMBINED_DIR
     for grids in combined.glob("*.vdb") if combined.is_dir() else ():
         with contextlib.suppress(OSError):
             if cutoff is None or grids.stat().st_mtime < cutoff:

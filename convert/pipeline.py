@@ -104,9 +104,15 @@ def parse_label_list(text: str) -> set[int]:
     return labels
 
 
+#: Digests already read in this process, by (file, size, modification time): a render keys
+#: the cache by its source's content several times (the selector check, the cache lookup,
+#: the conversion), and a BrainGlobe or OME-Zarr source is gigabytes of files.
+_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
 def file_sha256(path: Path) -> str:
     """Hex sha256 of a file's bytes; of a folder (BrainGlobe, OME-Zarr), of every file's
-    relative path and bytes."""
+    relative path and bytes. A file unchanged since it was last read here is not read again."""
     path = Path(path)
     h = hashlib.sha256()
     if path.is_dir():
@@ -114,10 +120,14 @@ def file_sha256(path: Path) -> str:
             h.update(p.relative_to(path).as_posix().encode() + b"\0")
             h.update(file_sha256(p).encode())
         return h.hexdigest()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 22), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 22), b""):
+                h.update(chunk)
+        _DIGESTS[key] = h.hexdigest()
+    return _DIGESTS[key]
 
 
 def convert(

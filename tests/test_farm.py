@@ -194,21 +194,20 @@ def converted_sample(atlas: Path) -> Path:
     return atlas
 
 
+def sweep_of(atlas: Path, extra: str = "") -> list[str]:
+    """The command rendering the sweep of the converted ``atlas`` (its TOML, with ``extra``
+    lines, written beside it)."""
+    scene = SCENE.replace(f'source = "{SAMPLE}"\ncolors = "{COLORS}"', f'source = "{atlas}"')
+    toml = atlas.parent / "sweep.toml"
+    toml.write_text(scene + extra + "\n")
+    return [sys.executable, "-m", "label_volumes", "render", "--scene", str(toml)]
+
+
 def test_a_selector_matching_nothing_is_refused_before_any_render(tmp_path):
     """A structure selector that matches nothing in an atlas known before the render (a
     converted folder; a label field in the cache) is refused before any process renders, in
     one line, exit code 2, whichever way the batch runs."""
-    atlas = converted_sample(tmp_path / "atlas")
-    scene = SCENE.replace(f'source = "{SAMPLE}"\ncolors = "{COLORS}"', f'source = "{atlas}"')
-    (tmp_path / "sweep.toml").write_text(scene + 'structure = { "nomatch" = "hidden" }\n')
-    base = [
-        sys.executable,
-        "-m",
-        "label_volumes",
-        "render",
-        "--scene",
-        str(tmp_path / "sweep.toml"),
-    ]
+    base = sweep_of(converted_sample(tmp_path / "atlas"), 'structure = { "nomatch" = "hidden" }')
     for options in ((), ("--workers", "2"), ("--dask", "local:1")):
         proc = subprocess.run([*base, *options], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 2, proc.stderr
@@ -226,16 +225,7 @@ def test_an_error_in_a_worker_ends_the_run_with_its_message_and_code(tmp_path):
     atlas = converted_sample(tmp_path / "atlas")
     damaged = sorted((atlas / "structures").glob("*.vdb"))[0]
     damaged.write_bytes(damaged.read_bytes()[:200])
-    scene = SCENE.replace(f'source = "{SAMPLE}"\ncolors = "{COLORS}"', f'source = "{atlas}"')
-    (tmp_path / "sweep.toml").write_text(scene)
-    base = [
-        sys.executable,
-        "-m",
-        "label_volumes",
-        "render",
-        "--scene",
-        str(tmp_path / "sweep.toml"),
-    ]
+    base = sweep_of(atlas)
     for options, prefix in (
         ((), ""), (("--workers", "2"), r"worker \d: "), (("--dask", "local:1"), "a Dask task: "),
     ):  # fmt: skip

@@ -162,12 +162,12 @@ def selector_problems(jobs: Sequence[RenderJob]) -> list[str]:
     already in the cache); a field still to convert is checked when it is loaded."""
     problems = []
     for n, job in enumerate(jobs, start=1):
-        manifest = _known_manifest(job)
-        if manifest is None:
-            continue
         selectors = [s.selector for s in job.structures]
         if job.structure_keys:
             selectors += [sel for sel, _, _ in structure_values(job.structure_keys, 0)]
+        manifest = _known_manifest(job) if selectors else None  # keying a field reads it
+        if manifest is None:
+            continue
         for selector in dict.fromkeys(selectors):
             if not structures_selected(manifest, selector):
                 hint = did_you_mean(manifest, selector)

@@ -166,6 +166,23 @@ def project_vtk(points_mm: Any, cam: VtkCamera, width: int, height: int) -> np.n
     return out[0] if single else out
 
 
+def _view_frame(
+    towards_camera: Any, view_up: Sequence[float], view_angle_deg: float, aspect: float,
+    margin: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:  # fmt: skip
+    """The camera's unit axes (towards the camera, right, up) and the tangents of the half
+    view angles (horizontal, vertical) shrunk by ``margin``: what both framings share."""
+    d = np.asarray(towards_camera, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    right = np.cross(-d, np.asarray(view_up, dtype=np.float64))
+    if not np.linalg.norm(right) > 1e-9:
+        raise ValueError("camera view up is zero or parallel to the view direction")
+    right /= np.linalg.norm(right)
+    up = np.cross(right, -d)
+    tan_v = math.tan(math.radians(view_angle_deg) / 2.0) / margin
+    return d, right, up, tan_v * aspect, tan_v
+
+
 def framing_distance(
     lo: np.ndarray,
     hi: np.ndarray,
@@ -178,15 +195,8 @@ def framing_distance(
     """The distance from the box centre at which all 8 corners of the box ``[lo, hi]`` project
     inside the image, their extent ``margin`` times smaller than the image's: the box fills
     the frame along its tighter side (a bounding sphere would leave it small in the frame)."""
-    d = towards_camera / np.linalg.norm(towards_camera)
-    up = np.asarray(view_up, dtype=np.float64)
-    right = np.cross(-d, up)
-    if not np.linalg.norm(right) > 1e-9:
-        raise ValueError("camera view up is zero or parallel to the view direction")
-    right /= np.linalg.norm(right)
-    up = np.cross(right, -d)
-    tan_v = math.tan(math.radians(view_angle_deg) / 2.0) / margin
-    tan_h = tan_v * aspect
+    d, right, up, tan_h, tan_v = _view_frame(towards_camera, view_up, view_angle_deg, aspect,
+                                             margin)  # fmt: skip
     centre = (lo + hi) / 2.0
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in
                         (lo[2], hi[2])]) - centre  # fmt: skip
@@ -232,15 +242,8 @@ def frame_points(
     the atlas it is.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    d = np.asarray(towards_camera, dtype=np.float64)
-    d = d / np.linalg.norm(d)
-    right = np.cross(-d, np.asarray(view_up, dtype=np.float64))
-    if not np.linalg.norm(right) > 1e-9:
-        raise ValueError("camera view up is zero or parallel to the view direction")
-    right /= np.linalg.norm(right)
-    up = np.cross(right, -d)
-    tan_v = math.tan(math.radians(view_angle_deg) / 2.0) / margin
-    tan_h = tan_v * aspect
+    d, right, up, tan_h, tan_v = _view_frame(towards_camera, view_up, view_angle_deg, aspect,
+                                             margin)  # fmt: skip
     centre = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
     radius = max(float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)) / 2.0), 1e-6)
     for _ in range(6):  # perspective: centring and distance settle in a few rounds

@@ -22,7 +22,7 @@ from ..scene import atlas as atlas_mod
 from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from ..scene.build import apply_clips, apply_looks, ensure_default_light
-from ..scene.combined.volume import atlas_roots, discard_combined, prepare_volumes
+from ..scene.combined.volume import discard_combined, prepare_volumes
 from .device import DEVICE_PROP
 from .settings import configure_render
 
@@ -98,7 +98,7 @@ def combined_volumes(scene: Any, say: Say = say_nothing) -> Iterator[None]:
         prepare_volumes(scene, say)
         yield
     finally:
-        for root in atlas_roots(scene):
+        for root in objects.atlas_roots(scene):
             discard_combined(root)
 
 
@@ -132,8 +132,7 @@ def panel_render_settings(scene: Any, root: Any | None) -> RenderSettings:
 
 def _visible_roots(scene: Any) -> list[Any]:
     """The atlas roots in ``scene`` with a structure a render shows (volume or surface)."""
-    roots = [o for o in scene.objects if objects.ATLAS_PROP in o and o.type == "EMPTY"]
     return [
-        r for r in roots
+        r for r in objects.atlas_roots(scene)
         if any(surfaces.structure_visible(o) for o in objects.structure_objects(r).values())
     ]  # fmt: skip

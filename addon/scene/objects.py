@@ -137,10 +137,14 @@ def find_atlas_collection(folder: str | os.PathLike[str]) -> Any | None:
     return None
 
 
+def atlas_roots(scene: Any) -> list[Any]:
+    """The atlas roots in ``scene``."""
+    return [o for o in scene.objects if o.type == "EMPTY" and ATLAS_PROP in o]
+
+
 def resolve_scene_grid_paths(scene: Any) -> int:
     """:func:`resolve_grid_paths` for every atlas in ``scene``; returns how many were fixed."""
-    roots = [o for o in scene.objects if o.type == "EMPTY" and ATLAS_PROP in o]
-    return sum(resolve_grid_paths(root) for root in roots)
+    return sum(resolve_grid_paths(root) for root in atlas_roots(scene))
 
 
 def atlases_from_source(source: str | os.PathLike[str], scene: Any) -> list[Any]:

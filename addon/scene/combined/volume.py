@@ -52,14 +52,13 @@ from ....convert.grids.combine import (
 from ....convert.progress import Say, say_nothing
 from .. import volume_material as materials
 from ..clip import clip_group
-from ..objects import ATLAS_PROP, atlas_material_of, structure_objects
+from ..objects import atlas_material_of, atlas_roots, structure_objects
 
 __all__ = [
     "COMBINED_PROP",
     "KEY_PROP",
     "MEMBER_PROP",
     "Volumes",
-    "atlas_roots",
     "choose_volumes",
     "combined_object",
     "discard_combined",
@@ -294,11 +293,6 @@ def _told(root: Any, volumes: Volumes, say: Say) -> Volumes:
         say(volumes.line())
     root[VOLUMES_PROP] = line
     return volumes
-
-
-def atlas_roots(scene: Any) -> list[Any]:
-    """The atlas roots in ``scene``."""
-    return [o for o in scene.objects if o.type == "EMPTY" and ATLAS_PROP in o]
 
 
 def prepare_volumes(scene: Any, say: Say = say_nothing) -> list[Volumes]:
