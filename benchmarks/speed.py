@@ -81,7 +81,7 @@ def timed(cmd: list[str], env: dict | None = None) -> float:
     return time.perf_counter() - start
 
 
-def worker(mode: str, size: int, out: Path) -> None:
+def worker(mode: str, size: int, out: Path, shading: str = "emission") -> None:
     """One render of the seed scene in this process, printing its stages as JSON on stdout:
     ``objects`` as one volume object per structure, ``combined`` as ``render`` does;
     ``turntable``: 24 frames at ``size`` px, each frame's time."""
@@ -98,7 +98,8 @@ def worker(mode: str, size: int, out: Path) -> None:
 
     stages["bpy_import"] = time.perf_counter() - stages["bpy_import"]
     values = {"source": str(SEED_SOURCE), "colors": str(SEED_COLORS), "output": str(out),
-              "size": [size, size], "preset": "final", **SEED_CAMERA}  # fmt: skip
+              "size": [size, size], "preset": "final", "shading": shading,
+              **SEED_CAMERA}  # fmt: skip
     if mode == "turntable":
         values.update(turntable=24, output=str(out.with_name("turn_{frame:02d}.png")))
         del values["camera_position"], values["camera_focal_point"], values["camera_view_up"]
@@ -205,9 +206,10 @@ def main() -> None:
         "--worker", choices=("objects", "combined", "turntable"), help=argparse.SUPPRESS
     )
     ap.add_argument("--out", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--shading", default="emission", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        worker(args.worker, args.size, args.out)
+        worker(args.worker, args.size, args.out, args.shading)
         return
     if missing(SEED_SOURCE):
         return

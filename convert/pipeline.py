@@ -233,7 +233,11 @@ def hierarchy_groups(entries: list[Structure], field_: LabelField) -> list[Group
             if ancestor not in present:
                 wanted[ancestor] = None
     groups = []
-    for label in sorted(wanted, key=lambda v: (len(segments[v].id_path or ()), v)):
+
+    def depth(v: int) -> int:
+        return len(getattr(segments.get(v), "id_path", None) or ())
+
+    for label in sorted(wanted, key=lambda v: (depth(v), v)):
         seg = segments.get(label)
         if seg is None:
             continue

@@ -174,7 +174,8 @@ def test_animated_frames_render_what_their_keys_say(tmp_path, capsys):
     assert np.all(read_png(tmp_path / "path_2.png") >= 254)  # opacity 0: nothing left
     record = json.loads((tmp_path / "path_2.png.json").read_text())
     assert record["frame"] == 2 and len(record["settings"]) == 32
-    assert not (tmp_path / "still.png.json").exists()  # stills keep no sidecar
+    record = json.loads((tmp_path / "still.png.json").read_text())  # a batch's still has one
+    assert record["frame"] == 0  # (test_batch_resume.py: a rerun skips it)
 
 
 def _toml(table: dict) -> str:

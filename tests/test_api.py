@@ -82,7 +82,7 @@ print('bpy' in sys.modules)
     [
         ({"size": (64,)}, "render(): size must be two whole numbers, got (64,)"),
         ({"preset": "fast"}, "render(): preset must be one of draft, final, got 'fast'"),
-        ({"colour": "red"}, "render(): unknown keys ['colour']"),
+        ({"colour": "red"}, "render(): unknown key 'colour' (did you mean 'colors'?)"),
         ({"opacity": 2.0}, "render(): --opacity must be in 0..1, got 2.0"),
         ({"transparent": "no"}, "render(): transparent must be true or false, got 'no'"),
         ({"view": "superior", "camera_position": (0, 0, 100)},

@@ -19,6 +19,7 @@ from label_volumes.convert.grids.combine import (
     EXTINCTION_EXEMPT_GRID,
     EXTINCTION_GRID,
     Part,
+    channel_grids,
     combine_grids,
     combined_file,
     combined_key,
@@ -45,10 +46,23 @@ def write_block(
 
 
 def dense(grid, lo, shape) -> np.ndarray:
-    """The grid's values on the box from ``lo`` of ``shape`` (3 or 4 dimensions)."""
+    """The grid's values on the box from ``lo`` of ``shape`` (3 dimensions); an emission
+    grid's (a dict of its three channel grids, :func:`emission_of`): (*shape, 3)."""
+    if isinstance(grid, dict):
+        return np.stack([dense(g, lo, shape[:3]) for g in grid.values()], axis=-1)
     out = np.zeros(shape, np.float32)
     grid.copyToArray(out, ijk=tuple(lo))
     return out
+
+
+def by_name(path) -> dict:
+    """The file's grids by name, each emission's three channel grids as one dict entry."""
+    grids = {g.name: g for g in openvdb().readAll(str(path))[0]}
+    for emission in (EMISSION_GRID, EMISSION_EXEMPT_GRID):
+        names = channel_grids(emission)
+        if all(n in grids for n in names):
+            grids[emission] = {n: grids.pop(n) for n in names}
+    return grids
 
 
 @pytest.fixture
@@ -87,9 +101,11 @@ def test_grids_hold_the_extinction_and_emission_sums(blocks, tmp_path):
     ]
     result = combine_grids(parts, tmp_path / "out" / "c.vdb", slab_voxels=4)
     assert result.parts == 3 and result.path.is_file() and result.file_bytes > 0
-    grids = {g.name: g for g in openvdb().readAll(str(result.path))[0]}
-    assert set(grids) == {EXTINCTION_GRID, EMISSION_GRID, EXTINCTION_EXEMPT_GRID,
-                          EMISSION_EXEMPT_GRID}  # fmt: skip
+    names = {g.name for g in openvdb().readAll(str(result.path))[0]}
+    assert names == {EXTINCTION_GRID, *channel_grids(EMISSION_GRID), EXTINCTION_EXEMPT_GRID,
+                     *channel_grids(EMISSION_EXEMPT_GRID)}  # fmt: skip
+    assert all(openvdb().read(str(result.path), n).valueTypeName == "float" for n in names)
+    grids = by_name(result.path)
     lo, shape = (-4, 0, 0), (24, 24, 16)
     for exempt, (e_name, s_name) in (
         (False, (EXTINCTION_GRID, EMISSION_GRID)),
@@ -110,8 +126,7 @@ def test_slab_size_changes_nothing_and_exempt_grids_only_when_needed(blocks, tmp
     parts = [Part(p, 0.5 + n, (0.2 * n, 0.5, 1.0 - 0.3 * n)) for n, (p, _, _) in enumerate(blocks)]
     a = combine_grids(parts, tmp_path / "a.vdb", slab_voxels=1)
     b = combine_grids(parts, tmp_path / "b.vdb", slab_voxels=1000)
-    ga = {g.name: g for g in openvdb().readAll(str(a.path))[0]}
-    gb = {g.name: g for g in openvdb().readAll(str(b.path))[0]}
+    ga, gb = by_name(a.path), by_name(b.path)
     assert set(ga) == set(gb) == {EXTINCTION_GRID, EMISSION_GRID}
     lo, shape = (-4, 0, 0), (24, 24, 16)
     for name, sh in ((EXTINCTION_GRID, shape), (EMISSION_GRID, (*shape, 3))):
@@ -155,7 +170,7 @@ def test_grids_placed_whole_voxels_apart_share_one_lattice(blocks, tmp_path):
     b = combine_grids(same, tmp_path / "b.vdb")
     lo, shape = (-4, 0, 0), (24, 24, 16)
     for name, sh in ((EXTINCTION_GRID, shape), (EMISSION_GRID, (*shape, 3))):
-        ga, gb = (openvdb().read(str(r.path), name) for r in (a, b))
+        ga, gb = (by_name(r.path)[name] for r in (a, b))
         assert np.array_equal(dense(ga, lo, sh), dense(gb, lo, sh))
 
 

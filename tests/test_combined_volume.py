@@ -127,7 +127,7 @@ def test_overlaps_clip_and_exempt_render_as_the_objects_do(scene, compositing):
     assert top_of_green[1] > top_of_green[0] + 0.2
 
 
-def test_lit_shading_scatters_as_the_objects_do(scene):
+def test_traced_lit_shading_scatters_as_the_objects_do(scene):
     bpy = scene.bpy
     overlapping(scene)
     scene.background((0.05, 0.05, 0.05))
@@ -136,9 +136,9 @@ def test_lit_shading_scatters_as_the_objects_do(scene):
     sun.rotation_euler = (math.pi / 2, 0.0, 0.3)
     scene.scene.collection.objects.link(sun)
     scene.scene.cycles.samples = 16
-    materials.set_shading(scene.material, "lit")
+    materials.set_shading(scene.material, "lit-traced")
     objects, ours, _ = both(scene)
-    assert combined.combined_object(scene.root).data.materials[0]["lv_shading"] == "lit"
+    assert combined.combined_object(scene.root).data.materials[0]["lv_shading"] == "lit-traced"
     for rows, cols in ((slice(14, 34), slice(8, 20)), (slice(10, 24), slice(26, 38))):
         a, b = objects[rows, cols, :3].mean(axis=(0, 1)), ours[rows, cols, :3].mean(axis=(0, 1))
         assert a.max() > 0.1  # lit, not black

@@ -95,9 +95,7 @@ clip_plane = [0, 0, 40, 0, 0, -1]
     assert [s.selector for s in jobs[1].structures] == ["left_*", "300"]
     assert jobs[1].clip_planes == [(0, 0, 40, 0, 0, -1)] and jobs[1].turntable == 3
     scene.write_text(scene.read_text() + "\nbogus = 1\n")
-    with pytest.raises(
-        ArgumentError, match=r"views.toml \[\[render\]\] 2: unknown keys \['bogus'\]$"
-    ):
+    with pytest.raises(ArgumentError, match=r"views.toml \[\[render\]\] 2: unknown key 'bogus'$"):
         jobs_from_args(parse("--scene", str(scene)))
 
 
@@ -366,3 +364,43 @@ def test_denoised_renders_keep_geometry_and_clean_corners(tmp_path, capsys, cube
     }
     assert masks["draft"].mean() > 0.1  # the cube is there
     assert np.abs(np.subtract(box["draft"], box["final"])).max() <= 1
+
+
+def test_every_problem_of_a_batch_is_listed_at_once(tmp_path: Path) -> None:
+    """Issue 19: a misspelled key in job 1, a bad choice in job 2 and a bad value in job 3 are
+    one error of three lines, each naming the file and its job, with "did you mean"."""
+    scene = tmp_path / "batch.toml"
+    scene.write_text(
+        f'source = "{SAMPLE}"\nsize = [64, 64]\n\n'
+        '[[render]]\noutput = "a.png"\nopactiy = 0.3\n\n'
+        '[[render]]\noutput = "b.png"\nshading = "lit-trace"\n\n'
+        '[[render]]\noutput = "c.png"\nturntable = 2.5\n'
+    )
+    with pytest.raises(ArgumentError) as caught:
+        jobs_from_args(parse("--scene", str(scene)))
+    lines = str(caught.value).splitlines()
+    assert lines[0] == "3 problems:"
+    assert lines[1] == f"  {scene} [[render]] 1: unknown key 'opactiy' (did you mean 'opacity'?)"
+    assert lines[2] == (
+        f"  {scene} [[render]] 2: shading must be one of emission, lit, lit-traced, got "
+        "'lit-trace' (did you mean 'lit-traced'?)"
+    )
+    assert lines[3] == f"  {scene} [[render]] 3: turntable must be a whole number, got 2.5"
+
+
+def test_a_batch_of_missing_sources_is_bad_input_listed_at_once(tmp_path: Path) -> None:
+    from label_volumes.convert.errors import InputError
+
+    scene = tmp_path / "batch.toml"
+    scene.write_text(
+        '[[render]]\nsource = "gone1.mha"\noutput = "a.png"\n\n'
+        '[[render]]\nsource = "gone2.mha"\noutput = "b.png"\n'
+    )
+    with pytest.raises(InputError) as caught:  # exit code 1: bad input, not bad arguments
+        jobs_from_args(parse("--scene", str(scene)))
+    text = str(caught.value)
+    assert text.splitlines() == [
+        "2 problems:",
+        f"  {scene} [[render]] 1: source not found: {tmp_path / 'gone1.mha'}",
+        f"  {scene} [[render]] 2: source not found: {tmp_path / 'gone2.mha'}",
+    ]

@@ -111,9 +111,9 @@ def test_preset_texts_choices_and_defaults_come_from_one_table(blender) -> None:
     from label_volumes.addon.render.cli import add_render_parser
 
     assert dict((n, t) for n, _, t in preset_items()) == {
-        "draft": "1 sample, ray-march step rate 4, no denoising; lit shading: 2 samples, "
+        "draft": "1 sample, ray-march step rate 4, no denoising; lit-traced shading: 2 samples, "
         "denoised: quick previews",
-        "final": "1 sample, ray-march step rate 2, denoised; lit shading: 8 samples, "
+        "final": "1 sample, ray-march step rate 2, denoised; lit-traced shading: 8 samples, "
         "denoised: finished pictures",
     }
     assert preset_items() == properties.PRESET_ITEMS
@@ -167,7 +167,7 @@ def test_defaults_come_from_their_one_definition() -> None:
 
 def test_overrides_and_options(blender, oidn) -> None:
     scene = blender.data.scenes[0]
-    cfg(scene, preset="final", samples=3, threads=1, transparent=True, lit=True)
+    cfg(scene, preset="final", samples=3, threads=1, transparent=True, shading="lit-traced")
     assert scene.cycles.samples == 3
     assert scene.render.threads_mode == "FIXED" and scene.render.threads == 1
     assert scene.render.film_transparent is True
@@ -315,14 +315,23 @@ def test_a_failed_render_leaves_nothing_behind(blender, tmp_path: Path, monkeypa
     assert dest.read_bytes() == b"previous image"
 
 
-def test_lit_shading_takes_more_samples_and_denoises(blender, oidn) -> None:
+def test_traced_lit_shading_takes_more_samples_and_denoises(blender, oidn) -> None:
     scene = blender.data.scenes[0]
-    applied = cfg(scene, preset="draft", lit=True)
+    applied = cfg(scene, preset="draft", shading="lit-traced")
     assert scene.cycles.samples == PRESETS["draft"].lit_samples == applied.samples > 1
     assert scene.cycles.use_denoising == oidn
     assert scene.cycles.volume_bounces > 0
-    cfg(scene, preset="draft", lit=False)
+    cfg(scene, preset="draft", shading="emission")
     assert scene.cycles.samples == PRESETS["draft"].samples and not scene.cycles.use_denoising
+    # fast lit is emission-absorption: emission's samples, no bounces
+    cfg(scene, preset="draft", shading="lit")
+    assert scene.cycles.samples == PRESETS["draft"].samples and not scene.cycles.use_denoising
+    assert scene.cycles.volume_bounces == 0 and scene.cycles.max_bounces == 0
+
+
+def test_an_unknown_shading_is_refused(blender) -> None:
+    with pytest.raises(ArgumentError, match="shading must be one of emission, lit, lit-traced"):
+        cfg(blender.data.scenes[0], shading="glossy")
 
 
 # --- the user's own settings are kept ---------------------------------------------------------
@@ -344,7 +353,8 @@ def test_kept_world_and_cycles_settings_stay_the_users(blender) -> None:
     assert (scene.render.resolution_x, scene.render.resolution_y) == (40, 30)
     # another preset or shading is pending again; an explicit --samples always applies
     assert preset_pending(scene, replace(settings, preset="final"))
-    assert preset_pending(scene, replace(settings, lit=True))
+    assert preset_pending(scene, replace(settings, shading="lit"))
+    assert preset_pending(scene, replace(settings, shading="lit-traced"))
     configure_render(scene, replace(settings, samples=5), apply_preset=False, keep_world=True)
     assert scene.cycles.samples == 5
     # a plain Background is recoloured under keep_world; keep_world=False replaces any world

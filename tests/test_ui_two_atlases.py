@@ -84,8 +84,10 @@ def test_a_lit_atlas_beside_the_chosen_emission_one_renders_clean(two_atlases, t
     pair = tmp_path / "pair.png"
     assert bpy.ops.label_volumes.render_still(filepath=str(pair)) == {"FINISHED"}
     assert scene[APPLIED_PRESET_PROP] == "draft:lit"  # the settings used were the lit ones
-    assert scene.cycles.samples == PRESETS["draft"].lit_samples
-    assert scene.cycles.use_denoising and scene.cycles.max_bounces > 0
+    # fast lit: emission-absorption from the light grid, at emission's samples and bounces
+    assert scene.cycles.samples == PRESETS["draft"].samples
+    assert scene.cycles.max_bounces == 0
+    assert any(o.type == "LIGHT" for o in scene.objects)  # a sun added: lit shading needs one
     both = _render_pixels(bpy, pair)[..., :3]
 
     atlas_mod.remove_atlas(two_atlases["flat"].folder)  # the lit atlas alone

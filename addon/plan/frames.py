@@ -59,6 +59,8 @@ class Frame:
     orbit_deg: float | None = None
     save_blend: Path | None = None  # the job's scene, saved after its last frame
     animated: bool = False  # a frame of an animation: sidecar written, skipped when done
+    #: A still of a TOML batch: sidecar written and skipped when done, as a frame is.
+    resumable: bool = False
 
     @property
     def path(self) -> Path:
@@ -218,9 +220,10 @@ def settings_hash(frame: Frame) -> str:
 
 
 def write_sidecar(frame: Frame) -> Path | None:
-    """Record beside the rendered image of an animation's frame which frame it is and its
-    settings hash (a still gets no sidecar: it is rendered anew every time)."""
-    if not frame.animated:
+    """Record beside the rendered image of an animation's frame (or a still of a TOML batch)
+    which frame it is and its settings hash (a still of the command line gets no sidecar: it
+    is rendered anew every time)."""
+    if not (frame.animated or frame.resumable):
         return None
     path = sidecar_path(frame.path)
     record = {"frame": frame.frame, "settings": settings_hash(frame), "version": __version__}
@@ -236,9 +239,10 @@ def write_sidecar(frame: Frame) -> Path | None:
 
 
 def is_done(frame: Frame) -> bool:
-    """Whether the animation frame's image exists with a sidecar of the same frame and
-    settings (and the job's saved scene, for its last frame); never for a still."""
-    if not frame.animated or not frame.path.is_file():
+    """Whether the animation frame's (or a TOML batch's still's) image exists with a sidecar
+    of the same frame and settings (and the job's saved scene, for its last frame); never for
+    a still of the command line."""
+    if not (frame.animated or frame.resumable) or not frame.path.is_file():
         return False
     if frame.save_blend is not None and not frame.save_blend.is_file():
         return False

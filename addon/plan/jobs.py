@@ -78,11 +78,23 @@ class RenderSettings:
     samples: int | None = None
     background: tuple[float, float, float] | None = DEFAULT_BACKGROUND
     transparent: bool = False
-    lit: bool = False
+    #: emission, lit (emission-absorption from a light grid) or lit-traced (scattering).
+    shading: str = "emission"
     compositing: str = "linear"
     threads: int | None = None
     denoise: bool | None = None
     device: str = DEFAULT_DEVICE
+
+    @property
+    def lit(self) -> bool:
+        """Whether lights matter (a light is added where the scene has none)."""
+        return self.shading != "emission"
+
+    @property
+    def traced(self) -> bool:
+        """Whether the render path-traces scattering (lit-traced: the lit samples, bounces and
+        denoising of the preset)."""
+        return self.shading == "lit-traced"
 
     def check(self) -> None:
         """Raise ArgumentError (one line) on any value a render cannot use."""
@@ -98,6 +110,10 @@ class RenderSettings:
             raise ArgumentError(f"samples must be a whole number >= 1, got {self.samples!r}")
         if self.threads is not None and not (is_whole(self.threads) and self.threads >= 1):
             raise ArgumentError(f"threads must be a whole number >= 1, got {self.threads!r}")
+        if self.shading not in SHADINGS:
+            raise ArgumentError(
+                f"shading must be one of {', '.join(SHADINGS)}, got {self.shading!r}"
+            )
         if self.device not in DEVICES:
             raise ArgumentError(f"device must be one of {', '.join(DEVICES)}, got {self.device!r}")
         if self.compositing not in COMPOSITINGS:
@@ -178,7 +194,7 @@ class RenderJob:
             samples=self.samples,
             background=None if self.transparent else self.background,
             transparent=self.transparent,
-            lit=self.shading == "lit",
+            shading=self.shading,
             compositing=self.compositing,
             device=self.device,
         )

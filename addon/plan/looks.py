@@ -22,7 +22,9 @@ __all__ = [
     "parse_display_item",
 ]
 
-SHADING_MODES = ("emission", "lit")
+#: emission: VTK's look; lit: lit by the scene's lights with shadows, as emission-absorption
+#: from a precomputed light grid (the cost of emission); lit-traced: the same path-traced.
+SHADING_MODES = ("emission", "lit", "lit-traced")
 COMPOSITING_MODES = ("linear", "display")
 
 DEFAULT_COLOR_SRGB = (1.0, 1.0, 1.0)

@@ -100,8 +100,8 @@ class RenderPreset:
     filter_width: float = 1.0
     use_adaptive_sampling: bool = False
     adaptive_threshold: float = 0.0
-    #: Samples for ``lit`` shading, always denoised: scattering is noisy where emission is not
-    #: (the sample cut open, 256 px: 1 spp is speckled, 8 spp denoised is clean, 7.6 s).
+    #: Samples for ``lit-traced`` shading, always denoised: scattering is noisy where emission
+    #: is not (the sample cut open, 256 px: 1 spp is speckled, 8 spp denoised is clean, 7.6 s).
     lit_samples: int = 8
     #: What the preset is for, the end of its tooltip.
     purpose: str = ""
@@ -171,7 +171,7 @@ def describe_preset(name: str) -> str:
     text = (
         f"{_samples(p.samples)}, ray-march step rate {p.volume_step_rate:g}, "
         f"{'denoised' if p.use_denoising else 'no denoising'}; "
-        f"lit shading: {_samples(p.lit_samples)}, denoised"
+        f"lit-traced shading: {_samples(p.lit_samples)}, denoised"
     )
     return f"{text}: {p.purpose}" if p.purpose else text
 

@@ -4,11 +4,13 @@ value checked for its kind, the job as a whole by :func:`.checks.check_job`.
 
 from __future__ import annotations
 
+import difflib
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from ...convert.errors import ArgumentError
+from ...convert.errors import ArgumentError, InputError, LabelVolumesError
 from .animation import ANIMATION_KEYS, parse_keys
 from .checks import check_job
 from .jobs import (
@@ -25,7 +27,7 @@ from .looks import DISPLAY_MODES
 from .numbers import is_number, is_whole, vector
 from .presets import PRESET_NAMES
 
-__all__ = ["KEYS", "job_from_values"]
+__all__ = ["KEYS", "all_at_once", "did_you_mean", "job_from_values", "job_problems"]
 
 
 #: Every option a job takes and the kind of value it needs.
@@ -53,6 +55,21 @@ KEYS["turntable_axis"] = "choice"
 KEYS["device"] = "choice"
 _CHOICES["device"] = DEVICES
 _CHOICES["turntable_axis"] = TURNTABLE_AXIS_NAMES
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the choice closest to a misspelled ``word``, else ""."""
+    close = difflib.get_close_matches(str(word), list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def all_at_once(problems: list[LabelVolumesError]) -> LabelVolumesError:
+    """One error listing ``problems`` (one line each): an ArgumentError (exit code 2) where
+    any is one, else an InputError (exit code 1)."""
+    lines = [str(p) for p in problems]
+    text = lines[0] if len(lines) == 1 else f"{len(lines)} problems:\n  " + "\n  ".join(lines)
+    bad_arguments = any(isinstance(p, ArgumentError) for p in problems)
+    return ArgumentError(text) if bad_arguments else InputError(text)
 
 
 def _vector(key: str, v: Any, n: int, where: str) -> tuple[float, ...]:
@@ -86,6 +103,7 @@ def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
         if v not in _CHOICES[key]:
             raise ArgumentError(
                 f"{where}: {key} must be one of {', '.join(_CHOICES[key])}, got {v!r}"
+                + did_you_mean(str(v), _CHOICES[key])
             )
         return v
     if kind == "size":
@@ -112,23 +130,52 @@ def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
 _FIELDS = {"structure": "structures", "clip_plane": "clip_planes"}
 
 
+def job_problems(
+    values: dict[str, Any], base_dir: Path, where: str
+) -> tuple[RenderJob | None, list[LabelVolumesError]]:
+    """(the checked job or None, every problem found): each unknown key (with "did you
+    mean"), each value of the wrong kind; then, where the values are all usable, the first
+    combination :func:`check_job` refuses."""
+    problems: list[LabelVolumesError] = [
+        ArgumentError(f"{where}: unknown key {k!r}{did_you_mean(k, KEYS)}")
+        for k in sorted(set(values) - set(KEYS))
+    ]
+    given = {}
+    for k, v in values.items():
+        if v is None or k not in KEYS:
+            continue
+        try:
+            given[k] = _value(k, v, where, base_dir)
+        except ArgumentError as exc:
+            problems.append(exc)
+    if "source" not in given and "source" not in values:
+        problems.append(
+            ArgumentError(f"{where}: SOURCE (a converted folder or label field) is needed")
+        )
+    if "output" not in given and "output" not in values:
+        problems.append(ArgumentError(f"{where}: -o/--output OUT.png is needed"))
+    if problems:
+        return None, problems
+    job = RenderJob(source=given.pop("source"), output=given.pop("output"))
+    for key, value in given.items():
+        setattr(job, _FIELDS.get(key, key), value)
+    try:
+        check_job(job, where)
+    except LabelVolumesError as exc:
+        return None, [exc]
+    return job, []
+
+
 def job_from_values(values: dict[str, Any], base_dir: Path, where: str) -> RenderJob:
     """A checked job from option values; relative paths are taken from ``base_dir``.
 
     Unknown keys, values of the wrong kind (``transparent = "no"``, ``turntable = 2.7``) and
-    every combination :func:`check_job` refuses raise ArgumentError (exit code 2); a missing
-    source or colour table raises InputError (exit code 1).
+    every combination :func:`check_job` refuses raise ArgumentError (exit code 2), every
+    problem of the values listed at once (:func:`job_problems`); a missing source or colour
+    table raises InputError (exit code 1).
     """
-    unknown = sorted(set(values) - set(KEYS))
-    if unknown:
-        raise ArgumentError(f"{where}: unknown keys {unknown}")
-    given = {k: _value(k, v, where, base_dir) for k, v in values.items() if v is not None}
-    if "source" not in given:
-        raise ArgumentError(f"{where}: SOURCE (a converted folder or label field) is needed")
-    if "output" not in given:
-        raise ArgumentError(f"{where}: -o/--output OUT.png is needed")
-    job = RenderJob(source=given.pop("source"), output=given.pop("output"))
-    for key, value in given.items():
-        setattr(job, _FIELDS.get(key, key), value)
-    check_job(job, where)
+    job, problems = job_problems(values, base_dir, where)
+    if problems:
+        raise all_at_once(problems)
+    assert job is not None
     return job

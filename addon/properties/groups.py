@@ -46,7 +46,17 @@ from .updates import set_look, set_look_of_all, suspended, updates_suspended
 
 SHADING_ITEMS = [
     ("emission", "Emission", "Colour is emitted, light only absorbed (VTK with shading off)"),
-    ("lit", "Lit", "Colour is the scattering albedo, lit by lights and the world"),
+    (
+        "lit",
+        "Lit",
+        "Colour is the scattering albedo, lit by the sun lights and the world with "
+        "shadows, at about emission's cost (the light each voxel receives is precomputed)",
+    ),
+    (
+        "lit-traced",
+        "Lit (traced)",
+        "The lit look path-traced: every light kind, slower, noisier at few samples",
+    ),
 ]
 PRESET_ITEMS = preset_items()  # names and tooltips from the one preset table
 DEVICE_ITEMS = [

@@ -13,7 +13,7 @@ import math
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ...convert.cache import convert_into_cache
@@ -40,6 +40,8 @@ class BatchOptions:
     task_frames: int | None = None
     verbose: bool = False
     rerender: bool = False  # render animation frames even where already rendered
+    #: Stills too are skipped where already rendered with the same settings (a TOML batch's).
+    resume_stills: bool = False
     #: Stop at the first job that fails (raising its error) instead of going on with the rest.
     fail_fast: bool = False
 
@@ -73,6 +75,8 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> Bat
     _check_selectors(jobs)
     start = time.perf_counter()
     everything = batch_frames(jobs)
+    if options.resume_stills:
+        everything = [f if f.animated else replace(f, resumable=True) for f in everything]
     movies = movies_of(jobs, everything)
     check_movies(jobs, movies)
     numbers = select_frames(len(everything), options.frames, options.shard)

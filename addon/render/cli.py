@@ -38,7 +38,7 @@ from ..plan.looks import (
 )
 from ..plan.output_paths import image_suffixes
 from ..plan.presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
-from ..plan.values import KEYS, job_from_values
+from ..plan.values import KEYS, all_at_once, job_from_values, job_problems
 from ..plan.vtk_camera import DEFAULT_VIEW_ANGLE_DEG
 from .batch import BatchOptions, run_batch
 
@@ -89,7 +89,13 @@ def _add_look(p: argparse.ArgumentParser) -> None:
         help=f"default {DEFAULT_PRESET}; "
         + "; ".join(f"{name}: {describe_preset(name)}" for name in PRESET_NAMES),
     )
-    p.add_argument("--shading", choices=SHADINGS, help="emission (VTK, default) or lit")
+    p.add_argument(
+        "--shading",
+        choices=SHADINGS,
+        help="emission (VTK, default); lit: lit by the scene's sun lights and world with "
+        "shadows, at about emission's cost (a precomputed light grid); lit-traced: the same "
+        "path-traced (the preset's lit samples, slower)",
+    )
     p.add_argument(
         "--compositing",
         choices=COMPOSITINGS,
@@ -194,7 +200,9 @@ def add_farm_arguments(p: argparse.ArgumentParser) -> None:
         "--dask", metavar="ADDRESS", help="render on a Dask cluster (tcp://host:8786 or local:N)"
     )
     g.add_argument(
-        "--rerender", action="store_true", help="render frames again even where already rendered"
+        "--rerender",
+        action="store_true",
+        help="render frames (and a --scene batch's stills) again even where already rendered",
     )
     g.add_argument(
         "--fail-fast",
@@ -239,14 +247,16 @@ def _scene_jobs(path: Path, cli: dict[str, Any]) -> list[RenderJob]:
                 f"{option} names one file, but {path} has {len(entries)} [[render]] tables: "
                 f"write {key} in each table instead"
             )
-    return [
-        job_from_values(
-            {**base, **{k.replace("-", "_"): v for k, v in entry.items()}, **cli},
-            base_dir=path.parent,
-            where=f"{path} [[render]] {n}",
-        )
-        for n, entry in enumerate(entries, start=1)
-    ]
+    jobs, problems = [], []
+    for n, entry in enumerate(entries, start=1):  # every table checked, all problems listed
+        values = {**base, **{k.replace("-", "_"): v for k, v in entry.items()}, **cli}
+        where = f"{path} [[render]] {n}"
+        job, found = job_problems(values, base_dir=path.parent, where=where)
+        jobs.append(job)
+        problems += [e if str(e).startswith(where) else type(e)(f"{where}: {e}") for e in found]
+    if problems:
+        raise all_at_once(problems)
+    return jobs
 
 
 def _read_scene(path: Path) -> dict[str, Any]:
@@ -290,6 +300,7 @@ def batch_options(args: argparse.Namespace) -> BatchOptions:
         verbose=args.verbose,
         rerender=args.rerender,
         fail_fast=args.fail_fast,
+        resume_stills=args.scene is not None,
     )
     options.check()
     return options

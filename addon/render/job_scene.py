@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 from ...convert.cache import convert_into_cache
@@ -22,7 +23,7 @@ from ..scene import atlas as atlas_mod
 from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from ..scene.build import apply_clips, apply_looks, ensure_default_light
-from ..scene.combined.volume import discard_combined, prepare_volumes
+from ..scene.combined.volume import Volumes, discard_combined, prepare_volumes
 from .device import DEVICE_PROP
 from .settings import configure_render
 
@@ -54,7 +55,8 @@ def build_scene(
     apply_clips(atlas, job)
     prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
     _tell_device(scene, job, say)
-    prepare_volumes(scene, say)  # the scene is the command line's own: nothing to give back
+    volumes = prepare_volumes(scene, say)  # the command line's own scene: nothing to give back
+    trace_where_needed(scene, job.render_settings, volumes, apply_preset=True, keep_world=False)
     surfaces.prepare_scene(scene, atlas.root)
     return atlas
 
@@ -86,16 +88,43 @@ def prepare_render(
     return applied
 
 
+def trace_where_needed(
+    scene: Any,
+    settings: RenderSettings,
+    volumes: list[Volumes],
+    *,
+    apply_preset: bool,
+    keep_world: bool,
+) -> bool:
+    """Lit shading path-traced (the render set up as ``lit-traced``) where an atlas's lit
+    volumes could not have a light grid (``Volumes.traced`` says why, in its line); True
+    where that happened."""
+    if settings.shading != "lit" or not any(v.traced for v in volumes):
+        return False
+    traced = replace(settings, shading="lit-traced")
+    prepare_render(scene, traced, apply_preset=apply_preset, keep_world=keep_world)
+    return True
+
+
 @contextlib.contextmanager
-def combined_volumes(scene: Any, say: Say = say_nothing) -> Iterator[None]:
+def combined_volumes(
+    scene: Any,
+    say: Say = say_nothing,
+    settings: RenderSettings | None = None,
+    *,
+    apply_preset: bool = False,
+) -> Iterator[None]:
     """Within: each atlas of ``scene`` renders its volumes as one combined volume where its
     look allows (grids built, or found in the render cache, for the look as it is now; see
     :mod:`..scene.combined.volume`). On leaving, the combined volumes are removed again and
     the structures render as their own objects: a scene the user keeps (the panel's) never
     holds a combined volume that a later edit would leave stale for Blender's own render or
-    a saved file."""
+    a saved file. With ``settings`` (the render's, as prepared with ``apply_preset``), lit
+    shading is path-traced where some atlas needs it (:func:`trace_where_needed`)."""
     try:
-        prepare_volumes(scene, say)
+        volumes = prepare_volumes(scene, say)
+        if settings is not None:
+            trace_where_needed(scene, settings, volumes, apply_preset=apply_preset, keep_world=True)
         yield
     finally:
         for root in objects.atlas_roots(scene):
@@ -125,9 +154,16 @@ def panel_render_settings(scene: Any, root: Any | None) -> RenderSettings:
         device=str(s.render_device),
         background=None if transparent else tuple(float(c) for c in s.background),
         transparent=transparent,
-        lit=any(r.label_volumes.shading == "lit" for r in shown),
+        shading=_shading_of(shown),
         compositing=compositing,
     )
+
+
+def _shading_of(shown: list[Any]) -> str:
+    """The one shading of the settings for the atlases ``shown``: lit-traced where any is,
+    else lit where any is, else emission."""
+    modes = {r.label_volumes.shading for r in shown}
+    return next((m for m in ("lit-traced", "lit") if m in modes), "emission")
 
 
 def _visible_roots(scene: Any) -> list[Any]:

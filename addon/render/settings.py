@@ -99,7 +99,7 @@ def set_world_color(
 
 
 def _preset_key(settings: RenderSettings) -> str:
-    return f"{settings.preset}:{'lit' if settings.lit else 'emission'}"
+    return f"{settings.preset}:{settings.shading}"
 
 
 def applied_preset(scene: Any) -> str | None:
@@ -188,7 +188,7 @@ def configure_render(
 def _preset_in_effect(settings: RenderSettings) -> RenderPreset:
     """The preset row with the settings' own samples and denoising (and lit shading's)."""
     p = PRESETS[settings.preset]
-    if settings.lit:
+    if settings.traced:
         p = replace(p, samples=p.lit_samples, use_denoising=True)
     if settings.samples is not None:
         p = replace(p, samples=int(settings.samples))
@@ -266,7 +266,7 @@ def _apply_preset(scene: Any, p: RenderPreset, settings: RenderSettings) -> None
     cy.volume_biased = True
     cy.volume_step_rate = p.volume_step_rate
     cy.volume_max_steps = p.volume_max_steps
-    for key, value in BOUNCES[bool(settings.lit)].items():
+    for key, value in BOUNCES[settings.traced].items():
         setattr(cy, key, value)
     cy.pixel_filter_type = p.pixel_filter_type
     cy.filter_width = p.filter_width

@@ -192,7 +192,7 @@ def follow_volume_look(root: Any) -> None:
     tree = material.node_tree
     if CLIP_NODE in tree.nodes and tree.nodes[CLIP_NODE].node_tree is None:
         tree.nodes[CLIP_NODE].node_tree = clip_group(root)
-    lit = materials.shading(volume) == "lit"
+    lit = materials.shading(volume) != "emission"
     node = tree.nodes[LIT_NODE].outputs[0]
     if node.default_value != (1.0 if lit else 0.0):
         node.default_value = 1.0 if lit else 0.0

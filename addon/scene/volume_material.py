@@ -47,7 +47,9 @@ from ...convert.grids.combine import (
     EMISSION_GRID,
     EXTINCTION_EXEMPT_GRID,
     EXTINCTION_GRID,
+    channel_grids,
 )
+from ...convert.grids.shadow import LIGHT_GRID
 from ...convert.manifest import GRID_NAME
 from ..plan.looks import COMPOSITING_MODES, SHADING_MODES
 from . import nodes as nd
@@ -65,6 +67,8 @@ EDGE_PROP = "lv_edge_strength"
 
 
 LIT_NODE = "Lit"
+#: On the combined material: 1 where the emission is lit by the combined file's light grid.
+SHADOWED_NODE = "Shadowed"
 EDGE_NODE = "Edge Strength"
 CLIP_NODE = "Clip Mask"
 
@@ -189,15 +193,20 @@ def use_clip_group(material: Any, group: Any) -> None:
 
 
 def set_shading(material: Any, mode: str) -> None:
-    """Switch the whole atlas between ``"emission"`` (VTK shading off) and ``"lit"``.
+    """Switch the whole atlas between ``"emission"`` (VTK shading off), ``"lit"`` and
+    ``"lit-traced"``.
 
     emission: colour is emitted, light is only absorbed, lights and world do not matter.
-    lit: colour is the scattering albedo, no emission, lit by lights and world with shadows.
+    lit-traced: colour is the scattering albedo, no emission, lit by lights and world with
+    shadows, path-traced. lit: the same look rendered as emission-absorption from the light
+    each voxel receives (the combined volume's light grid, :mod:`....convert.grids.shadow`);
+    a structure's own object, which has no light grid, scatters as under lit-traced.
     """
     if mode not in SHADING_MODES:
         raise ValueError(f"shading mode must be one of {SHADING_MODES}, got {mode!r}")
     material[SHADING_PROP] = mode
-    material.node_tree.nodes[LIT_NODE].outputs[0].default_value = 1.0 if mode == "lit" else 0.0
+    scatters = 0.0 if mode == "emission" else 1.0
+    material.node_tree.nodes[LIT_NODE].outputs[0].default_value = scatters
 
 
 COMPOSITING_PROP = "lv_compositing"
@@ -245,8 +254,15 @@ def assign_material(obj: Any, material: Any) -> None:
 
 # --- the combined volume's material ---------------------------------------------------------
 
-#: The combined volume's grids, in the order its material reads them.
-COMBINED_GRIDS = (EXTINCTION_GRID, EMISSION_GRID, EXTINCTION_EXEMPT_GRID, EMISSION_EXEMPT_GRID)
+
+def _emission_grids(tree: Any, label: str, emission: str, y: float) -> Any:
+    """A Combine XYZ node of the three float grids of ``emission`` (its RGB, per mm)."""
+    node = nd.add_node(tree, "ShaderNodeCombineXYZ", label, (-1000, y))
+    for n, (grid, socket) in enumerate(zip(channel_grids(emission), "XYZ", strict=True)):
+        channel = nd.attribute_node(tree, f"{label} {'RGB'[n]}", grid, (-1200, y - 60 * n),
+                                    "GEOMETRY")  # fmt: skip
+        nd.link(tree, channel, "Fac", node, socket)
+    return node
 
 
 def _build_combined(material: Any, clip_group: Any) -> None:
@@ -257,24 +273,29 @@ def _build_combined(material: Any, clip_group: Any) -> None:
     and m the clip mask: ext = E m + E', emission = S m + S'. Emission mode: Volume Absorption
     of ext (colour black) plus Emission of colour emission, strength 1, which is what the
     structures' material gives summed over them (Principled Volume with black colours does
-    exactly this); lit mode: Principled Volume of Density ext and scattering Color emission /
-    ext (0 where ext is 0). A Mix Shader picks the mode from the Lit value, which Cycles folds
-    away: only the chosen branch is evaluated, the emission one without a division.
+    exactly this); lit-traced: Principled Volume of Density ext and scattering Color
+    emission / ext (0 where ext is 0). A Mix Shader picks the mode from the Lit value, which
+    Cycles folds away: only the chosen branch is evaluated, the emission one without a
+    division. Fast lit is the emission branch with emission times the light grid (the light
+    each voxel receives, :mod:`....convert.grids.shadow`), switched on by the Shadowed value.
     """
     tree = material.node_tree
     nd.clear(tree)
     add = nd.add_node
-    ext_c, emit_c, ext_u, emit_u = (
-        nd.attribute_node(tree, label, grid, (-1000, y), "GEOMETRY")
-        for label, grid, y in zip(
-            ("Extinction Grid", "Emission Grid", "Extinction Exempt Grid", "Emission Exempt Grid"),
-            COMBINED_GRIDS, (500, 200, 350, 0), strict=True,
-        )
-    )  # fmt: skip
+    light = nd.attribute_node(tree, "Light Grid", LIGHT_GRID, (-1000, -150), "GEOMETRY")
+    shadowed = add(tree, "ShaderNodeValue", SHADOWED_NODE, (-1000, -350), outputs={0: 0.0})
+    ext_c = nd.attribute_node(tree, "Extinction Grid", EXTINCTION_GRID, (-1000, 500), "GEOMETRY")
+    ext_u = nd.attribute_node(tree, "Extinction Exempt Grid", EXTINCTION_EXEMPT_GRID,
+                              (-1000, 350), "GEOMETRY")  # fmt: skip
+    emit_c = _emission_grids(tree, "Emission Grid", EMISSION_GRID, 200)
+    emit_u = _emission_grids(tree, "Emission Exempt Grid", EMISSION_EXEMPT_GRID, 0)
     clip = add(tree, "ShaderNodeGroup", CLIP_NODE, (-1000, 700), node_tree=clip_group)
     lit = add(tree, "ShaderNodeValue", LIT_NODE, (-400, 600), outputs={0: 0.0})
     ext = nd.math_node(tree, "Extinction", "MULTIPLY_ADD", (-700, 500))
     emit = add(tree, "ShaderNodeVectorMath", "Emission", (-700, 150), operation="MULTIPLY_ADD")
+    received = add(tree, "ShaderNodeMix", "Light Received", (-700, -150), data_type="VECTOR",
+                   inputs={"A": (1.0, 1.0, 1.0)})  # fmt: skip
+    lit_emit = add(tree, "ShaderNodeVectorMath", "Lit Emission", (-450, 150), operation="MULTIPLY")
     albedo = add(tree, "ShaderNodeVectorMath", "Albedo", (-450, -100), operation="DIVIDE")
     absorb = add(tree, "ShaderNodeVolumeAbsorption", "Absorption", (-200, 450),
                  inputs={"Color": (0.0, 0.0, 0.0, 1.0)})  # fmt: skip
@@ -295,7 +316,11 @@ def _build_combined(material: Any, clip_group: Any) -> None:
             (clip, MASK_SOCKET, emit, 1),
             (emit_u, "Vector", emit, 2),
             (ext, "Value", absorb, "Density"),
-            (emit, "Vector", glow, "Color"),
+            (shadowed, 0, received, "Factor"),
+            (light, "Vector", received, "B"),
+            (emit, "Vector", lit_emit, 0),
+            (received, "Result", lit_emit, 1),
+            (lit_emit, "Vector", glow, "Color"),
             (absorb, "Volume", emission, 0),
             (glow, "Emission", emission, 1),
             (emit, "Vector", albedo, 0),
@@ -319,7 +344,7 @@ def combined_material(name: str, clip_group: Any) -> Any:
     if material is None:
         material = bpy.data.materials.new(name)
         _build_combined(material, clip_group)
-    elif material.node_tree.nodes.get(CLIP_NODE) is None:
+    elif None in (material.node_tree.nodes.get(n) for n in (CLIP_NODE, SHADOWED_NODE)):
         _build_combined(material, clip_group)
     node = material.node_tree.nodes[CLIP_NODE]
     if node.node_tree != clip_group:
@@ -332,8 +357,13 @@ def combined_material(name: str, clip_group: Any) -> Any:
     return material
 
 
-def follow_atlas_material(combined: Any, atlas_material: Any) -> None:
-    """Give the combined volume's material the atlas material's shading (emission or lit)."""
+def follow_atlas_material(combined: Any, atlas_material: Any, *, light_grid: bool) -> None:
+    """Give the combined volume's material the atlas material's shading: emission; lit as
+    emission times the light grid where the combined file has one (``light_grid``), else
+    path-traced scattering (lit-traced, and lit where no light grid could be made)."""
     mode = shading(atlas_material)
     combined[SHADING_PROP] = mode
-    combined.node_tree.nodes[LIT_NODE].outputs[0].default_value = 1.0 if mode == "lit" else 0.0
+    nodes = combined.node_tree.nodes
+    fast = mode == "lit" and light_grid
+    nodes[LIT_NODE].outputs[0].default_value = 0.0 if mode == "emission" or fast else 1.0
+    nodes[SHADOWED_NODE].outputs[0].default_value = 1.0 if fast else 0.0

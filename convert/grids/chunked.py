@@ -14,6 +14,7 @@ Peak memory is one chunk plus the voxel indices of the labels whose slabs are be
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from typing import Any
@@ -76,9 +77,19 @@ class ChunkedLabels:
                 for i0 in range(0, ni, ci):
                     key = (*self.prefix, slice(k0, min(k0 + ck, nk)),
                            slice(j0, min(j0 + cj, nj)), slice(i0, min(i0 + ci, ni)))  # fmt: skip
-                    block = _as_labels(np.asarray(self.array[key]), self.name)
+                    raw = _read_chunk(self.array, key, self.name, (i0, j0, k0))
+                    block = _as_labels(raw, self.name)
                     slab.append(((i0, j0, k0), block.transpose(2, 1, 0)))
             yield slab
+
+
+def _read_chunk(array: object, key: tuple, name: str, ijk: tuple[int, int, int]) -> np.ndarray:
+    """One chunk's values; InputError naming the chunk where its stored bytes are damaged
+    (the codecs' RuntimeError, ValueError or OSError)."""
+    try:
+        return np.asarray(array[key])  # type: ignore[index]
+    except (RuntimeError, ValueError, OSError, EOFError, KeyError, zlib.error) as exc:
+        raise InputError(f"{name}: cannot read the chunk at voxel {ijk} ({exc})") from None
 
 
 def _as_labels(raw: np.ndarray, name: str) -> np.ndarray:
@@ -119,6 +130,8 @@ def survey(labels: ChunkedLabels) -> Survey:
             v, c = np.unique(block, return_counts=True)
             values.append(v)
             counts.append(c)
+        if not values:
+            continue
         v = np.concatenate(values)
         c = np.concatenate(counts)
         order = np.argsort(v, kind="stable")

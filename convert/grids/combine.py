@@ -44,18 +44,31 @@ __all__ = [
     "EXTINCTION_GRID",
     "CombinedGrids",
     "Part",
+    "channel_grids",
     "combine_grids",
     "combined_file",
     "combined_key",
     "prune_combined",
+    "write_grids",
 ]
 
 EXTINCTION_GRID = "extinction"
 EMISSION_GRID = "emission"
 EXTINCTION_EXEMPT_GRID = "extinction_exempt"
 EMISSION_EXEMPT_GRID = "emission_exempt"
+#: The emission is three float grids, ``emission_r``, ``emission_g``, ``emission_b``: Cycles
+#: holds a float grid sparse (NanoVDB) but took a Vec3 grid's whole box (measured on 4,000
+#: cells: 2.1 GB for a Vec3 emission grid, 0.4 GB for each float one).
+CHANNELS = ("r", "g", "b")
+
+
+def channel_grids(emission: str) -> tuple[str, str, str]:
+    """The three grids of emission grid ``emission`` (:data:`EMISSION_GRID` or the exempt)."""
+    return tuple(f"{emission}_{c}" for c in CHANNELS)  # type: ignore[return-value]
+
+
 #: Bump when what the grids hold changes: old combined files are then never reused.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 #: Voxels along i summed at a time (a slab of the union box), at most; fewer where the slab's
 #: sums would take more than :data:`SLAB_BYTES` (4 float channels, clipped and exempt).
 SLAB_VOXELS = 32
@@ -111,25 +124,42 @@ def combined_key(parts: Sequence[Part]) -> str:
 @dataclass
 class _Loaded:
     part: Part
-    grid: object
     #: The grid's own index of the first grid's index 0 (grids may be placed by their
     #: transforms' translations, whole voxels apart).
     shift: np.ndarray
     lo: np.ndarray  # active box, in the first grid's index space
     hi: np.ndarray  # inclusive
+    grid_name: str = GRID_NAME
+    #: The grid while the slabs it crosses are summed (read on first use, then let go: a
+    #: grid's tree costs about 350 KB however small it is, 1.4 GB for 4,000 cells).
+    grid: object | None = None
+
+    def tree(self) -> object:
+        """The grid, read from its file where not read yet."""
+        if self.grid is None:
+            self.grid = openvdb().read(str(self.part.file), self.grid_name)
+        return self.grid
 
 
 def _load(parts: Sequence[Part], grid_name: str) -> list[_Loaded]:
-    """Every part with some extinction and active voxels, its grid and its active box; all
-    grids must share one voxel lattice (the same axes, origins whole voxels apart)."""
+    """Every part with some extinction and active voxels, with its active box (from the
+    file's metadata: the grids are read later, a slab at a time); all grids must share one
+    voxel lattice (the same axes, origins whole voxels apart)."""
     vdb = openvdb()
     loaded: list[_Loaded] = []
     reference = None
     for part in parts:
         if not part.extinction > 0.0:
             continue
-        grid = vdb.read(str(part.file), grid_name)
-        if grid.empty():
+        grid = vdb.readGridMetadata(str(part.file), grid_name)
+        try:
+            count = int(grid["file_voxel_count"])  # type: ignore[index]
+            lo, hi = grid["file_bbox_min"], grid["file_bbox_max"]  # type: ignore[index]
+        except KeyError:  # written without its statistics: read it to know
+            tree = vdb.read(str(part.file), grid_name)
+            count = int(tree.activeVoxelCount())
+            lo, hi = tree.evalActiveVoxelBoundingBox()
+        if count == 0:
             continue
         frame = _frame(grid)
         if reference is None:
@@ -139,8 +169,7 @@ def _load(parts: Sequence[Part], grid_name: str) -> list[_Loaded]:
             raise ValueError(
                 f"{part.file}: its grid's transform differs from the other structures'"
             )
-        lo, hi = grid.evalActiveVoxelBoundingBox()
-        loaded.append(_Loaded(part, grid, shift, np.array(lo) - shift, np.array(hi) - shift))
+        loaded.append(_Loaded(part, shift, np.array(lo) - shift, np.array(hi) - shift, grid_name))
     return loaded
 
 
@@ -193,10 +222,12 @@ class _Slab:
 
 def _new_grids(exempt: bool, transform: object) -> dict[str, object]:
     vdb = openvdb()
-    names = [EXTINCTION_GRID, EMISSION_GRID, EXTINCTION_EXEMPT_GRID, EMISSION_EXEMPT_GRID]
+    names = [EXTINCTION_GRID, *channel_grids(EMISSION_GRID)]
+    if exempt:
+        names += [EXTINCTION_EXEMPT_GRID, *channel_grids(EMISSION_EXEMPT_GRID)]
     grids: dict[str, object] = {}
-    for name in names if exempt else names[:2]:
-        grid = vdb.FloatGrid() if "extinction" in name else vdb.Vec3SGrid()
+    for name in names:
+        grid = vdb.FloatGrid()
         grid.name = name
         grid.transform = transform
         if "extinction" in name:
@@ -211,10 +242,9 @@ def _store(grids: dict[str, object], slab: _Slab, ijk: tuple[int, int, int]) -> 
         if sums is None:
             continue
         suffix = "_exempt" if exempt else ""
-        ext = np.ascontiguousarray(sums[0])
-        emit = np.ascontiguousarray(np.moveaxis(sums[1:], 0, -1))
-        grids[EXTINCTION_GRID + suffix].copyFromArray(ext, ijk=ijk, tolerance=0.0)  # type: ignore[attr-defined]
-        grids[EMISSION_GRID + suffix].copyFromArray(emit, ijk=ijk, tolerance=(0.0, 0.0, 0.0))  # type: ignore[attr-defined]
+        names = [EXTINCTION_GRID + suffix, *channel_grids(EMISSION_GRID + suffix)]
+        for name, plane in zip(names, sums, strict=True):
+            grids[name].copyFromArray(np.ascontiguousarray(plane), ijk=ijk, tolerance=0.0)  # type: ignore[attr-defined]
 
 
 def combine_grids(
@@ -227,7 +257,7 @@ def combine_grids(
 ) -> CombinedGrids:
     """Sum ``parts`` into the combined grids and write them to ``path`` (atomically).
 
-    Writes ``extinction`` (FloatGrid, per mm) and ``emission`` (Vec3SGrid, per mm) of the
+    Writes ``extinction`` and ``emission_r/g/b`` (FloatGrids, per mm) of the
     clipped parts, and where some part is exempt from clipping ``extinction_exempt`` and
     ``emission_exempt`` of those; grids share the parts' transform. Parts without extinction
     or active voxels are skipped. Raises ValueError where the parts' transforms differ.
@@ -237,7 +267,7 @@ def combine_grids(
     loaded = _load(parts, grid_name)
     exempt = any(not item.part.clipped for item in loaded)
     transform = (
-        loaded[0].grid.transform  # type: ignore[attr-defined]
+        openvdb().readGridMetadata(str(loaded[0].part.file), grid_name).transform
         if loaded
         else openvdb().createLinearTransform()
     )
@@ -260,23 +290,26 @@ def combine_grids(
                 shape = (i1 - i0 + 1, int(item.hi[1]) - j0 + 1, int(item.hi[2]) - k0 + 1)
                 block = np.zeros(shape, np.float32)
                 own = (i0 + int(item.shift[0]), j0 + int(item.shift[1]), k0 + int(item.shift[2]))
-                item.grid.copyToArray(block, ijk=own)  # type: ignore[attr-defined]
+                item.tree().copyToArray(block, ijk=own)  # type: ignore[attr-defined]
                 at = (slice(i0 - a, i1 - a + 1), slice(j0 - int(lo[1]), j0 - int(lo[1]) + shape[1]),
                       slice(k0 - int(lo[2]), k0 - int(lo[2]) + shape[2]))  # fmt: skip
                 slab.add(item.part, at, block)
                 biggest = max(biggest, 2 * block.nbytes)
             buffer_bytes = max(buffer_bytes, slab.nbytes + biggest)
             _store(grids, slab, (a, int(lo[1]), int(lo[2])))
+            for item in loaded:
+                if item.hi[0] < b:  # summed in full: its tree goes
+                    item.grid = None
     for grid in grids.values():
         for key, value in (metadata or {}).items():
             grid[key] = value  # type: ignore[index]
-    _write(path, list(grids.values()))
+    write_grids(path, list(grids.values()))
     active = sum(int(g.activeVoxelCount()) for g in grids.values())  # type: ignore[attr-defined]
     return CombinedGrids(path, len(loaded), active, time.perf_counter() - start,
                          path.stat().st_size, buffer_bytes)  # fmt: skip
 
 
-def _write(path: Path, grids: list[object]) -> None:
+def write_grids(path: Path, grids: list[object]) -> None:
     """Write ``grids`` to a temporary sibling of ``path``, then rename it into place."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".partial.vdb", dir=path.parent)

@@ -215,8 +215,11 @@ def read_label_field(
         raise InputError(
             f"{path}: the volume its header describes does not fit in memory"
         ) from None
-    except (OSError, EOFError, ValueError, IndexError, struct.error, zlib.error) as exc:
+    except (OSError, EOFError, ValueError, IndexError, ArithmeticError, struct.error,
+            zlib.error) as exc:  # fmt: skip
         raise InputError(f"{path}: cannot read the file ({exc})") from exc
+    except (KeyError, TypeError) as exc:  # metadata (JSON, TOML) of the wrong shape
+        raise InputError(f"{path}: its metadata is damaged ({type(exc).__name__}: {exc})") from exc
     labels = raw.data if isinstance(raw.data, ChunkedLabels) else as_labels(raw.data, path)
     spacing, origin, direction = geometry(raw.spacing, raw.origin, raw.direction, path)
     return LabelField(

@@ -3,6 +3,7 @@ the checks that turn voxel values and geometry into a valid :class:`LabelField`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -132,10 +133,49 @@ def spacing_and_direction(
 ) -> tuple[np.ndarray, np.ndarray]:
     """A 3x3 index-to-world matrix as the voxel spacing (its column lengths) and the direction
     cosines (its columns made unit); InputError ``{path}: {zero_column}`` for a zero column."""
+    if not np.all(np.isfinite(matrix)):
+        raise InputError(f"{path}: the header's geometry holds non-finite numbers")
     spacing = np.linalg.norm(matrix, axis=0)
     if np.any(spacing == 0):
         raise InputError(f"{path}: {zero_column}")
     return spacing, matrix / spacing
+
+
+#: Voxel spacings (mm) a header may give: 1 nm to 1 km; beyond, the header is damaged (and
+#: OpenVDB refuses the nearly singular transform).
+MIN_SPACING_MM = 1e-6
+MAX_SPACING_MM = 1e6
+MAX_ORIGIN_MM = 1e9
+
+
+def available_memory() -> int:
+    """Bytes of memory this machine can give now (Linux: MemAvailable; else the physical
+    memory; 0 where unknown)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def check_fits_memory(path: Path, voxels: int, item_bytes: int) -> None:
+    """Refuse, before reading, a volume whose voxels alone (the header's claim) exceed the
+    memory available: one line with the figures and what to do, instead of an allocation
+    that fails deep in a library or gets the process killed."""
+    needed = voxels * item_bytes
+    free = available_memory()
+    if free and needed > free:
+        raise InputError(
+            f"{path}: its header claims {voxels:,} voxels ({needed / 1e9:.3g} GB), more than "
+            f"the {free / 1e9:.3g} GB of memory available: a damaged header, or a volume to "
+            "convert on a larger machine or as OME-Zarr (read chunk by chunk)"
+        )
 
 
 def geometry(
@@ -149,6 +189,13 @@ def geometry(
         raise InputError(f"{path}: the header's geometry holds non-finite numbers")
     if np.any(s == 0):
         raise InputError(f"{path}: a voxel spacing is 0")
+    if np.any(np.abs(s) < MIN_SPACING_MM) or np.any(np.abs(s) > MAX_SPACING_MM):
+        raise InputError(
+            f"{path}: a voxel spacing of {np.abs(s).min():.3g} or {np.abs(s).max():.3g} mm is "
+            f"outside {MIN_SPACING_MM:g}..{MAX_SPACING_MM:g} mm (a damaged header?)"
+        )
+    if np.any(np.abs(o) > MAX_ORIGIN_MM):
+        raise InputError(f"{path}: an origin of {np.abs(o).max():.3g} mm (a damaged header?)")
     d = d * np.sign(s)[None, :]
     s = np.abs(s)
     if abs(np.linalg.det(d)) < 1e-6:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import re
 from pathlib import Path
 from typing import Any
@@ -98,7 +99,13 @@ def _read_classic(path: Path) -> Raw:
             "pip install tifffile"
         ) from None
     try:
-        data = tifffile.imread(path / "annotation.tiff")
+        quiet = logging.getLogger("tifffile")  # it logs each damaged tag it skips
+        level = quiet.level
+        quiet.setLevel(logging.CRITICAL)
+        try:
+            data = tifffile.imread(path / "annotation.tiff")
+        finally:
+            quiet.setLevel(level)
     except Exception as exc:  # tifffile raises many kinds for a damaged file
         raise InputError(f"{path / 'annotation.tiff'}: cannot read ({exc})") from None
     if data.ndim != 3:

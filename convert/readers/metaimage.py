@@ -9,13 +9,14 @@ checked against the file first.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
-from ._common import WIDE_INTEGERS, Raw, floats
+from ._common import WIDE_INTEGERS, Raw, check_fits_memory, floats
 
 _MET_SIZES = {
     "MET_CHAR": 1,
@@ -94,6 +95,7 @@ def read_metaimage(path: Path) -> Raw:
     code = header.get("AnatomicalOrientation", "").upper()
     space = "LPS" if _ORIENTATION_CODE.match(code) else "unknown"
 
+    check_fits_memory(path, math.prod(int(n) for n in dims), _MET_SIZES[etype])
     from .vtk_io import metaimage_voxels  # VTK is loaded only when a file is read
 
     data = metaimage_voxels(path, dims)  # type: ignore[arg-type]

@@ -22,6 +22,7 @@ its ``labels/`` group) given instead of one of its label images is refused, nami
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -114,6 +115,19 @@ def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | No
     arrays = [open_array(path / p) for p, _, _ in levels]
     chosen, note = _choose_level(arrays, [s for _, s, _ in levels], level, voxel_size, path)
     array = arrays[chosen]
+    sizes = [*tuple(array.shape), *tuple(array.chunks)]
+    if len(array.shape) != len(axes) or not all(isinstance(n, int) and n > 0 for n in sizes):
+        raise InputError(
+            f"{path}: its array's shape {tuple(array.shape)} and chunks {tuple(array.chunks)} "
+            f"must be positive whole numbers, one per axis ({len(axes)})"
+        )
+    stored = math.prod(int(n) for n in array.shape) * np.dtype(array.dtype).itemsize
+    if stored > MAX_ARRAY_BYTES:
+        raise InputError(
+            f"{path}: its array claims {stored / 1e12:.3g} TB ({tuple(array.shape)} voxels), "
+            f"beyond the {MAX_ARRAY_BYTES / 1e15:g} PB any label image here can be (a damaged "
+            ".zarray?)"
+        )
     for n, a in enumerate(axes[:-3]):
         if int(array.shape[n]) != 1:
             raise InputError(f"{path}: the {a['name']} axis has {array.shape[n]} entries, not 1")
@@ -123,6 +137,10 @@ def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | No
     origin = direction @ shift_kji[::-1]  # translation is along the index axes
     labels = ChunkedLabels(array, prefix=(0,) * (len(axes) - 3), name=str(path))
     return Raw(labels, spacing, origin, direction, _space(axes), _segments(attrs), [note])
+
+
+#: A label image's stored size at most (bytes): 1 PB, far beyond what converts in a day.
+MAX_ARRAY_BYTES = 10**15
 
 
 def _unit_mm(unit: Any, path: Path) -> float:

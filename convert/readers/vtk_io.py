@@ -7,6 +7,7 @@ the CLI and the add-on's file browser never load VTK.
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -43,6 +44,31 @@ def _captured_vtk_errors() -> Iterator[vtkStringOutputWindow]:
         vtkLogger.SetStderrVerbosity(vtkLogger.ConvertToVerbosity(previous_verbosity))
 
 
+@contextmanager
+def _silenced_streams() -> Iterator[list[str]]:
+    """Send what C++ code writes to the process's stdout and stderr (MetaIO's own ``std::cerr``
+    lines, which bypass VTK's output window) into a list of lines instead of the terminal."""
+    import sys
+    import tempfile
+
+    caught: list[str] = []
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 1)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield caught
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            caught += sink.read().decode(errors="replace").splitlines()
+
+
 def _vtk_error(window: vtkStringOutputWindow) -> str | None:
     """The first error message VTK wrote into ``window``, without its source-location noise."""
     text = window.GetOutput() or ""
@@ -62,9 +88,11 @@ def _read_image(reader: Any, path: Path) -> Any:
         InputError: with VTK's first error message (or error code), naming the file.
     """
     reader.SetFileName(str(path))
-    with _captured_vtk_errors() as window:
+    with _captured_vtk_errors() as window, _silenced_streams() as printed:
         reader.Update()
     message = _vtk_error(window)
+    if message is None and printed and reader.GetErrorCode():
+        message = printed[0].strip()
     if message is None and reader.GetErrorCode():
         message = f"VTK error code {reader.GetErrorCode()}"
     if message is not None:

@@ -49,10 +49,12 @@ from ....convert.grids.combine import (
     combined_key,
     prune_combined,
 )
+from ....convert.grids.shadow import LightGrid
 from ....convert.progress import Say, say_nothing
 from .. import volume_material as materials
 from ..clip import clip_group
 from ..objects import atlas_material_of, atlas_roots, structure_objects
+from .lighting import lit_file, scene_lighting
 
 __all__ = [
     "COMBINED_PROP",
@@ -70,7 +72,8 @@ COMBINED_PROP = "lv_combined"  # on the combined volume object: True
 KEY_PROP = "lv_combined_key"  # on it: the key of the grids it holds
 MEMBER_PROP = "lv_in_combined"  # on a structure it renders: its own ray flags, as bits
 VOLUMES_PROP = "lv_volumes"  # on the root: the line of the representation last chosen
-#: Fewer structures to render than this: each renders as its own object (nothing to gain).
+#: Fewer structures to render than this: each renders as its own object (nothing to gain);
+#: under fast lit shading one is enough (its light grid lives in the combined volume).
 MIN_STRUCTURES = 2
 FEW = "fewer than two structures to combine"
 RAYS = (
@@ -95,6 +98,10 @@ class Volumes:
     reason: str = ""
     #: The grids, where built for this render (None: reused).
     built: CombinedGrids | None = None
+    #: Lit shading: its light grid, where built for this render (None: reused or none).
+    lit: LightGrid | None = None
+    #: Why lit shading is path-traced although fast lit was asked for ("" where it is not).
+    traced: str = ""
 
     def line(self, *, build: bool = True) -> str:
         """One line for the render's progress: which path, for how many, and why (and, with
@@ -108,6 +115,10 @@ class Volumes:
         if self.built is not None and build:
             b = self.built
             text += f" (grids built in {b.seconds:.1f} s, {b.file_bytes / 1e6:.0f} MB)"
+        if self.lit is not None and build:
+            text += f"; light grid in {self.lit.seconds:.1f} s"
+        if self.traced:
+            text += f"; lit shading path-traced ({self.traced})"
         return text
 
 
@@ -146,8 +157,9 @@ def _own_reason(obj: Any, material: Any) -> str | None:
     return None
 
 
-def _members(root: Any, material: Any) -> tuple[list[Any], list[Any], str]:
-    """(structures to combine, structures rendering as their own objects, why the latter)."""
+def _members(root: Any, material: Any, least: int) -> tuple[list[Any], list[Any], str]:
+    """(structures to combine, at least ``least`` or none; structures rendering as their own
+    objects; why the latter)."""
     shown = [o for o in structure_objects(root).values() if not o.hide_render]
     if material is None:
         return [], shown, ""
@@ -159,7 +171,7 @@ def _members(root: Any, material: Any) -> tuple[list[Any], list[Any], str]:
         (members if reason is None else own).append(obj)
         if reason is not None and reason not in reasons:
             reasons.append(reason)
-    if len(members) < MIN_STRUCTURES:
+    if len(members) < least:
         return [], shown, FEW if members else ""
     return members, own, "; ".join(reasons)
 
@@ -257,15 +269,19 @@ def discard_combined(root: Any) -> None:
         del root[VOLUMES_PROP]
 
 
-def choose_volumes(root: Any, say: Say = say_nothing) -> Volumes:
-    """Choose and set up how the atlas of ``root`` renders its volumes for the next render;
-    builds (or finds in the cache) the combined grids where the look changed. Says a line
-    where the choice or the grids changed."""
+def choose_volumes(root: Any, say: Say = say_nothing, scene: Any | None = None) -> Volumes:
+    """Choose and set up how the atlas of ``root`` renders its volumes for the next render
+    of ``scene`` (default: the first scene holding it); builds (or finds in the cache) the
+    combined grids where the look changed, and under lit shading their light grid
+    (:mod:`.lighting`) where the lights, clips or look changed. Says a line where the
+    choice or the grids changed."""
     material = atlas_material_of(root)
-    members, own, reason = _members(root, material)
+    fast_lit = material is not None and materials.shading(material) == "lit"
+    members, own, reason = _members(root, material, 1 if fast_lit else MIN_STRUCTURES)
     if not members:
         use_objects(root)
-        return _told(root, Volumes(0, len(own), reason), say)
+        traced = (reason or FEW) if fast_lit and own else ""
+        return _told(root, Volumes(0, len(own), reason, traced=traced), say)
     display = str(material.get(materials.COMPOSITING_PROP, "linear")) == "display"
     parts = _parts(members, display)
     key = combined_key(parts)
@@ -278,18 +294,29 @@ def choose_volumes(root: Any, say: Say = say_nothing) -> Volumes:
             use_objects(root)
             return _told(root, Volumes(0, len(members) + len(own), f"not combined: {exc}"), say)
     prune_combined(path)
+    lit, traced = None, ""
+    if fast_lit:
+        lighting = scene_lighting(scene or _scene_of(root), root)
+        if isinstance(lighting, str):
+            traced = lighting
+        elif own:
+            traced = f"{_objects(len(own))} of their own: {reason}"
+        else:
+            path, key, lit = lit_file(path, key, lighting)
+            prune_combined(path)
     combined = materials.combined_material(f"{material.name} combined", clip_group(root))
-    materials.follow_atlas_material(combined, material)
+    materials.follow_atlas_material(combined, material, light_grid=fast_lit and not traced)
     _combined_volume(root, path, key, combined)
     _switch(root, members)
-    return _told(root, Volumes(len(members), len(own), reason, built), say)
+    return _told(root, Volumes(len(members), len(own), reason, built, lit, traced), say)
 
 
 def _told(root: Any, volumes: Volumes, say: Say) -> Volumes:
     """Say ``volumes``' line where it differs from the last one said for this atlas."""
     line = volumes.line(build=False)
-    quiet = not volumes.combined and volumes.reason in ("", FEW)  # nothing worth telling
-    if not quiet and (volumes.built is not None or root.get(VOLUMES_PROP) != line):
+    quiet = not volumes.combined and volumes.reason in ("", FEW) and not volumes.traced
+    built = volumes.built is not None or volumes.lit is not None
+    if not quiet and (built or root.get(VOLUMES_PROP) != line):
         say(volumes.line())
     root[VOLUMES_PROP] = line
     return volumes
@@ -297,4 +324,10 @@ def _told(root: Any, volumes: Volumes, say: Say) -> Volumes:
 
 def prepare_volumes(scene: Any, say: Say = say_nothing) -> list[Volumes]:
     """:func:`choose_volumes` for every atlas in ``scene``."""
-    return [choose_volumes(root, say) for root in atlas_roots(scene)]
+    return [choose_volumes(root, say, scene) for root in atlas_roots(scene)]
+
+
+def _scene_of(root: Any) -> Any:
+    import bpy
+
+    return root.users_scene[0] if root.users_scene else bpy.data.scenes[0]

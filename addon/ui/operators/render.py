@@ -59,7 +59,7 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
             place_camera(scene, atlas_from_root(root), None)  # framing what the render shows
         check_writable(path, "image")  # a file where a folder should be, named as such
         path.parent.mkdir(parents=True, exist_ok=True)
-        with combined_volumes(scene):
+        with combined_volumes(scene, settings=wanted, apply_preset=apply):
             written = render_still(scene, path)
         self.report({"INFO"}, f"rendered {written}{note}")
         return {"FINISHED"}
