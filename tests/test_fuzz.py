@@ -73,7 +73,8 @@ def _zarray(**changes):
     ("damage", "message"),
     [
         (_cut_chunk, r"cannot read the chunk at voxel \(0, 0, 0\)"),  # was a blosc RuntimeError
-        (_zarray(chunks=[4, -5, 4]), r"must be positive whole numbers, one per axis"),
+        # zarr 3 refuses it on opening, zarr 2 lets the reader say it
+        (_zarray(chunks=[4, -5, 4]), r"positive whole numbers, one per axis|cannot open the Zarr"),
         (_zarray(shape=[5, 6, 10**20]), r"its array claims .* TB .*a damaged \.zarray"),  # hung
     ],
 )
