@@ -233,9 +233,7 @@ def make_case(seed: Seed, work: Path, rng: np.random.Generator) -> tuple[Path, s
         shutil.rmtree(work)
     work.mkdir(parents=True)
     base = work / seed.file
-    if seed.run == "with_colors":
-        _write_mha(work / "labels.mha", False)
-    if seed.run == "plan":
+    if seed.run in ("with_colors", "plan"):  # the label field the table or batch names
         _write_mha(work / "labels.mha", False)
     seed.write(base)
     target = seed.targets[int(rng.integers(0, len(seed.targets)))]

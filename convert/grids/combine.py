@@ -48,6 +48,7 @@ __all__ = [
     "combine_grids",
     "combined_file",
     "combined_key",
+    "index_matrix",
     "prune_combined",
     "write_grids",
 ]
@@ -177,6 +178,14 @@ def _frame(grid: object) -> np.ndarray:
     """World positions of index (0,0,0) and the three unit index steps: the grid's frame."""
     t = grid.transform  # type: ignore[attr-defined]
     return np.array([t.indexToWorld(p) for p in ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1))])
+
+
+def index_matrix(grid: object) -> np.ndarray:
+    """The grid's index-to-world (mm) transform as a 4x4 matrix of column vectors."""
+    o, x, y, z = _frame(grid)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x - o, y - o, z - o, o
+    return m
 
 
 def _lattice_shift(reference: np.ndarray, frame: np.ndarray) -> np.ndarray | None:

@@ -51,6 +51,7 @@ from .combine import (
     EXTINCTION_EXEMPT_GRID,
     EXTINCTION_GRID,
     channel_grids,
+    index_matrix,
     write_grids,
 )
 from .transmittance import (
@@ -151,15 +152,6 @@ def light_file(combined: Path, key: str) -> Path:
     return combined.with_name(f"{combined.stem}-lit-{key}.vdb")
 
 
-def _index_matrix(grid: object) -> np.ndarray:
-    """The grid's index-to-mm transform as a 4x4 matrix of column vectors."""
-    t = grid.transform  # type: ignore[attr-defined]
-    o, x, y, z = (np.array(t.indexToWorld(p)) for p in ((0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)))
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x - o, y - o, z - o, o
-    return m
-
-
 def _keep(clips: Sequence[Clip], points_mm: np.ndarray) -> np.ndarray:
     """1 where every clip keeps the point (N x 3 atlas mm), else 0, as the shader decides."""
     keep = np.ones(len(points_mm), bool)
@@ -182,6 +174,7 @@ class Coarse:
     emission: np.ndarray  # sigma times colour, (X, Y, Z, 3)
     lo: np.ndarray  # the fine index of coarse voxel (0, 0, 0)'s first fine voxel
     factor: int
+    matrix: np.ndarray  # the fine grids' index-to-mm matrix (4x4, column vectors)
 
     @property
     def albedo(self) -> np.ndarray:
@@ -230,8 +223,8 @@ def coarse_grids(grids: dict[str, object], clips: Sequence[Clip]) -> Coarse:
     size = np.max([b[1] for b in boxes], axis=0) + 1 - lo
     factor = _factor(size)
     shape = tuple(int(n) for n in -(-size // factor))
-    out = Coarse(np.zeros(shape, np.float32), np.zeros((*shape, 3), np.float32), lo, factor)
-    m = _index_matrix(next(iter(grids.values())))
+    m = index_matrix(next(iter(grids.values())))
+    out = Coarse(np.zeros(shape, np.float32), np.zeros((*shape, 3), np.float32), lo, factor, m)
     fine_layer = shape[1] * shape[2] * factor**3 * 16  # bytes of one coarse layer's slab
     layers = max(1, min(shape[0], SLAB_BYTES // fine_layer))
     for c0 in range(0, shape[0], layers):
@@ -309,8 +302,7 @@ def write_light_grid(
     vdb = openvdb()
     grids, _meta = vdb.readAll(str(combined))
     c = coarse_grids({g.name: g for g in grids}, lighting.clips)
-    m = _index_matrix(next(g for g in grids if g.name == EXTINCTION_GRID))
-    f, lo = c.factor, c.lo
+    m, f, lo = c.matrix, c.factor, c.lo
     light = _light(c, lighting, m[:3, :3] * f)
     grid = vdb.Vec3SGrid()
     grid.name = LIGHT_GRID
