@@ -16,7 +16,7 @@ whose one-line message is what the command line prints)::
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -50,7 +50,7 @@ Labels = str | Iterable[int]
 
 
 def convert(
-    source: PathLike,
+    source: PathLike | Sequence[PathLike],
     output: PathLike,
     *,
     colors: PathLike | None = None,
@@ -66,6 +66,7 @@ def convert(
     meshes: str | bool | None = None,
     mesh_smoothing: int = DEFAULT_MESH_SMOOTHING,
     decimate: float | None = None,
+    time_step: float | None = None,
     say: Say | None = None,
     progress: Progress | None = None,
     summary: Say | None = None,
@@ -79,7 +80,10 @@ def convert(
     floats), ``level_set`` (each structure's narrow-band signed distance grid ``surface`` beside
     its density), ``treat_as_labels`` (convert a field that looks like an intensity image),
     ``level`` or ``voxel_size`` (an OME-Zarr pyramid level), ``meshes`` (a mesh format, or True
-    for the default one) with ``mesh_smoothing`` and ``decimate``.
+    for the default one) with ``mesh_smoothing`` and ``decimate``. A label field over time
+    converts one time point at a time: a 4D NIfTI, an OME-Zarr image with a t axis, a glob
+    pattern (``"seg_t*.nii.gz"``) or a list of its 3D files; ``time_step`` (seconds) overrides
+    its own step (default: the file's, else 1 s).
 
     ``say`` hears the reader's notes and the warnings (``warning: ...``), one line a call;
     ``progress`` gets (done, total, structure) as grids are written; ``summary`` the closing
@@ -106,9 +110,10 @@ def convert(
         meshes=MeshOptions(DEFAULT_FORMAT if meshes is True else meshes, mesh_smoothing, decimate)
         if meshes
         else None,
+        time_step=time_step,
     )
     result = convert_field(
-        _path(source, "source"),
+        _source(source),
         _path(output, "output"),
         options,
         progress=progress or no_progress,
@@ -269,6 +274,16 @@ def _path(value: PathLike, name: str) -> Path:
     if not isinstance(value, str | os.PathLike) or not os.fspath(value):
         raise ArgumentError(f"{name} must be a file or folder name, got {value!r}")
     return Path(value)
+
+
+def _source(value: PathLike | Sequence[PathLike]) -> Path | list[Path]:
+    """A source as :func:`_path`, or the files of a series (one file alone: that file)."""
+    if isinstance(value, str | os.PathLike):
+        return _path(value, "source")
+    if not isinstance(value, Sequence) or not value:
+        raise ArgumentError(f"source must be a file or folder name, or files, got {value!r}")
+    files = [_path(v, "source") for v in value]
+    return files[0] if len(files) == 1 else files
 
 
 def _optional_path(value: PathLike | None, name: str) -> Path | None:

@@ -39,10 +39,12 @@ def _path(text: str) -> Path:
 
 
 def _label_field_arguments(
-    p: argparse.ArgumentParser, verb: str, *, input_help: str, output_help: str, force_help: str
-) -> None:
-    """The options of the sub-commands that read a label field (``convert``, ``mesh``)."""
-    p.add_argument("input", type=_path, help=input_help)
+    p: argparse.ArgumentParser, verb: str, *, input_help: str, output_help: str, force_help: str,
+    several: bool = False,
+) -> None:  # fmt: skip
+    """The options of the sub-commands that read a label field (``convert``, ``mesh``);
+    ``several``: the input may be several files (a series the shell expanded from a pattern)."""
+    p.add_argument("input", type=_path, nargs="+" if several else None, help=input_help)
     p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
     p.add_argument("-o", "--output", type=_path, required=True, metavar="OUT", help=output_help)
     p.add_argument("--labels", metavar="LIST", help=f"{verb} only these, e.g. 1,4,10-20")
@@ -68,9 +70,12 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
     _label_field_arguments(
         p,
         "convert",
-        input_help="the label field (a file, a BrainGlobe or OME-Zarr folder)",
+        input_help="the label field (a file, a BrainGlobe or OME-Zarr folder), or one over time: "
+        "a 4D NIfTI, an OME-Zarr image with a t axis, a quoted pattern ('seg_t*.nii.gz') or "
+        "its files",
         output_help="folder",
         force_help="replace a non-empty output folder",
+        several=True,
     )
     p.add_argument(
         "--smooth",
@@ -100,6 +105,13 @@ def _convert_parser(sub: argparse._SubParsersAction) -> None:
         f"{DEFAULT_FORMAT})",
     )
     _mesh_options(p)
+    p.add_argument(
+        "--time-step",
+        type=float,
+        metavar="SECONDS",
+        help="a label field over time: seconds between its time points (default: a 4D NIfTI's "
+        "or OME-Zarr t axis' own, else 1)",
+    )
     p.set_defaults(run=_run_convert)
 
 
@@ -182,7 +194,7 @@ def _run_convert(args: argparse.Namespace) -> int:
     from .convert.progress import terminal_progress
 
     api.convert(
-        args.input,
+        _one_or_several(args.input),
         args.output,
         colors=args.colors,
         smooth=args.smooth,
@@ -197,11 +209,17 @@ def _run_convert(args: argparse.Namespace) -> int:
         meshes=args.meshes,
         mesh_smoothing=args.mesh_smoothing,
         decimate=args.decimate,
+        time_step=args.time_step,
         say=_say,
         progress=terminal_progress("converting"),
         summary=print,
     )
     return 0
+
+
+def _one_or_several(inputs: list[Path]) -> Path | list[Path]:
+    """The input, or a series' files (several: the shell's expansion of an unquoted pattern)."""
+    return inputs[0] if len(inputs) == 1 else inputs
 
 
 def _info_parser(sub: argparse._SubParsersAction) -> None:
@@ -214,7 +232,7 @@ def _info_parser(sub: argparse._SubParsersAction) -> None:
             "an indented tree, voxel counts, world bounds in mm, units and space."
         ),
     )
-    p.add_argument("input", type=_path, help="a converted folder or a label field")
+    p.add_argument("input", type=_path, nargs="+", help="a converted folder or a label field")
     p.add_argument("--json", action="store_true", help="print one JSON document instead")
     p.add_argument("--colors", type=_path, metavar="TABLE", help="colour table (auto-detected)")
     _level_options(p)
@@ -227,7 +245,7 @@ def _run_info(args: argparse.Namespace) -> int:
     from .convert.info import atlas_info
 
     info = atlas_info(
-        args.input,
+        _one_or_several(args.input),
         colors=args.colors,
         level=args.level,
         voxel_size=args.voxel_size,

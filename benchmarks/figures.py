@@ -1,4 +1,5 @@
-"""The README's pictures of the sample: the demo render and a render made through the panel.
+"""The README's pictures of the sample: the demo render, a render made through the panel, and
+a publication figure (scale bar, legend beside, axes, labels, cells as points, its SVG).
 
     .venv/bin/python benchmarks/figures.py
 
@@ -64,9 +65,37 @@ def panel_picture() -> Path:
         label_volumes.unregister()
 
 
+#: The figure's command after SOURCE (its cells file is written beside the figure first).
+FIGURE_OPTIONS = [
+    "--size", "640", "480", "--structure", "*_cerebral_cortex=0.02", "--structure",
+    "*white*=0.03", "--point-radius", "0.6", "--scale-bar", "--legend", "--legend-corner",
+    "beside", "--axes", "--annotate", "cerebellum,brainstem,left_caudate_nucleus,"
+    "right_lateral_ventricle", "--svg",
+]  # fmt: skip
+
+
+def figure_picture() -> Path:
+    """The sample as a figure: 300 cells in two groups (points), every overlay; and its SVG."""
+    import numpy as np
+
+    out = RESULTS / "sample_figure.png"
+    cells = RESULTS / "sample_figure_cells.csv"
+    rng = np.random.default_rng(1)
+    rows = ["x,y,z,group"]
+    for group, centre in (("labelled cells", (-20, 0, 60)), ("injection site", (0, 5, 45))):
+        rows += [f"{x:.2f},{y:.2f},{z:.2f},{group}"
+                 for x, y, z in rng.normal(centre, (5, 5, 4), (150, 3))]  # fmt: skip
+    cells.write_text("\n".join(rows) + "\n")
+    cli = Path(sys.executable).parent / "label-volumes"
+    cmd = [str(cli), "render", str(SAMPLE), "--colors", str(COLORS), "-o", str(out),
+           "--points", str(cells), *FIGURE_OPTIONS]  # fmt: skip
+    subprocess.run(cmd, check=True)
+    return out
+
+
 def main() -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
-    for path in (demo_picture(), panel_picture()):
+    for path in (demo_picture(), panel_picture(), figure_picture()):
         print(f"wrote {path}")
     return 0
 

@@ -24,15 +24,15 @@ WHITE_THRESHOLD = 250  # a pixel is "brain" when some channel is below this (whi
 
 def read_png(path: Path) -> np.ndarray:
     """RGB as float64 in 8-bit levels (16-bit PNGs scaled), row 0 at the top."""
-    from label_volumes.addon.render.png import read_png as read
-    from label_volumes.addon.render.png import to_levels
+    from label_volumes.addon.image.png import read_png as read
+    from label_volumes.addon.image.png import to_levels
 
     return to_levels(read(path))
 
 
 def write_png(path: Path, rgb: np.ndarray) -> None:
     """Write RGB in 8-bit levels (rows, cols, 3), row 0 at the top, as an 8-bit PNG."""
-    from label_volumes.addon.render.png import write_png as write
+    from label_volumes.addon.image.png import write_png as write
 
     write(path, np.clip(np.rint(rgb), 0, 255).astype(np.uint8))
 

@@ -122,10 +122,41 @@ def worker(mode: str, size: int, out: Path, shading: str = "emission") -> None:
     stages["scene"] = time.perf_counter() - start
     if mode == "objects":
         combined.use_objects(atlas.root)
+    events: list[tuple[float, str]] = []  # Cycles' status lines as they come
+
+    def on_stats(stats, *_) -> None:
+        events.append((time.perf_counter(), str(stats)))
+
+    bpy.app.handlers.render_stats.append(on_stats)
     start = time.perf_counter()
     render_still(scene, out)
-    stages["render_and_save"] = time.perf_counter() - start
+    end = time.perf_counter()
+    stages["render_and_save"] = end - start
+    stages.update(cycles_stages(start, end, events))
     print(json.dumps(stages))
+
+
+#: Cycles' phases by the words of its status lines, in the order they come.
+PHASES = (("sync", ("Synchroniz",)), ("images_volumes", ("Updating Images", "Loading",
+          "Updating Volume", "Updating Device", "Updating Shaders", "Updating Lights")),
+          ("bvh", ("BVH",)), ("sampling", ("Sample", "Rendering", "Path Tracing")),
+          ("denoising", ("Denois",)))  # fmt: skip
+
+
+def cycles_stages(start: float, end: float, events: list[tuple[float, str]]) -> dict:
+    """Seconds per Cycles phase (``cycles_*``: from a phase's first status line to the next
+    phase's) within one render, the rest (before the first, after the last: the scene's
+    evaluation, the file written) as ``cycles_other``."""
+    marks: list[tuple[float, str]] = []
+    for t, text in events:
+        name = next((n for n, words in PHASES if any(w in text for w in words)), None)
+        if name is not None and (not marks or marks[-1][1] != name):
+            marks.append((t, name))
+    out: dict[str, float] = {}
+    for (t, name), nxt in zip(marks, [*marks[1:], (end, "")], strict=True):
+        out[f"cycles_{name}"] = out.get(f"cycles_{name}", 0.0) + nxt[0] - t
+    out["cycles_other"] = (end - start) - sum(out.values())
+    return out
 
 
 def stages_of(mode: str, size: int, work: Path, env: dict) -> tuple[float, dict]:

@@ -123,26 +123,57 @@ def cached_conversion(
     return folder
 
 
+class ConversionLock:
+    """The lock on converting into the cache folder ``folder``: an exclusive ``flock`` on a
+    hidden file beside it. Two renders (or a render and the panel's import) of one new label
+    field at once then convert it once; the second finds the first's folder instead of
+    replacing it while the first loads it. The lock file goes when it is released (one left by
+    a killed process goes with ``cache clear``). Where ``fcntl`` is missing (Windows): no lock.
+    """
+
+    def __init__(self, folder: Path) -> None:
+        self.path = folder.parent / f".{folder.name}.lock"
+        self._fh = None
+
+    def acquire(self, wait: bool = True) -> bool:
+        """Take the lock, waiting for another process to let it go (``wait``) or not: returns
+        whether it is held now."""
+        if self._fh is not None:
+            return True
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (held until release)
+        if fcntl is not None:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:  # held by another process (LOCK_NB)
+                fh.close()
+                return False
+        self._fh = fh
+        return True
+
+    def release(self) -> None:
+        """Let the lock go (nothing where it is not held). The file goes first, so that a
+        process still waiting finds the folder made."""
+        if self._fh is None:
+            return
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        if fcntl is not None:
+            fcntl.flock(self._fh, fcntl.LOCK_UN)
+        self._fh.close()
+        self._fh = None
+
+
 @contextlib.contextmanager
 def conversion_lock(folder: Path) -> Iterator[None]:
-    """Within the block, no other process converts into the cache folder ``folder``: an
-    exclusive lock (``flock``) on a hidden file beside it, waited for. Two renders of one new
-    label field at once then convert it once; the second finds the first's folder instead of
-    replacing it while the first loads it. The lock file goes when the block ends (one left
-    by a killed process goes with ``cache clear``). Where ``fcntl`` is missing (Windows): no
-    lock."""
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    lock = folder.parent / f".{folder.name}.lock"
-    with open(lock, "a", encoding="utf-8") as fh:
-        if fcntl is not None:
-            fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:  # gone before it is let go: a process still waiting finds the folder made
-            with contextlib.suppress(OSError):
-                lock.unlink()
-            if fcntl is not None:
-                fcntl.flock(fh, fcntl.LOCK_UN)
+    """Within the block, no other process converts into the cache folder ``folder``
+    (:class:`ConversionLock`, waited for)."""
+    lock = ConversionLock(folder)
+    lock.acquire()
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def convert_into_cache(source: Path, colors: Path | None, say: Say) -> Path:

@@ -13,6 +13,7 @@ units and space, as text lines (:meth:`AtlasInfo.lines`) or one JSON document
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,8 +29,9 @@ from .labelfield import LabelField
 from .manifest import Group, Manifest, Structure, is_atlas_folder, read_manifest
 from .pipeline import hierarchy_groups
 from .readers import format_of, read_label_field
+from .series import Source, TimeSeries, one_path, open_series
 from .tables.hierarchy import tree_rows
-from .tables.read import read_color_table
+from .tables.read import ColorTable, read_color_table
 from .tables.structures import resolve_structures, select_labels
 
 __all__ = ["SLAB_VOXELS", "AtlasInfo", "Census", "atlas_info", "census"]
@@ -70,8 +72,10 @@ class AtlasInfo:
         return [boxes[:, 0].min(0).tolist(), boxes[:, 1].max(0).tolist()]
 
     def to_json(self) -> dict[str, Any]:
-        """The facts as one JSON object (the same as :meth:`lines` shows)."""
+        """The facts as one JSON object (the same as :meth:`lines` shows); of a series also
+        its ``time_points`` and ``time_unit``, and each structure's ``time_points``."""
         m = self.manifest
+        series = ("time_points",) if m.time_points is not None else ()
         return {
             "source": str(self.source),
             "format": self.format,
@@ -85,9 +89,9 @@ class AtlasInfo:
             "bounds_world": self.bounds_world(),
             "voxel_count": sum(s.voxel_count for s in m.structures),
             "notes": list(self.notes),
-            "structures": [_pick(s, STRUCTURE_KEYS) for s in m.structures],
+            "structures": [_pick(s, STRUCTURE_KEYS + series) for s in m.structures],
             "groups": [_pick(g, GROUP_KEYS) for g in m.groups],
-        }
+        } | ({"time_points": m.time_points, "time_unit": m.time_unit} if series else {})
 
     def lines(self) -> list[str]:
         """The facts as text: the atlas first, then a table of its structures (a hierarchy as
@@ -108,6 +112,7 @@ class AtlasInfo:
             "world bounds (mm): "
             + ", ".join(f"{a} {_num(lo[n])} .. {_num(hi[n])}" for n, a in enumerate("xyz")),
             count + (f", {len(m.groups)} groups" if m.groups else ""),
+            *([time_line(m.time_points, m.time_unit)] if m.time_points is not None else []),
             "",
         ]
         return head + _table(m)
@@ -115,6 +120,19 @@ class AtlasInfo:
 
 def _num(value: float) -> str:
     return f"{value:.6g}"
+
+
+#: The times a series' line shows before it elides the middle ones.
+TIMES_SHOWN = 8
+
+
+def time_line(times: list[float], unit: str | None) -> str:
+    """A series' line: how many time points and their times (``5 time points (s): 0, 0.5,
+    1, 1.5, 2``), the middle ones elided past :data:`TIMES_SHOWN`."""
+    shown = [_num(t) for t in times]
+    if len(shown) > TIMES_SHOWN:
+        shown = [*shown[: TIMES_SHOWN // 2], "...", *shown[-TIMES_SHOWN // 2 :]]
+    return f"{len(times)} time points ({unit or 's'}): {', '.join(shown)}"
 
 
 def _table(m: Manifest) -> list[str]:
@@ -147,7 +165,7 @@ def _table(m: Manifest) -> list[str]:
 
 
 def atlas_info(
-    source: str | Path,
+    source: Source,
     *,
     colors: str | Path | None = None,
     level: int | None = None,
@@ -164,8 +182,8 @@ def atlas_info(
             intensity image, only background, an OME-Zarr image rather than its labels).
         ArgumentError: for ``colors``, ``level`` or ``voxel_size`` with a converted folder.
     """
-    source = Path(source)
-    if is_atlas_folder(source):
+    if isinstance(source, str | os.PathLike) and is_atlas_folder(Path(source)):
+        source = Path(source)
         if colors is not None or level is not None or voxel_size is not None:
             raise ArgumentError(
                 f"--colors, --level and --voxel-size are for label fields: {source} is a "
@@ -173,6 +191,10 @@ def atlas_info(
             )
         return AtlasInfo(source, CONVERTED, read_manifest(source))
     table = read_color_table(colors) if colors is not None else None
+    series = open_series(source, level=level, voxel_size=voxel_size)
+    if series is not None:
+        return _series_info(series, table, warn)
+    source = one_path(source)
     field_ = read_label_field(source, level=level, voxel_size=voxel_size)
     hierarchical = any(s.id_path for s in field_.segments.values())
     if not (hierarchical or isinstance(field_.labels, ChunkedLabels)):
@@ -191,6 +213,40 @@ def atlas_info(
     manifest = _manifest(field_, m, structures)
     fmt = format_of(source)
     return AtlasInfo(source, fmt.name if fmt else "label field", manifest, list(field_.notes))
+
+
+def _series_info(
+    series: TimeSeries, table: ColorTable | None, warn: Callable[[str], None]
+) -> AtlasInfo:
+    """The facts of a label field over time, read a time point at a time: each label's largest
+    count, the box around all its boxes and the time points where it has voxels."""
+    frames, parts, manifest, notes = series.frames(), [], None, list(series.notes)
+    segments: dict = {}
+    for t in range(series.count):
+        field_ = next(frames)
+        if manifest is None:
+            if not isinstance(field_.labels, ChunkedLabels):
+                check_label_field(field_.labels, field_.source or series.source)
+            manifest, notes = _manifest(field_, field_.index_to_world(), []), notes + field_.notes
+            segments = field_.segments
+        parts.append((t, census(field_.labels, field_.index_to_world())))
+        del field_  # one time point at a time
+    found = _merge([part for _, part in parts], largest=True)
+    select_labels(found.labels.tolist(), None, warn)  # refuses a series of background only
+    named, warnings = resolve_structures(found.labels.tolist(), table, segments or None)
+    for message in warnings:
+        warn(message)
+    assert manifest is not None
+    present = [(t, set(part.labels.tolist())) for t, part in parts]
+    for n, label in enumerate(found.labels.tolist()):
+        name, color = named[label]
+        box = [found.lo[n].tolist(), found.hi[n].tolist()]
+        s = Structure(label, name, list(color), "", int(found.counts[n]), box)
+        s.time_points = [t for t, labels in present if label in labels]
+        manifest.structures.append(s)
+    manifest.source_path = str(series.source)
+    manifest.time_points, manifest.time_unit = series.times, "s"
+    return AtlasInfo(series.source, series.kind, manifest, notes)
 
 
 def _manifest(field_: LabelField, m: np.ndarray, structures: list[Structure]) -> Manifest:
@@ -285,15 +341,18 @@ def _block_census(block: np.ndarray, origin: tuple[int, int, int], m: np.ndarray
     return Census(values[starts].astype(np.int64), counts.astype(np.int64), lo, hi)
 
 
-def _merge(parts: list[Census]) -> Census:
-    """Parts of a field as one census: counts added, boxes joined, label by label."""
+def _merge(parts: list[Census], largest: bool = False) -> Census:
+    """Parts of a field as one census: counts added (the largest kept, of time points),
+    boxes joined, label by label."""
     labels = np.concatenate([p.labels for p in parts])
     order = np.argsort(labels, kind="stable")
     labels = labels[order]
     if not labels.size:
         return Census(*_empty())
     starts = np.flatnonzero(np.concatenate(([True], labels[1:] != labels[:-1])))
-    counts = np.add.reduceat(np.concatenate([p.counts for p in parts])[order], starts)
+    counts = (np.maximum if largest else np.add).reduceat(
+        np.concatenate([p.counts for p in parts])[order], starts
+    )
     lo = np.minimum.reduceat(np.concatenate([p.lo for p in parts])[order], starts)
     hi = np.maximum.reduceat(np.concatenate([p.hi for p in parts])[order], starts)
     return Census(labels[starts], counts, lo, hi)

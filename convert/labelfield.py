@@ -84,6 +84,9 @@ class LabelField:
     reversed_axis: int | None = None
     #: The file's own index-to-world matrix, where :meth:`right_handed` changed it.
     file_index_to_world: np.ndarray | None = None
+    #: The hemisphere map indexed like ``labels``, "symmetric" or None (see
+    #: :mod:`.grids.hemispheres`).
+    hemispheres: object = None
 
     @property
     def dims(self) -> tuple[int, int, int]:
@@ -129,9 +132,13 @@ class LabelField:
             labels = self.labels[tuple(index)]
         else:
             labels = self.labels.reversed(axis)
+        hemispheres = self.hemispheres
+        if isinstance(hemispheres, np.ndarray):
+            hemispheres = np.flip(hemispheres, axis)
         return replace(
             self,
             labels=labels,
+            hemispheres=hemispheres,
             origin=(float(origin[0]), float(origin[1]), float(origin[2])),
             direction=direction,
             reversed_axis=axis,

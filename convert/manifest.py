@@ -7,6 +7,11 @@ OUT/structures/<label>_<safe_name>.vdb  one FloatGrid named GRID_NAME per struct
                                         with --level-set its level set, LEVEL_SET_NAME)
 OUT/atlas.vdb                           optional: every structure as a grid named after it
 ```
+A label field over time (:mod:`.series`) writes each structure's grids once per time point,
+``OUT/structures/<label>_<safe_name>_<tttt>.vdb`` for t = 0000 .. T-1 (an empty grid of the
+same name and transform where the structure has no voxels): Blender loads them as one volume
+sequence. Its manifest records the times (``Manifest.time_points``, ``time_unit``) and each
+structure's own time points and file sizes (``Structure.time_points``, ``file_bytes_series``).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from . import __version__
 from .errors import InputError
 
 SCHEMA = "label-volumes-atlas"
@@ -67,6 +73,23 @@ class Structure:
     #: Its grid file's size in bytes as written, or None (folders converted before it). A file
     #: of another size is damaged: refused before it is read (:func:`check_grid_files`).
     file_bytes: int | None = None
+    #: A time series only (else None): the time points where it has voxels (indices into
+    #: ``Manifest.time_points``), each time point's grid file size in bytes (``file`` is time
+    #: point 0's, :meth:`grid_files` lists them all) and each one's mesh file (None where it
+    #: has no voxels; ``mesh_file`` is the first). ``voxel_count`` is then the largest over
+    #: time, ``bbox_world`` and ``occupancy`` cover every time point, ``triangle_count`` is the
+    #: largest.
+    time_points: list[int] | None = None
+    file_bytes_series: list[int] | None = None
+    mesh_file_series: list[str | None] | None = None
+
+    def grid_files(self) -> list[tuple[str, int | None]]:
+        """Its grid files (relative paths) and their recorded sizes: one, or one per time
+        point of a series (:func:`time_point_file`)."""
+        if self.file_bytes_series is None:
+            return [(self.file, self.file_bytes)]
+        return [(time_point_file(self.file, t), size)
+                for t, size in enumerate(self.file_bytes_series)]  # fmt: skip
 
 
 @dataclass
@@ -120,6 +143,12 @@ class Manifest:
     #: The default unit distance of the opacity (mm): one voxel's edge, see
     #: :func:`unit_distance_of`; computed from ``index_to_world`` where a folder lacks it.
     unit_distance_mm: float | None = None
+    #: How to tell the hemispheres: "symmetric" (the array's left-right midline), the map's
+    #: grid file (``hemispheres.vdb``: 1 left, 2 right), or None (:mod:`.grids.hemispheres`).
+    hemispheres: str | None = None
+    #: A time series only (else None): the time of each time point, in ``time_unit`` ("s").
+    time_points: list[float] | None = None
+    time_unit: str | None = None
     units: str = UNITS
     grid_name: str = GRID_NAME
     schema: str = SCHEMA
@@ -141,6 +170,25 @@ class Manifest:
             if s.label == label:
                 return s
         raise KeyError(label)
+
+
+#: Digits of the time point in a series' file names (``structures/3_cell_0007.vdb``).
+TIME_DIGITS = 4
+
+
+def time_suffix(t: int) -> str:
+    """What a series' file names end with before their extension: ``_0007``."""
+    return f"_{t:0{TIME_DIGITS}d}"
+
+
+def time_point_file(file: str, t: int) -> str:
+    """The file of time point ``t`` of a series whose time point 0 is ``file``
+    (``structures/3_cell_0000.vdb`` -> ``structures/3_cell_0007.vdb``)."""
+    stem, dot, ext = file.rpartition(".")
+    zero = time_suffix(0)
+    if not stem.endswith(zero):
+        raise ValueError(f"{file!r} is not the first file of a time series")
+    return f"{stem[: -len(zero)]}{time_suffix(t)}{dot}{ext}"
 
 
 def unit_distance_of(index_to_world: list[list[float]]) -> float:
@@ -165,6 +213,37 @@ def unit_distance_of(index_to_world: list[list[float]]) -> float:
     if not (math.isfinite(volume) and volume > 0.0):
         raise ValueError(f"index_to_world has no volume: {index_to_world!r}")
     return float(f"{volume ** (1.0 / 3.0):.12g}")  # 0.5, not 0.5000000000000001
+
+
+def field_manifest(
+    field_: Any, *, smooth: float, half: bool, level_set_half_width: int | None, **more: Any
+) -> Manifest:
+    """A manifest of the (right-handed) label field ``field_``'s geometry and the conversion's
+    settings, without sources or structures yet (``more``: other fields)."""
+    m = field_.index_to_world()
+    file_m = field_.file_index_to_world if field_.file_index_to_world is not None else m
+    return Manifest(
+        source_path="",
+        source_sha256="",
+        dims=list(field_.dims),
+        spacing=[float(s) for s in field_.spacing],
+        origin=[float(o) for o in field_.origin],
+        direction=_rows(field_.direction),
+        space=field_.space,
+        index_to_world=_rows(m),
+        smooth_sigma_voxels=float(smooth),
+        half_float=half,
+        converter_version=__version__,
+        file_index_to_world=_rows(file_m),
+        reversed_axis=field_.reversed_axis,
+        level_set_half_width=level_set_half_width,
+        **more,
+    )
+
+
+def _rows(matrix: Any) -> list[list[float]]:
+    """A matrix as row-major nested lists of Python floats (for JSON)."""
+    return [[float(v) for v in row] for row in matrix]
 
 
 def write_manifest(manifest: Manifest, folder: Path) -> Path:
@@ -223,17 +302,19 @@ def read_manifest(folder: Path) -> Manifest:
 
 
 def check_grid_files(folder: Path, manifest: Manifest) -> None:
-    """Raise InputError where a structure's grid file is missing or not the size atlas.json
-    records: OpenVDB's reader (Blender's too) can hang and take all the memory there is on a
-    file cut short, so a damaged file is refused from its size, before anything reads it."""
+    """Raise InputError where a structure's grid file (every time point's, of a series) is
+    missing or not the size atlas.json records: OpenVDB's reader (Blender's too) can hang and
+    take all the memory there is on a file cut short, so a damaged file is refused from its
+    size, before anything reads it."""
     for s in manifest.structures:
-        path = Path(folder) / s.file
-        try:
-            size = path.stat().st_size
-        except OSError:
-            raise InputError(f"the atlas's grid file is missing: {path}") from None
-        if s.file_bytes is not None and size != s.file_bytes:
-            raise InputError(
-                f"{path} is damaged: {size} bytes, where atlas.json records {s.file_bytes} bytes "
-                "(convert the atlas again)"
-            )
+        for file, recorded in s.grid_files():
+            path = Path(folder) / file
+            try:
+                size = path.stat().st_size
+            except OSError:
+                raise InputError(f"the atlas's grid file is missing: {path}") from None
+            if recorded is not None and size != recorded:
+                raise InputError(
+                    f"{path} is damaged: {size} bytes, where atlas.json records {recorded} "
+                    "bytes (convert the atlas again)"
+                )

@@ -6,30 +6,39 @@ only when every grid and the manifest are written: a failure leaves the output a
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from collections import deque
 from collections.abc import Callable, Generator, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from . import __version__
+from .digest import file_sha256
 from .errors import ArgumentError
 from .export import write_combined
 from .grids.chunked import ChunkedLabels, group_chunked, survey
 from .grids.density import DensityBlock, LabelVoxels, density_block, density_grid, group_voxels
+from .grids.hemispheres import write_hemispheres
 from .grids.levelset import HALF_WIDTH, LevelSetBlock, level_set_block, level_set_grid
 from .grids.smoothing import DEFAULT_SMOOTH, check_smooth
 from .labelcheck import check_label_field
 from .labelfield import LabelField
-from .manifest import COMBINED_NAME, STRUCTURES_DIR, Group, Manifest, Structure, write_manifest
-from .mesh.export import MeshOptions, record_meshes, structure_rows, write_meshes
+from .manifest import (
+    COMBINED_NAME,
+    STRUCTURES_DIR,
+    Group,
+    Manifest,
+    Structure,
+    field_manifest,
+    write_manifest,
+)
+from .mesh.export import MESH_PEAK, MeshOptions, record_meshes, structure_rows, write_meshes
 from .output import atomic_folder, check_output_folder
 from .progress import Progress, no_progress
 from .ranges import parse_range
-from .readers import read_label_field
+from .readers import Peak, check_run_fits, read_label_field
+from .series import Source, convert_series, one_path, open_series
 from .tables.read import read_color_table
 from .tables.structures import resolve_structures, safe_name, select_labels
 from .vdb import newest_file_version, openvdb
@@ -56,6 +65,9 @@ class ConvertOptions:
     #: The OME-Zarr pyramid level to read, or the largest voxel size (mm) wanted (one of them).
     level: int | None = None
     voxel_size: float | None = None
+    #: Seconds between the time points of a label field over time (``--time-step``), or None
+    #: for its own step (a 4D NIfTI's, an OME-Zarr t axis'), else 1 s (see :mod:`.series`).
+    time_step: float | None = None
 
 
 @dataclass
@@ -70,12 +82,48 @@ class ConvertResult:
     warnings: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
-        """The one-line closing summary."""
-        mb = self.bytes_written / 1e6
+        """The one-line closing summary (of a series: its time points too)."""
+        mb, times = self.bytes_written / 1e6, self.manifest.time_points
         return (
             f"wrote {len(self.manifest.structures)} structures, {self.voxels} voxels, "
-            f"{mb:.1f} MB to {self.out} in {self.seconds:.1f} s"
+            + (f"{len(times)} time points, " if times is not None else "")
+            + f"{mb:.1f} MB to {self.out} in {self.seconds:.1f} s"
         )
+
+
+#: A conversion's peak memory beside its label array (:class:`.readers.Peak`). Max RSS
+#: (``/usr/bin/time``, less the 81 MB of a 16^3 conversion; ``--meshes``: the 107 MB of a 16^3
+#: ``mesh``) of 256^3 NIfTI fields, 34 MB raw as uint16: peak MB (x raw) / estimate MB:
+#:
+#:     ball of 300 parcels (38 % labelled)  157-182 (4.7-5.4) / 143; uint32 226 (3.4) / 176
+#:       --half, --level-set 169 (5.0) / 143; --combined 301 (9.0) / 168
+#:       --labels 1-10 70 (2.1) / 40; --meshes 355 (10.6) / 143
+#:     cube of 294 blocks (100 %)  443-467 (13.2-13.9) / 309
+#:       --labels 1-10 (6 %) 102 (3.0) / 56; --combined 487 (14.5) / 376; --meshes 440 (13.1) / 309
+#:     300 cells (1 %)  45 (1.3) / 42; --meshes 93 (2.8) / 45
+#:
+#: The peak is sorting the labelled voxels by label (``group_voxels``, two slabs on two
+#: threads: 18-28 B a voxel while sorting, varying with how the threads overlap, 10 B once
+#: sorted); the structures' boxes add little, ``--half`` and ``--level-set`` nothing
+#: measurable. ``--combined`` holds every grid until atlas.vdb is written (1-4 B a labelled
+#: voxel for compact blocks, 20 for thin parcels); ``--labels`` sorts only the voxels asked
+#: for. The estimate charges less than the least measured (16 B a labelled voxel, 4 more with
+#: ``--combined``; with ``--meshes`` the larger of the two parts'), refusing nothing that fits.
+CONVERT_PEAK = Peak(
+    "converting it", per_voxel=0.4, per_labelled=16.0, advice="convert fewer structures (--labels)"
+)
+COMBINED_PER_LABELLED = 4.0
+
+
+def conversion_peak(options: ConvertOptions) -> Peak:
+    """The peak memory model of a conversion with these options (see :data:`CONVERT_PEAK`)."""
+    advice = [CONVERT_PEAK.advice]
+    advice += ["without --combined"] if options.combined else []
+    meshes = options.meshes is not None
+    advice += ["without --meshes (label-volumes mesh makes them apart)"] if meshes else []
+    per_labelled = CONVERT_PEAK.per_labelled + (COMBINED_PER_LABELLED if options.combined else 0)
+    return replace(CONVERT_PEAK, per_labelled=per_labelled, advice=", or ".join(advice),
+                   then=MESH_PEAK if meshes else None)  # fmt: skip
 
 
 #: The widest label range --labels takes (labels are at most 32-bit; a set of them is built).
@@ -104,34 +152,8 @@ def parse_label_list(text: str) -> set[int]:
     return labels
 
 
-#: Digests already read in this process, by (file, size, modification time): a render keys
-#: the cache by its source's content several times (the selector check, the cache lookup,
-#: the conversion), and a BrainGlobe or OME-Zarr source is gigabytes of files.
-_DIGESTS: dict[tuple[str, int, int], str] = {}
-
-
-def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes; of a folder (BrainGlobe, OME-Zarr), of every file's
-    relative path and bytes. A file unchanged since it was last read here is not read again."""
-    path = Path(path)
-    h = hashlib.sha256()
-    if path.is_dir():
-        for p in sorted(q for q in path.rglob("*") if q.is_file()):
-            h.update(p.relative_to(path).as_posix().encode() + b"\0")
-            h.update(file_sha256(p).encode())
-        return h.hexdigest()
-    st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
-    if key not in _DIGESTS:
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 22), b""):
-                h.update(chunk)
-        _DIGESTS[key] = h.hexdigest()
-    return _DIGESTS[key]
-
-
 def convert(
-    source: str | Path,
+    source: Source,
     out: str | Path,
     options: ConvertOptions | None = None,
     *,
@@ -139,9 +161,8 @@ def convert(
     warn: Callable[[str], None] = lambda message: None,
     info: Callable[[str], None] = lambda message: None,
 ) -> ConvertResult:
-    """Convert a label field into OUT (see manifest.py for the layout) and return a summary.
-
-    ``info`` hears what the reader chose (an OME-Zarr pyramid level, a BrainGlobe frame)."""
+    """Convert a label field (or one over time: series/) into OUT (see manifest.py) and return
+    a summary; ``info`` hears what the reader chose (an OME-Zarr pyramid level, a time step)."""
     steps = iter_convert(source, out, options, warn=warn, info=info)
     while True:
         try:
@@ -152,7 +173,7 @@ def convert(
 
 
 def iter_convert(
-    source: str | Path,
+    source: Source,
     out: str | Path,
     options: ConvertOptions | None = None,
     *,
@@ -164,28 +185,41 @@ def iter_convert(
     everything it wrote and leaves OUT as it was."""
     options = options or ConvertOptions()
     start = time.perf_counter()
-    source, out = Path(source), Path(out)
+    series = open_series(
+        source, time_step=options.time_step, level=options.level, voxel_size=options.voxel_size
+    )  # a label field over time, or None
+    source, out = series.source if series else one_path(source), Path(out)
     check_smooth(options.smooth)
     if options.meshes is not None:
         options.meshes.check()
     check_output_folder(out, options.force, source, options.colors)  # before the long read
     table = read_color_table(options.colors) if options.colors is not None else None
-    field_ = read_label_field(source, level=options.level, voxel_size=options.voxel_size)
+    peak = conversion_peak(options)
+    if series is not None:  # one time point at a time: convert/series/
+        manifest, voxels, size, warnings = yield from convert_series(
+            series, out, table, peak, options, warn, info
+        )
+        return ConvertResult(out, manifest, voxels, size, time.perf_counter() - start, warnings)
+    field_ = read_label_field(source, level=options.level, voxel_size=options.voxel_size, peak=peak)
     for line in field_.notes:
         info(line)
     hierarchical = any(s.id_path for s in field_.segments.values())
     chunked = isinstance(field_.labels, ChunkedLabels)
     if options.labels is None and not (options.treat_as_labels or hierarchical or chunked):
         check_label_field(field_.labels, source)  # before the heavy work: fail fast
+    if not chunked:  # the header said the volume fits; its labelled voxels say if the run does
+        check_run_fits(source, field_.labels, peak, options.labels)
     field_ = field_.right_handed()
     if chunked:
         found = survey(field_.labels)
         present = select_labels(found.labels.tolist(), options.labels, warn)
         stream = group_chunked(field_.labels, found, set(present))
     else:
-        groups = _select(list(group_voxels(field_.labels)), options.labels, warn)
+        grouped = group_voxels(field_.labels, wanted=options.labels)
+        groups = _select(list(grouped), options.labels, warn)
         present = [g.label for g in groups]
-        stream = iter(sorted(groups, key=lambda g: -g.count))  # largest first
+        stream = _largest_first(groups)
+        del groups  # each structure's voxels go once its grid is written, before any meshes
     structures, warnings = resolve_structures(present, table, field_.segments or None)
     for message in warnings:
         warn(message)
@@ -197,12 +231,21 @@ def iter_convert(
             yield len(present), len(present), "meshes"
             _add_meshes(manifest, field_, tmp, options.meshes)
         manifest.groups = hierarchy_groups(manifest.structures, field_)
+        manifest.hemispheres = write_hemispheres(field_.hemispheres, field_.index_to_world(), tmp)
         manifest.source_path = str(source.resolve())
         manifest.source_sha256 = file_sha256(source)
         write_manifest(manifest, tmp)
         size = sum(p.stat().st_size for p in tmp.rglob("*") if p.is_file())
     voxels = sum(s.voxel_count for s in manifest.structures)
     return ConvertResult(out, manifest, voxels, size, time.perf_counter() - start, warnings)
+
+
+def _largest_first(groups: list[LabelVoxels]) -> Iterator[LabelVoxels]:
+    """The groups, largest first (ties in label order), each let go once handed over."""
+    groups.sort(key=lambda g: -g.count)
+    groups.reverse()
+    while groups:
+        yield groups.pop()
 
 
 def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: MeshOptions):
@@ -214,7 +257,10 @@ def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: M
 def _select(
     groups: list[LabelVoxels], wanted: set[int] | None, warn: Callable[[str], None]
 ) -> list[LabelVoxels]:
-    chosen = set(select_labels([g.label for g in groups], wanted, warn))
+    """The groups of the labels to convert (``group_voxels`` gave only those of ``wanted``:
+    none of them present is [0] to :func:`select_labels`, not an all-background field)."""
+    found = [g.label for g in groups] or ([0] if wanted else [])
+    chosen = set(select_labels(found, wanted, warn))
     return [g for g in groups if g.label in chosen]
 
 
@@ -301,27 +347,12 @@ def _write_atlas(
         kept = [results[label][1] for label in order]
         level_sets = [grids[1] if len(grids) > 1 else None for grids in kept]
         write_combined([grids[0] for grids in kept], entries, folder / COMBINED_NAME, level_sets)
-    return Manifest(
-        source_path="",
-        source_sha256="",
-        dims=list(field_.dims),
-        spacing=[float(s) for s in field_.spacing],
-        origin=[float(o) for o in field_.origin],
-        direction=_rows(field_.direction),
-        space=field_.space,
-        index_to_world=_rows(m),
-        smooth_sigma_voxels=float(options.smooth),
-        half_float=options.half,
-        converter_version=__version__,
-        structures=entries,
-        combined_file=combined,
-        file_index_to_world=_rows(
-            field_.file_index_to_world if field_.file_index_to_world is not None else m
-        ),
-        reversed_axis=field_.reversed_axis,
+    return field_manifest(
+        field_, smooth=options.smooth, half=options.half,
         level_set_half_width=HALF_WIDTH if options.level_set else None,
+        structures=entries, combined_file=combined,
         vdb_file_version=newest_file_version(folder.rglob("*.vdb")),
-    )
+    )  # fmt: skip
 
 
 def _blocks(
@@ -341,8 +372,3 @@ def _metadata(g: LabelVoxels, name: str, color, source_name: str) -> dict[str, o
         "source": source_name,
         "voxel_count": g.count,
     }
-
-
-def _rows(matrix) -> list[list[float]]:
-    """A matrix as row-major nested lists of Python floats (for JSON)."""
-    return [[float(v) for v in row] for row in matrix]

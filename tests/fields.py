@@ -80,3 +80,15 @@ def cells(n: int = 256, count: int = 10_000, seed: int = 0) -> np.ndarray:
         pts = pts[keep & np.all((pts >= 0) & (pts < n), axis=1)]
         labels[pts[:, 0], pts[:, 1], pts[:, 2]] = label
     return labels
+
+
+def moving_cube(
+    shape: tuple[int, int, int] = (16, 12, 10), count: int = 5, start=(2, 3, 4), size: int = 3
+) -> np.ndarray:
+    """A label field over time, [i, j, k, t]: a cube of label 1 moving one voxel along i and
+    along j per time point (uint8)."""
+    labels = np.zeros((*shape, count), np.uint8)
+    for t in range(count):
+        i, j, k = start[0] + t, start[1] + t, start[2]
+        labels[i : i + size, j : j + size, k : k + size, t] = 1
+    return labels

@@ -25,7 +25,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from label_volumes.addon.render.png import read_png, to_levels
+from label_volumes.addon.image.png import read_png, to_levels
 from label_volumes.cli import main
 from label_volumes.convert.colors import linear_to_srgb
 from label_volumes.convert.vdb import openvdb

@@ -16,7 +16,7 @@ MAX_FUNCTION_LINES = 80
 MAX_MODULES_PER_FOLDER = 15
 
 # The add-on's layers, top to bottom.
-ADDON_LAYERS = ("ui", "render", "properties", "scene", "plan")
+ADDON_LAYERS = ("ui", "render", "properties", "scene", "image", "plan")
 TOP_MODULES = ("__main__", "cli", "api")  # with the root package itself
 # Blender's own modules (the bpy wheel's), none of which plan/ may import.
 BLENDER_MODULES = frozenset(

@@ -6,8 +6,8 @@ Rules, the layers from top to bottom:
 
 - ``label_volumes`` (its ``__init__``), ``__main__``, ``cli`` and ``api``: anything;
 - ``label_volumes.addon`` (its ``__init__``, which registers the UI): the add-on and convert;
-- ``addon.ui`` > ``addon.render`` > ``addon.properties`` > ``addon.scene`` > ``addon.plan``: each
-  imports only the layers below it, ``addon.compat`` and ``convert``;
+- ``addon.ui`` > ``addon.render`` > ``addon.properties`` > ``addon.scene`` > ``addon.image`` >
+  ``addon.plan``: each imports only the layers below it, ``addon.compat`` and ``convert``;
 - ``addon.compat``: nothing of ours; ``convert``: only convert (never the add-on or the cli);
 - no import cycle among the modules; ``addon.plan`` imports no Blender module (bpy, mathutils...)
   at all; in ``convert`` only ``convert.vdb`` (the openvdb locator) imports one;
@@ -194,7 +194,7 @@ def test_checker_finds_layer_blender_and_size_violations(tmp_path):
 
     assert check_layers(modules, package_dir, "pkg") == [
         "pkg.addon.extra (addon/extra.py) is in no layer: put it in one of ui, render, "
-        "properties, scene, plan or convert, or add it to the layers "
+        "properties, scene, image, plan or convert, or add it to the layers "
         "(tests/test_architecture.py and [tool.importlinter] in pyproject.toml)",
         # `from ..scene import atlas` imports the package scene (its __init__) and scene.atlas
         "pkg.addon.plan.jobs (addon.plan) imports pkg.addon.scene (addon.scene) at "
@@ -203,11 +203,13 @@ def test_checker_finds_layer_blender_and_size_violations(tmp_path):
         "addon/plan/jobs.py:2; addon.plan may import addon.compat, convert",
         "pkg.addon.render.settings (addon.render) imports pkg.cli (top) at "
         "addon/render/settings.py:1; addon.render may import addon.properties, addon.scene, "
-        "addon.plan, addon.compat, convert",
+        "addon.image, addon.plan, addon.compat, convert",
         "pkg.addon.scene.atlas (addon.scene) imports pkg.addon.ui (addon.ui) at "
-        "addon/scene/atlas.py:3; addon.scene may import addon.plan, addon.compat, convert",
+        "addon/scene/atlas.py:3; addon.scene may import addon.image, addon.plan, "
+        "addon.compat, convert",
         "pkg.addon.scene.atlas (addon.scene) imports pkg.addon.ui.panel (addon.ui) at "
-        "addon/scene/atlas.py:3; addon.scene may import addon.plan, addon.compat, convert",
+        "addon/scene/atlas.py:3; addon.scene may import addon.image, addon.plan, "
+        "addon.compat, convert",
         "pkg.convert.core (convert) imports pkg.addon (addon) at convert/core.py:1; "
         "convert may import only convert",
         "pkg.convert.core (convert) imports pkg.addon.compat (compat) at convert/core.py:1; "

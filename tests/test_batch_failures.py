@@ -8,6 +8,8 @@ second job, as before.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -79,3 +81,49 @@ def test_selectors_matching_nothing_are_all_listed_before_any_render(capsys, tmp
                                "structure; did you mean 'left_cerebral_cortex'")  # fmt: skip
     assert lines[2] == "  job 3 (atlas -> three.png): --structure 'nothing' matches no structure"
     assert not list(tmp_path.glob("*.png"))
+
+
+def converted(atlas: Path) -> Path:
+    """The sample converted into the folder ``atlas`` by the command, in a process."""
+    cmd = [sys.executable, "-m", "label_volumes", "convert", str(SAMPLE), "--colors",
+           str(COLORS), "-o", str(atlas)]  # fmt: skip
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    return atlas
+
+
+@pytest.mark.farm
+@pytest.mark.parametrize("way", [("--workers", "2"), ("--dask", "local:2")])
+@pytest.mark.parametrize("bad", ["truncated source", "damaged atlas"])
+def test_worker_processes_and_dask_go_on_past_a_bad_job(tmp_path, monkeypatch, way, bad):
+    """The same batch with ``--workers 2`` or on a Dask LocalCluster: a source that cannot be
+    converted (found in the parent, before any worker starts) or an atlas whose grid file is
+    damaged (found in the worker process building job 2's scene) fails job 2 alone; jobs 1
+    and 3 render, the failure is listed once, exit code 1."""
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    good = converted(tmp_path / "good")
+    if bad == "truncated source":
+        broken = tmp_path / "truncated.mha"
+        data = Path(SAMPLE).read_bytes()
+        broken.write_bytes(data[: len(data) // 2])
+    else:
+        broken = converted(tmp_path / "damaged")
+        grid = sorted((broken / "structures").glob("*.vdb"))[0]
+        grid.write_bytes(grid.read_bytes()[:200])
+    toml = tmp_path / "batch.toml"
+    jobs = [(good, "one.png"), (broken, "two.png"), (good, "three.png")]
+    colors = {s: f'colors = "{COLORS}"\n' if s.is_file() else "" for s, _ in jobs}
+    toml.write_text(
+        'size = [24, 24]\npreset = "draft"\n'
+        + "".join(f'\n[[render]]\nsource = "{s}"\noutput = "{o}"\n{colors[s]}' for s, o in jobs)
+    )
+    cmd = [sys.executable, "-m", "label_volumes", "render", "--scene", str(toml), *way]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr
+    assert (tmp_path / "one.png").is_file() and (tmp_path / "three.png").is_file()
+    assert not (tmp_path / "two.png").exists()
+    assert proc.stdout.startswith("rendered 2 images in "), proc.stdout
+    lines = proc.stderr.splitlines()
+    assert "label-volumes: error: 1 job of 3 failed, the others rendered:" in lines
+    (failure,) = [line for line in lines if line.startswith("  job ")]
+    assert failure.startswith(f"  job 2 ({broken.name} -> two.png) failed: {broken}"), failure
+    assert "Traceback" not in proc.stderr

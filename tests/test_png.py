@@ -10,7 +10,7 @@ import zlib
 import numpy as np
 import pytest
 
-from label_volumes.addon.render.png import read_png, to_levels, write_png
+from label_volumes.addon.image.png import read_png, to_levels, write_png
 
 COLOR_TYPES = {3: 2, 4: 6}  # channels -> PNG colour type (truecolour, truecolour with alpha)
 

@@ -1,10 +1,11 @@
-"""The same render twice gives the same PNG bytes, not only the same pixels.
+"""The same render twice gives the same bytes, not only the same pixels, in every format.
 
 Blender stamps the date, the time and the file's name (a hidden temporary of a new name each
-time) into an image's metadata, and Cycles its render and sync times: the render settings
-leave Blender's out (addon/render/settings.py, ``UNSTABLE_STAMPS``) and a PNG is written again
-without any (addon/render/still.py), so checksum-based pipelines can compare runs. EXR and
-TIFF files keep Cycles' times (not byte-reproducible yet).
+time) into an image's metadata, Cycles its render and sync times, and OpenImageIO the date into
+a TIFF: the render settings leave Blender's out (addon/render/settings.py, ``UNSTABLE_STAMPS``),
+a PNG is written again without any (addon/render/still.py), and Cycles' times and the TIFF's
+date are taken out of EXR, JPEG and TIFF files (addon/image/metadata.py), so
+checksum-based pipelines can compare runs. tests/test_still_formats.py checks the pixels.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ pytestmark = pytest.mark.render
     ("a.png", "draft"),
     ("a.png", "final"),  # denoised: rendered larger and cropped
     ("a.png", "--transparent"),
+    ("a.exr", "draft"),
+    ("a.tif", "final"),
+    ("a.jpg", "draft"),
 ])  # fmt: skip
 def test_two_runs_write_the_same_bytes(capsys, tmp_path, name, preset):
     written = []

@@ -114,6 +114,39 @@ def test_conversion_job_steps_and_cancel_leaves_no_cache(addon, tmp_path, sample
     assert [p.name for p in cache.iterdir()] == [job.folder.name]
 
 
+def test_conversion_job_waits_for_another_process_converting_the_same_field(
+    addon, tmp_path, sample_labels, sample_colors
+):
+    """While another process holds the cache folder's lock (the command line converting the
+    same field), the panel's conversion waits, saying so; once the other has made the folder
+    it is used as made (not converted again); once the lock is free it converts."""
+    import shutil
+
+    from label_volumes.addon.ui.operators import ConversionJob
+    from label_volumes.convert.cache import ConversionLock
+    from label_volumes.convert.manifest import is_atlas_folder
+
+    job = ConversionJob(sample_labels, sample_colors)
+    other = ConversionLock(job.folder)  # flock: another open file conflicts like a process
+    assert other.acquire(wait=False)
+    assert job.step() is False and job.step() is False and not job.finished
+    assert job.what == "waiting for another process converting sample_labels.mha"
+    assert not job.folder.exists()
+    made = ConversionJob(sample_labels, sample_colors, smooth=0.9).run()  # another folder
+    shutil.copytree(made, job.folder)  # what the other process converted
+    (job.folder / "marker").write_text("theirs")
+    other.release()
+    assert job.step() is True and job.finished
+    assert (job.folder / "marker").read_text() == "theirs"  # used, not converted again
+
+    shutil.rmtree(job.folder)
+    job = ConversionJob(sample_labels, sample_colors)
+    assert other.acquire(wait=False)
+    assert job.step() is False
+    other.release()
+    assert is_atlas_folder(job.run()) and not other.path.exists()
+
+
 def test_import_label_field_marks_cache_use_and_applies_the_cap(
     addon, tmp_path, monkeypatch, sample_labels, sample_colors
 ):

@@ -19,6 +19,7 @@ ADDON_TYPES = (
     "VIEW3D_PT_label_volumes_clip",
     "VIEW3D_PT_label_volumes_camera",
     "VIEW3D_PT_label_volumes_render",
+    "VIEW3D_PT_label_volumes_figure",
     "LABEL_VOLUMES_OT_import_label_field",
     "LABEL_VOLUMES_OT_load_atlas",
     "LABEL_VOLUMES_OT_export_vdb",
@@ -64,7 +65,9 @@ def test_register_unregister_twice_leaves_nothing_behind(blender):
     for _ in range(2):
         label_volumes.register()
         registered, types, on_object, on_scene, handlers, ops = _registration_state(bpy)
-        assert len(registered) == 25  # 24: Load Surfaces (issue 10); 25: Remove Atlas (17)
+        # 24: Load Surfaces (issue 10); 25: Remove Atlas (17); 26-28 (issue 20): Load Points,
+        # the Figure settings and their panel
+        assert len(registered) == 28
         assert set(ADDON_TYPES) <= types
         assert {"import_label_field", "load_atlas", "export_vdb", "render_still"} <= ops
         assert on_object and on_scene
@@ -102,7 +105,7 @@ def test_panels_draw_existing_properties_and_operators(loaded):
     calls = []
     main, *subpanels = panel.classes[1:]
     assert main is bpy.types.VIEW3D_PT_label_volumes and not hasattr(main, "poll")  # always shown
-    assert [cls.__name__ for cls in subpanels] == list(ADDON_TYPES[2:7])
+    assert [cls.__name__ for cls in subpanels] == list(ADDON_TYPES[2:8])
     for cls in panel.classes[1:]:
         if cls is not main:
             assert cls.poll(bpy.context) is True, cls.__name__  # an atlas is loaded: shown
@@ -117,7 +120,8 @@ def test_panels_draw_existing_properties_and_operators(loaded):
         )
     props = {name for kind, name in calls if kind == "prop"}
     assert {"color", "opacity", "visible", "clipped", "selected", "edge_emphasis", "shading",
-            "unit_distance", "render_preset", "atlas"} <= props  # fmt: skip
+            "unit_distance", "render_preset", "atlas", "scale_bar", "legend", "axes",
+            "svg"} <= props  # fmt: skip
 
 
 def test_render_panel_has_transparent_and_apply_preset(loaded):

@@ -34,6 +34,7 @@ __all__ = [
     "CameraKey",
     "ClipKey",
     "StructureKey",
+    "TimeKey",
     "frame_count",
     "interpolate",
     "is_animated",
@@ -71,12 +72,22 @@ class StructureKey:
     visible: bool | None = None
 
 
+@dataclass(frozen=True)
+class TimeKey:
+    """A keyframed time point of a series (its index, from 0): between keys it moves
+    linearly, each frame showing the time point it has reached (see :mod:`.series`)."""
+
+    frame: int
+    time: int
+
+
 #: The keyframe keys of a job and what each key table holds besides ``frame``.
 ANIMATION_KEYS: dict[str, tuple[str, ...]] = {
     "camera_path": ("position", "focal_point", "view_up", "view_angle"),
     "clip_plane_path": ("plane",),
     "clip_box_path": ("box",),
     "structure_keys": ("structure", "opacity", "visible"),
+    "time_path": ("time",),
 }
 
 
@@ -132,6 +143,12 @@ def _parse_key(key: str, table: dict[str, Any], what: str) -> Any:
         if name == "box" and not all(values[n] < values[n + 1] for n in (0, 2, 4)):
             raise ArgumentError(f"{what}: box needs XMIN < XMAX, YMIN < YMAX, ZMIN < ZMAX")
         return ClipKey(frame, values)
+    if key == "time_path":
+        time = table.get("time")
+        if not (isinstance(time, int) and not isinstance(time, bool) and time >= 0):
+            raise ArgumentError(f"{what}: time must be a time point (a whole number >= 0), "
+                                f"got {time!r}")  # fmt: skip
+        return TimeKey(frame, time)
     return _structure_key(table, frame, what)
 
 
@@ -207,17 +224,28 @@ def structure_values(
     return out
 
 
+def _whole_series(job: Any) -> bool:
+    """A series rendered whole: no ``time`` chosen, frames from its time points."""
+    return bool(getattr(job, "series_length", 0)) and getattr(job, "time", None) is None
+
+
 def is_animated(job: Any) -> bool:
-    """Whether the job writes numbered frames (a turntable, ``frames`` or keyframes)."""
-    return bool(job.turntable or job.frames or any(getattr(job, k) for k in ANIMATION_KEYS))
+    """Whether the job writes numbered frames (a turntable, ``frames``, keyframes, or a
+    series of time points rendered whole)."""
+    keyed = any(getattr(job, k) for k in ANIMATION_KEYS)
+    return bool(job.turntable or job.frames or keyed or _whole_series(job))
 
 
 def frame_count(job: Any) -> int:
     """How many images the job writes: ``frames``, else the turntable's, else one past the
-    last keyframe, else 1 (a still)."""
+    last keyframe, else (a series) ``frames_per_time_point`` a time point, else 1 (a still)."""
     if job.frames:
         return job.frames
     if job.turntable:
         return job.turntable
     last = [k.frame for name in ANIMATION_KEYS for k in getattr(job, name)]
-    return max(last) + 1 if last else 1
+    if last:
+        return max(last) + 1
+    if _whole_series(job):
+        return job.series_length * (job.frames_per_time_point or 1)
+    return 1

@@ -16,9 +16,18 @@ from .animation import ANIMATION_KEYS, frame_count, is_animated, structure_value
 from .frames import frame_of
 from .jobs import RenderJob, image_paths
 from .output_paths import check_frame_name, check_writable, image_format
+from .series import check_series
+from .userdata.job import check_user_data, data_plan
 from .vtk_camera import camera_problem
 
-__all__ = ["check_animation", "check_frames", "check_job", "selector_problems"]
+__all__ = [
+    "check_animation",
+    "check_figure",
+    "check_frames",
+    "check_job",
+    "resolve_series",
+    "selector_problems",
+]
 
 
 def check_job(job: RenderJob, where: str) -> None:
@@ -51,6 +60,8 @@ def check_job(job: RenderJob, where: str) -> None:
     elif job.clip_box_invert:
         raise ArgumentError(f"{where}: --clip-box-invert needs a --clip-box to invert")
     _check_camera(job, where)
+    check_figure(job, where)
+    check_user_data(job, where)
     check_animation(job, where)
     try:
         job.render_settings.check()
@@ -82,6 +93,7 @@ def check_job(job: RenderJob, where: str) -> None:
             )
         if not job.colors.is_file():
             raise InputError(f"colour table not found: {job.colors}")
+    data_plan(job)  # the point and neuron files read and checked (InputError)
 
 
 def _check_camera(job: RenderJob, where: str) -> None:
@@ -100,6 +112,37 @@ def _check_camera(job: RenderJob, where: str) -> None:
         problem = camera_problem(job.camera_position, job.camera_focal_point, up)
         if problem is not None:
             raise ArgumentError(f"{where}: {problem}")
+
+
+def check_figure(job: RenderJob, where: str) -> None:
+    """Overlays need a PNG (they are drawn into its pixels) and a corner each; a parallel
+    scale needs an orthographic camera."""
+    drawn = [name for name, on in (("--scale-bar", job.scale_bar is not None),
+             ("--legend", job.legend is not None), ("--axes", job.axes),
+             ("--annotate", job.annotate is not None)) if on]  # fmt: skip
+    if job.svg and not drawn:
+        raise ArgumentError(f"{where}: --svg writes the overlays: add --scale-bar, --legend, "
+                            "--axes or --annotate")  # fmt: skip
+    if drawn and job.output.suffix.lower() != ".png":
+        raise ArgumentError(f"{where}: {drawn[0]} is drawn into PNG images; {job.output.name} "
+                            "is not one (write .png, then convert it if need be)")  # fmt: skip
+    corners: dict[str, list[str]] = {}
+    for name, corner, on in (
+        ("the scale bar", job.scale_bar_corner, job.scale_bar is not None),
+        ("the legend", job.legend_corner, job.legend is not None),
+        ("the axes", job.axes_corner, job.axes),
+    ):
+        if on:
+            corners.setdefault(corner, []).append(name)
+    for corner, names in corners.items():
+        if len(names) > 1:
+            raise ArgumentError(f"{where}: {' and '.join(names)} are both in the {corner} "
+                                "corner: give one another corner")  # fmt: skip
+    if job.parallel_scale is not None:
+        if not job.orthographic:
+            raise ArgumentError(f"{where}: --parallel-scale needs --orthographic")
+        if not job.parallel_scale > 0:
+            raise ArgumentError(f"{where}: --parallel-scale must be > 0 mm")
 
 
 def check_animation(job: RenderJob, where: str) -> None:
@@ -163,19 +206,47 @@ def selector_problems(jobs: Sequence[RenderJob]) -> list[str]:
     problems = []
     for n, job in enumerate(jobs, start=1):
         selectors = [s.selector for s in job.structures]
+        legend = [p.strip() for p in (job.legend or "").split(",") if p.strip() not in ("", "*")]
+        labelled = [p.strip() for p in (job.annotate or "").split(",") if p.strip()]
+        legend += [p for p in labelled if p not in legend]
         if job.structure_keys:
             selectors += [sel for sel, _, _ in structure_values(job.structure_keys, 0)]
-        manifest = _known_manifest(job) if selectors else None  # keying a field reads it
+        wanted = selectors or legend or job.hemisphere
+        manifest = _known_manifest(job) if wanted else None  # keying a field reads it
         if manifest is None:
             continue
-        for selector in dict.fromkeys(selectors):
+        which = f"job {n} ({job.source.name} -> {job.output.name}): " if len(jobs) > 1 else ""
+        if job.hemisphere and manifest.hemispheres is None:
+            no_map = "has no hemisphere map and is not known to be symmetric"
+            problems.append(f"{which}--hemisphere: {job.source.name} {no_map} (BrainGlobe "
+                            "atlases tell both)")  # fmt: skip
+        named = [("--structure", s) for s in dict.fromkeys(selectors)]
+        figure = [("--annotate" if s in labelled else "--legend", s) for s in legend]
+        for option, selector in [*named, *dict.fromkeys(figure)]:
             if not structures_selected(manifest, selector):
                 hint = did_you_mean(manifest, selector)
-                which = (
-                    f"job {n} ({job.source.name} -> {job.output.name}): " if len(jobs) > 1 else ""
-                )
-                problems.append(f"{which}--structure {selector!r} matches no structure{hint}")
+                problems.append(f"{which}{option} {selector!r} matches no structure{hint}")
     return problems
+
+
+def resolve_series(job: RenderJob, where: str) -> None:
+    """Give the job its atlas's number of time points (:attr:`RenderJob.series_length`, 0
+    where the atlas is no series or not known yet: a label field still to convert) and check
+    its time options against them (:func:`.series.check_series`); a series rendered whole
+    writes numbered frames, checked as an animation's."""
+    manifest = _known_manifest(job)
+    job.series_length = len(getattr(manifest, "time_points", None) or []) if manifest else 0
+    if manifest is None and job.source.exists() and not is_atlas_folder(job.source):
+        from ...convert.series import open_series
+
+        try:  # a label field still to convert: its header tells (a bad one fails its job)
+            series = open_series(job.source)
+        except LabelVolumesError:
+            series = None
+        job.series_length = series.count if series is not None else 0
+    check_series(job, where)
+    if job.series_length and is_animated(job):
+        check_animation(job, where)
 
 
 def _known_manifest(job: RenderJob) -> Manifest | None:

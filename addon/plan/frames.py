@@ -31,6 +31,7 @@ from ...convert import __version__
 from ...convert.errors import ArgumentError, OutputError
 from .animation import ANIMATION_KEYS, frame_count, interpolate, is_animated, structure_values
 from .jobs import RenderJob, StructureSpec, image_paths
+from .series import time_point_of
 
 __all__ = [
     "Frame",
@@ -104,6 +105,9 @@ def frame_of(job: RenderJob, frame: int, index: int = 0, job_index: int = 0) -> 
             for selector, alpha, visible in structure_values(job.structure_keys, frame)
         ]
         changes["structures"] = [*job.structures, *extra]
+    if job.series_length:
+        changes["time"] = time_point_of(job, frame)
+        changes["frames_per_time_point"] = None
     orbit = 360.0 * frame / job.turntable if job.turntable else None
     last = frame == n - 1
     return Frame(
@@ -215,6 +219,9 @@ def settings_hash(frame: Frame) -> str:
         "version": __version__,
         "bpy": _bpy_version(),
     }
+    data_files = [*frame.job.points, *frame.job.neurons]
+    if data_files:  # points and neurons (issue 20): their files' content too
+        data["data_files"] = [_file_identity(p) for p in data_files]
     text = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 

@@ -36,7 +36,9 @@ __all__ = [
     "DEFAULT_DEVICE",
     "DEVICES",
     "DEVICE_HELP",
+    "LEGEND_PLACES",
     "MAX_SIZE",
+    "OVERLAY_CORNERS",
     "SHADINGS",
     "TURNTABLE_AXIS_NAMES",
     "VIEWS",
@@ -62,6 +64,10 @@ DEVICE_HELP: dict[str, str] = {
 }
 DEVICES: tuple[str, ...] = tuple(DEVICE_HELP)
 DEFAULT_DEVICE = "cpu"
+#: Where a figure overlay sits (``--scale-bar-corner``, ``--legend-corner``, ``--axes-corner``).
+OVERLAY_CORNERS: tuple[str, ...] = ("bottom-right", "bottom-left", "top-right", "top-left")
+#: Where the legend goes: a corner, or ``beside`` the picture (the image widened for it).
+LEGEND_PLACES: tuple[str, ...] = (*OVERLAY_CORNERS, "beside")
 
 
 @dataclass(frozen=True)
@@ -184,6 +190,40 @@ class RenderJob:
     # Surfaces (issue 10): what every structure shows and the surfaces' opacity.
     look: str = DEFAULT_DISPLAY
     surface_opacity: float = DEFAULT_SURFACE_ALPHA
+    # Figures (issue 20): overlays drawn on the image (see ..image.overlays), the camera's
+    # projection. ``scale_bar``: mm, "auto" or None; ``legend``: selectors or None.
+    scale_bar: float | str | None = None
+    scale_bar_corner: str = "bottom-right"
+    legend: str | None = None
+    legend_corner: str = "top-right"
+    axes: bool = False
+    axes_corner: str = "bottom-left"
+    #: Selectors of the structures labelled by name (with leader lines), or None.
+    annotate: str | None = None
+    svg: bool = False
+    #: The overlays' colour (display sRGB 0..1); None: black or white by the background.
+    overlay_color: tuple[float, float, float] | None = None
+    orthographic: bool = False
+    #: "left" or "right": only that hemisphere, by the atlas's hemisphere map (BrainGlobe).
+    hemisphere: str | None = None
+    # Time series (issue 21, see .series): the time point shown (None: every one, a frame
+    # each or frames_per_time_point), keys of time points to frames; series_length is the
+    # atlas's number of time points (0: no series), found when the job is read.
+    time: int | None = None
+    frames_per_time_point: int | None = None
+    time_path: tuple[Any, ...] = ()
+    series_length: int = 0
+    #: mm from the image's centre to its top edge (VTK's parallel scale); None: what the
+    #: perspective camera shows at its focal point.
+    parallel_scale: float | None = None
+    # Your data in the atlas (issue 20; see .userdata): point files drawn as spheres (radius
+    # in mm, None: the atlas's default), SWC neurons as tubes (times neuron_scale, coloured
+    # per "neuron" or per compartment "type").
+    points: list[Path] = field(default_factory=list)
+    point_radius: float | None = None
+    neurons: list[Path] = field(default_factory=list)
+    neuron_scale: float = 1.0
+    neuron_color: str = "neuron"
 
     @property
     def render_settings(self) -> RenderSettings:

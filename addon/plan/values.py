@@ -16,7 +16,9 @@ from .checks import check_job
 from .jobs import (
     COMPOSITINGS,
     DEVICES,
+    LEGEND_PLACES,
     MAX_SIZE,
+    OVERLAY_CORNERS,
     SHADINGS,
     TURNTABLE_AXIS_NAMES,
     VIEWS,
@@ -26,6 +28,7 @@ from .jobs import (
 from .looks import DISPLAY_MODES
 from .numbers import is_number, is_whole, vector
 from .presets import PRESET_NAMES
+from .userdata.neurons import NEURON_COLORINGS
 
 __all__ = ["KEYS", "all_at_once", "did_you_mean", "job_from_values", "job_problems"]
 
@@ -55,6 +58,23 @@ KEYS["turntable_axis"] = "choice"
 KEYS["device"] = "choice"
 _CHOICES["device"] = DEVICES
 _CHOICES["turntable_axis"] = TURNTABLE_AXIS_NAMES
+#: Figures (issue 20): overlays and the camera's projection.
+KEYS.update({"scale_bar": "scale_bar", "legend": "text", "axes": "bool", "svg": "bool"})
+KEYS["annotate"] = "text"
+KEYS["hemisphere"] = "choice"
+#: Time series (issue 21): ``time = 3``, ``frames_per_time_point = 2``; ``time_path`` is an
+#: animation key (see .animation).
+KEYS.update({"time": "int", "frames_per_time_point": "int"})
+_CHOICES["hemisphere"] = ("left", "right")
+KEYS.update({"overlay_color": "color", "orthographic": "bool", "parallel_scale": "float"})
+for _corner in ("scale_bar_corner", "legend_corner", "axes_corner"):
+    KEYS[_corner] = "choice"
+    _CHOICES[_corner] = OVERLAY_CORNERS
+_CHOICES["legend_corner"] = LEGEND_PLACES
+#: Your data in the atlas (issue 20; see .userdata): ``points = ["cells.csv"]``, ``neurons``.
+KEYS.update({"points": "paths", "point_radius": "float", "neurons": "paths"})
+KEYS.update({"neuron_scale": "float", "neuron_color": "choice"})
+_CHOICES["neuron_color"] = NEURON_COLORINGS
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
@@ -77,14 +97,24 @@ def _vector(key: str, v: Any, n: int, where: str) -> tuple[float, ...]:
     return vector(v, n, f"{where}: {name}")
 
 
+def _path(key: str, v: Any, where: str, base_dir: Path) -> Path:
+    """A file name as an absolute path (a relative one taken from ``base_dir``)."""
+    if not isinstance(v, str | Path) or not str(v):
+        raise ArgumentError(f"{where}: {key} must be a file name, got {v!r}")
+    p = Path(v).expanduser()
+    return Path(os.path.abspath(p if p.is_absolute() else base_dir / p))
+
+
 def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
     """``v`` as the kind of value ``key`` takes; ArgumentError where it is of another kind."""
     kind = KEYS[key]
+    if kind == "paths":  # a list of file names (or one)
+        items = [v] if isinstance(v, str | Path) else v
+        if not isinstance(items, list | tuple) or not items:
+            raise ArgumentError(f"{where}: {key} must be a list of file names, got {v!r}")
+        return [_path(key, p, where, base_dir) for p in items]
     if kind == "path":
-        if not isinstance(v, str | Path) or not str(v):
-            raise ArgumentError(f"{where}: {key} must be a file name, got {v!r}")
-        p = Path(v).expanduser()
-        return Path(os.path.abspath(p if p.is_absolute() else base_dir / p))
+        return _path(key, v, where, base_dir)
     if kind == "keys":
         return parse_keys(key, v, where)
     if kind == "bool":
@@ -106,6 +136,23 @@ def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
                 + did_you_mean(str(v), _CHOICES[key])
             )
         return v
+    if kind == "scale_bar":  # "auto" or a length in mm (the command line's text too)
+        if v == "auto":
+            return v
+        try:
+            mm = float(v)
+        except (TypeError, ValueError):
+            mm = float("nan")
+        if isinstance(v, bool) or not mm > 0 or mm == float("inf"):
+            raise ArgumentError(f"{where}: scale_bar must be a length in mm > 0 or 'auto', "
+                                f"got {v!r}")  # fmt: skip
+        return mm
+    if kind == "text":
+        if not isinstance(v, str) or not v.strip():
+            raise ArgumentError(f"{where}: {key} must be a text, got {v!r}")
+        return v.strip()
+    if kind == "color":
+        return _color(key, v, where)
     if kind == "size":
         if not (isinstance(v, list | tuple) and len(v) == 2 and all(is_whole(x) for x in v)):
             raise ArgumentError(f"{where}: size must be two whole numbers, got {v!r}")
@@ -128,6 +175,19 @@ def _value(key: str, v: Any, where: str, base_dir: Path) -> Any:
 
 
 _FIELDS = {"structure": "structures", "clip_plane": "clip_planes"}
+
+
+def _color(key: str, v: Any, where: str) -> tuple[float, float, float]:
+    """A colour as ``#rrggbb`` or three display values 0..1."""
+    if isinstance(v, str) and len(v) == 7 and v.startswith("#"):
+        try:
+            return tuple(int(v[n : n + 2], 16) / 255 for n in (1, 3, 5))  # type: ignore[return-value]
+        except ValueError:
+            pass
+    elif isinstance(v, list | tuple) and len(v) == 3 and all(is_number(c) and 0 <= c <= 1
+                                                               for c in v):  # fmt: skip
+        return tuple(float(c) for c in v)  # type: ignore[return-value]
+    raise ArgumentError(f"{where}: {key} must be #rrggbb or three values 0..1, got {v!r}")
 
 
 def job_problems(

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -44,15 +44,40 @@ DEFAULT_VIEW_ANGLE_DEG = 30.0
 
 @dataclass(frozen=True)
 class VtkCamera:
-    """A VTK-style perspective camera in atlas millimetres.
+    """A VTK-style camera in atlas millimetres.
 
-    ``view_angle_deg`` is the vertical field of view in degrees (VTK's ``SetViewAngle``).
+    ``view_angle_deg`` is the vertical field of view in degrees (VTK's ``SetViewAngle``);
+    ``parallel_scale`` None is a perspective camera, a number an orthographic one showing
+    that many mm from the image's centre to its top edge (VTK's ``ParallelProjection`` on, with
+    ``SetParallelScale``).
     """
 
     position: Vec3
     focal_point: Vec3
     view_up: Vec3
     view_angle_deg: float = DEFAULT_VIEW_ANGLE_DEG
+    parallel_scale: float | None = None
+
+    @property
+    def distance(self) -> float:
+        """From the position to the focal point (mm)."""
+        return float(np.linalg.norm(np.subtract(self.position, self.focal_point)))
+
+    def mm_per_pixel(self, height: int) -> float:
+        """Millimetres one pixel spans at the focal point's depth in an image ``height``
+        pixels high: exact for an orthographic camera, at the focal plane for a perspective
+        one (VTK's model: the vertical view angle spans the height)."""
+        if self.parallel_scale is not None:
+            return 2.0 * self.parallel_scale / height
+        return 2.0 * self.distance * math.tan(math.radians(self.view_angle_deg) / 2.0) / height
+
+    def orthographic(self, parallel_scale: float | None = None) -> VtkCamera:
+        """This camera made orthographic: ``parallel_scale`` mm (default: what the
+        perspective view shows at its focal plane, so the framing stays)."""
+        if parallel_scale is None:
+            half = math.tan(math.radians(self.view_angle_deg) / 2.0)
+            parallel_scale = self.parallel_scale or self.distance * half
+        return replace(self, parallel_scale=float(parallel_scale))
 
     def __post_init__(self) -> None:
         for field in ("position", "focal_point", "view_up"):
@@ -64,6 +89,11 @@ class VtkCamera:
         if not 0.0 < angle < 180.0:
             raise ValueError(f"VtkCamera.view_angle_deg must be in (0, 180), got {angle}")
         object.__setattr__(self, "view_angle_deg", angle)
+        if self.parallel_scale is not None:
+            scale = float(self.parallel_scale)
+            if not (math.isfinite(scale) and scale > 0.0):
+                raise ValueError(f"VtkCamera.parallel_scale must be > 0 mm, got {scale}")
+            object.__setattr__(self, "parallel_scale", scale)
         vtk_view_basis(self)  # raises on a degenerate camera
 
 
@@ -138,9 +168,10 @@ def project_vtk(points_mm: Any, cam: VtkCamera, width: int, height: int) -> np.n
 
     Image of ``width`` x ``height`` pixels; x grows to the right, y *down* from the top-left
     corner, and pixel ``(i, j)`` covers ``[i, i+1) x [j, j+1)`` (its centre is at +0.5). This is
-    VTK's own model (view transform, perspective with the vertical view angle and
-    ``aspect = width / height``, no window centre or shear) written with numpy; points at or
-    behind the camera plane come back as NaN.
+    VTK's own model (view transform, perspective with the vertical view angle, or the
+    parallel scale of an orthographic camera, and ``aspect = width / height``, no window
+    centre or shear) written with numpy; points at or behind the camera plane come back as
+    NaN.
     """
     pts = np.asarray(points_mm, dtype=np.float64)
     single = pts.ndim == 1
@@ -154,11 +185,14 @@ def project_vtk(points_mm: Any, cam: VtkCamera, width: int, height: int) -> np.n
     xv = rel @ sideways
     yv = rel @ up
     depth = -(rel @ normal)  # distance in front of the camera
-    tan_half = math.tan(math.radians(cam.view_angle_deg) / 2.0)
     aspect = width / height
+    if cam.parallel_scale is not None:  # orthographic: the same scale at every depth
+        half = np.full_like(depth, cam.parallel_scale)
+    else:
+        half = depth * math.tan(math.radians(cam.view_angle_deg) / 2.0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        ndc_x = xv / (depth * tan_half * aspect)
-        ndc_y = yv / (depth * tan_half)
+        ndc_x = xv / (half * aspect)
+        ndc_y = yv / half
     px = (ndc_x + 1.0) * 0.5 * width
     py = (1.0 - ndc_y) * 0.5 * height
     out = np.stack([px, py], axis=-1)
@@ -222,7 +256,7 @@ def orbit_camera(cam: VtkCamera, degrees: float, axis: Sequence[float] | None = 
 
     position = f + turn(np.asarray(cam.position, float) - f)
     up = cam.view_up if axis is None else tuple(turn(np.asarray(cam.view_up, float)).tolist())
-    return VtkCamera(tuple(position.tolist()), cam.focal_point, up, cam.view_angle_deg)
+    return replace(cam, position=tuple(position.tolist()), view_up=up)
 
 
 def frame_points(
@@ -246,17 +280,19 @@ def frame_points(
                                              margin)  # fmt: skip
     centre = (pts.min(axis=0) + pts.max(axis=0)) / 2.0
     radius = max(float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)) / 2.0), 1e-6)
+    # the points along the view axes, once: each round only moves the centre (no N x 3 copy)
+    along_d, along_r, along_u = pts @ d, pts @ right, pts @ up
     for _ in range(6):  # perspective: centring and distance settle in a few rounds
-        rel = pts - centre
-        toward = rel @ d
+        toward = along_d - centre @ d
+        rel_r, rel_u = along_r - centre @ right, along_u - centre @ up
         dist = max(
-            float((toward + np.abs(rel @ right) / tan_h).max()),
-            float((toward + np.abs(rel @ up) / tan_v).max()),
+            float((toward + np.abs(rel_r) / tan_h).max()),
+            float((toward + np.abs(rel_u) / tan_v).max()),
             1.05 * radius,
         )
         depth = dist - toward  # in front of the camera at centre + dist * d
-        x = (rel @ right) / depth  # tangent of the angle off the view axis
-        y = (rel @ up) / depth
+        x = rel_r / depth  # tangent of the angle off the view axis
+        y = rel_u / depth
         shift_x = (x.max() + x.min()) / 2.0 * dist
         shift_y = (y.max() + y.min()) / 2.0 * dist
         centre = centre + shift_x * right + shift_y * up

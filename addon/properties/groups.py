@@ -42,6 +42,7 @@ from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from . import surface as surface_props
 from . import sync
+from .figure import LabelVolumesFigureSettings
 from .updates import set_look, set_look_of_all, suspended, updates_suspended
 
 SHADING_ITEMS = [
@@ -348,6 +349,7 @@ class LabelVolumesSceneSettings(bpy.types.PropertyGroup):
         subtype="FILE_PATH",
         default="//label_volumes.png",
     )
+    figure: PointerProperty(type=LabelVolumesFigureSettings, name="Figure")
 
 
 # --- filling the settings in ----------------------------------------------------------------
@@ -379,7 +381,8 @@ def populate(root: Any, manifest: Manifest | None = None) -> None:
         settings.active_index = 0
 
 
-classes = (LabelVolumesStructure, LabelVolumesAtlasSettings, LabelVolumesSceneSettings)
+classes = (LabelVolumesStructure, LabelVolumesAtlasSettings, LabelVolumesFigureSettings,
+           LabelVolumesSceneSettings)  # fmt: skip
 
 
 def on_register() -> None:

@@ -32,6 +32,7 @@ from bpy.app.handlers import persistent
 
 from ...convert.errors import InputError
 from ..scene import atlas, clip, objects, surfaces
+from ..scene.userdata.material import follow_volume_look as user_data_look
 
 
 def atlas_roots() -> list[Any]:
@@ -113,6 +114,7 @@ def _on_render_pre(*args: Any) -> None:
         for root in atlas_roots():  # surfaces follow the volume look; transparent bounces
             if scene is not None:
                 surfaces.prepare_scene(scene, root)
+            user_data_look(root)  # so do the points and neurons
 
 
 def make_paths_relative(base_dir: str) -> int:

@@ -12,12 +12,12 @@ import contextlib
 import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ...convert.cache import convert_into_cache
-from ...convert.errors import ArgumentError
+from ...convert.errors import ArgumentError, LabelVolumesError
 from ...convert.progress import Say
 from ..plan.checks import selector_problems
 from ..plan.frames import Frame, batch_frames, is_done, select_frames, sidecar_path
@@ -68,9 +68,9 @@ class BatchResult:
 
 def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> BatchResult:
     """Render the selected frames of ``jobs`` and the movies they complete; returns the
-    summary line (``rendered 6 images in 4.2 s: ...``) and, rendering in this process, a
-    line for each job that failed while the others went on (``options.fail_fast``: the
-    first failure raises instead; worker processes and Dask stop at the first)."""
+    summary line (``rendered 6 images in 4.2 s: ...``) and a line for each job that failed
+    while the others went on, in this process, in worker processes or on Dask
+    (``options.fail_fast``, or a batch of one job: the first failure raises instead)."""
     options.check()
     _check_selectors(jobs)
     start = time.perf_counter()
@@ -94,25 +94,28 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> Bat
             progress(f, "skipped")
         else:
             todo.append(f)
+    alone = len(jobs) == 1  # nothing to go on with: its error is the one line
+    keep_going = not (options.fail_fast or alone)
+    flight = InFlight(progress)
     if todo and (options.dask is not None or options.workers > 1):
-        _convert_sources(todo, say)
+        on_failed = progress.failed if keep_going else None
+        todo = _convert_sources(todo, say, on_failed)
         if options.dask is not None:
-            from .dask_farm import run_dask  # distributed is optional
+            from .dask_farm import run_dask, stop_dask  # distributed is optional
 
-            run_dask(todo, options.dask, options.task_frames, options.verbose, progress)
+            with stop_on_signals(flight, on_stop=stop_dask):
+                run_dask(todo, options.dask, options.task_frames, options.verbose, flight,
+                         on_failed)  # fmt: skip
         else:
             from .workers import chunks, run_workers, stop_workers
 
-            flight = InFlight(progress)
             with stop_on_signals(flight, on_stop=stop_workers):
                 run_workers(chunks(todo, math.ceil(len(todo) / options.workers)),
-                            options.verbose, flight)  # fmt: skip
+                            options.verbose, flight, on_failed)  # fmt: skip
     elif todo:
         from .frame_loop import render_frames  # bpy: imported where this process renders
 
-        flight = InFlight(progress)
-        alone = len(jobs) == 1  # nothing to go on with: its error is the one line
-        on_failure = None if options.fail_fast or alone else progress.failed
+        on_failure = progress.failed if keep_going else None
         with hidden_output(hide=not options.verbose), stop_on_signals(flight):
             render_frames(todo, say=say, on_frame=flight, skip_done=False, on_failure=on_failure)
     made = [m for m in movies if m.ready() and not m.is_current()]
@@ -138,6 +141,7 @@ class Progress:
         #: One line per job that failed, and the frames of those jobs left unrendered.
         self.failures: list[str] = []
         self.not_rendered = 0
+        self.failed_jobs: dict[int, str] = {}  # job index: its line in self.failures
         self.lock = threading.Lock()
 
     def __call__(self, frame: Frame, what: str, where: str = "") -> None:
@@ -154,13 +158,19 @@ class Progress:
             elif what == "skipped":
                 self.skipped += 1
 
-    def failed(self, frame: Frame, exc: Exception) -> None:
-        """Note that ``frame``'s job failed (its other frames are not rendered), and why."""
+    def failed(self, frame: Frame, why: object) -> None:
+        """Note that ``frame``'s job failed (its other frames are not rendered), and why; a
+        job is listed once, though several worker processes may each have had its frames."""
         job = frame.job
-        self.not_rendered += 1  # its other frames are not counted: they were never started
-        name = f"{job.source.name} -> {frame.path.name}"
-        self.failures.append(f"job {frame.job_index + 1} ({name}) failed: {exc}")
-        self.say(f"error: job {frame.job_index + 1} ({name}): {exc}; going on with the others")
+        with self.lock:
+            self.not_rendered += 1  # its other frames are not counted: never started
+            if frame.job_index in self.failed_jobs:
+                return
+            name = f"{job.source.name} -> {frame.path.name}"
+            self.failed_jobs[frame.job_index] = f"job {frame.job_index + 1} ({name}) failed: {why}"
+            self.failures = [line for _, line in sorted(self.failed_jobs.items())]
+            self.say(f"error: job {frame.job_index + 1} ({name}): {why}; going on with the "
+                     "others")  # fmt: skip
 
     def summary(self, seconds: float, movies: Sequence[Path]) -> str:
         """The closing line: images rendered (the first three in frame order), skipped ones,
@@ -189,12 +199,28 @@ def _check_selectors(jobs: Sequence[RenderJob]) -> None:
                             + "\n  ".join(problems))  # fmt: skip
 
 
-def _convert_sources(frames: Sequence[Frame], say: Say) -> None:
-    """Convert each label field once, here, before processes that would race for the cache."""
-    seen = set()
+def _convert_sources(
+    frames: Sequence[Frame], say: Say, on_failed: Callable[[Frame, object], None] | None
+) -> list[Frame]:
+    """Convert each label field once, here, before processes that would race for the cache;
+    returns the frames left to render. A field that cannot be converted raises, or, with
+    ``on_failed``, fails the jobs rendering it (told once each) and their frames are left out."""
+    bad: dict[tuple, LabelVolumesError] = {}
+    seen: set[tuple] = set()
+    left, failed_jobs = [], set()
     for f in frames:
         key = (f.job.source, f.job.colors)
-        if f.job.source.is_dir() or key in seen:
-            continue
-        seen.add(key)
-        convert_into_cache(f.job.source, f.job.colors, say)
+        if not f.job.source.is_dir() and key not in seen:
+            seen.add(key)
+            try:
+                convert_into_cache(f.job.source, f.job.colors, say)
+            except LabelVolumesError as exc:
+                if on_failed is None:
+                    raise
+                bad[key] = exc
+        if key not in bad:
+            left.append(f)
+        elif f.job_index not in failed_jobs:
+            failed_jobs.add(f.job_index)
+            on_failed(f, bad[key])  # type: ignore[misc]
+    return left

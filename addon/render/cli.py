@@ -19,12 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from ...convert.errors import ArgumentError
+from ..plan.checks import resolve_series
 from ..plan.frames import parse_frame_range, parse_shard
 from ..plan.jobs import (
     COMPOSITINGS,
     DEFAULT_DEVICE,
     DEVICE_HELP,
     DEVICES,
+    LEGEND_PLACES,
+    OVERLAY_CORNERS,
     SHADINGS,
     TURNTABLE_AXIS_NAMES,
     VIEWS,
@@ -38,6 +41,7 @@ from ..plan.looks import (
 )
 from ..plan.output_paths import image_suffixes
 from ..plan.presets import DEFAULT_PRESET, DEFAULT_SIZE, PRESET_NAMES, describe_preset
+from ..plan.userdata.neurons import NEURON_COLORINGS
 from ..plan.values import KEYS, all_at_once, job_from_values, job_problems
 from ..plan.vtk_camera import DEFAULT_VIEW_ANGLE_DEG
 from .batch import BatchOptions, run_batch
@@ -57,6 +61,8 @@ def add_render_parser(sub: argparse._SubParsersAction) -> None:
     _add_look(p)
     _add_clip_and_camera(p)
     _add_film_and_files(p)
+    _add_figure(p)
+    _add_user_data(p)
     add_farm_arguments(p)
     p.set_defaults(run=run_render, parser=p)
 
@@ -183,6 +189,59 @@ def _add_film_and_files(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_figure(p: argparse.ArgumentParser) -> None:
+    """Overlays for figures (drawn into the PNG, and with --svg as an SVG beside it) and the
+    orthographic camera."""
+    g = p.add_argument_group("figures")
+    g.add_argument(
+        "--scale-bar", nargs="?", const="auto", metavar="MM|auto",
+        help="a scale bar of MM mm (auto, the default: 1, 2 or 5 x 10^k near a fifth of the "
+        "width); true at the focal point's depth, exact with --orthographic",
+    )  # fmt: skip
+    g.add_argument(
+        "--legend", nargs="?", const="*", metavar="SELECTOR",
+        help="a swatch and name for each visible structure, or those SELECTOR picks "
+        "(comma-separated; a group is listed by its name)",
+    )  # fmt: skip
+    g.add_argument("--annotate", metavar="SELECTOR",
+                   help="label the structures SELECTOR picks, with leader lines")  # fmt: skip
+    g.add_argument("--axes", action="store_true", default=None,
+                   help="an orientation triad with anatomical letters (R/L, A/P, S/I)")  # fmt: skip
+    for name, default in (("scale-bar", "bottom-right"), ("axes", "bottom-left")):
+        g.add_argument(f"--{name}-corner", choices=OVERLAY_CORNERS, help=f"({default})")
+    g.add_argument("--legend-corner", choices=LEGEND_PLACES,
+                   help="(top-right; beside: right of the picture, the image widened)")  # fmt: skip
+    g.add_argument("--svg", action="store_true", default=None,
+                   help="also write the overlays as NAME.svg, the render embedded")  # fmt: skip
+    g.add_argument("--overlay-color", metavar="#RRGGBB",
+                   help="the overlays' colour (black or white, by the background)")  # fmt: skip
+    g.add_argument("--time", type=int, metavar="T",
+                   help="a series: only time point T (from 0; default: a frame each)")  # fmt: skip
+    g.add_argument("--hemisphere", choices=("left", "right"),
+                   help="only that hemisphere, by the atlas's map (BrainGlobe)")  # fmt: skip
+    g.add_argument("--orthographic", action="store_true", default=None,
+                   help="a parallel projection (VTK's ParallelProjection)")  # fmt: skip
+    g.add_argument("--parallel-scale", type=float, metavar="MM",
+                   help="with --orthographic: mm from the centre to the top edge (default: "
+                   "what the perspective view shows at its focal point)")  # fmt: skip
+
+
+def _add_user_data(p: argparse.ArgumentParser) -> None:
+    """Your data in the atlas: points (cells) as spheres, SWC neurons as tubes."""
+    g = p.add_argument_group("your data in the atlas")
+    g.add_argument("--points", type=Path, action="append", metavar="FILE",
+                   help="spheres at x, y, z (atlas mm) of a CSV with a header or a .npy/.npz; "
+                   "optional group, color (#rrggbb), radius (mm) columns (repeatable)")  # fmt: skip
+    g.add_argument("--point-radius", type=float, metavar="MM",
+                   help="radius of points without one (1/400 of the atlas's diagonal)")  # fmt: skip
+    g.add_argument("--neurons", type=Path, nargs="+", action="extend", metavar="FILE.swc",
+                   help="SWC neurons as tubes of their radius (repeatable)")  # fmt: skip
+    g.add_argument("--neuron-scale", type=float, metavar="S",
+                   help="times SWC coordinates and radii (1; 0.001 for files in um)")  # fmt: skip
+    g.add_argument("--neuron-color", choices=NEURON_COLORINGS,
+                   help="a colour per neuron (default) or per compartment type")  # fmt: skip
+
+
 def add_farm_arguments(p: argparse.ArgumentParser) -> None:
     """Add the movie and work-splitting options to the ``render`` parser."""
     g = p.add_argument_group("movies and splitting the work")
@@ -226,10 +285,15 @@ def jobs_from_args(args: argparse.Namespace) -> list[RenderJob]:
     for key, value in cli.items():  # command-line paths: from the current folder
         if KEYS[key] == "path":
             cli[key] = cwd / Path(value).expanduser()
+        elif KEYS[key] == "paths":
+            cli[key] = [cwd / Path(v).expanduser() for v in value]
     if args.scene is None:
         jobs = [job_from_values(cli, cwd, "command line")]
+        resolve_series(jobs[0], "command line")
     else:
         jobs = _scene_jobs(cwd / args.scene, cli)
+        for n, job in enumerate(jobs, start=1):
+            resolve_series(job, f"{args.scene} [[render]] {n}")
     _check_distinct(jobs)
     return jobs
 

@@ -19,6 +19,7 @@ from typing import Any
 
 from ...convert.errors import LabelVolumesError
 from ...convert.progress import Say, say_nothing, terminal_progress
+from ..image.overlays import Overlays, annotated, frame_overlays, wants_overlays
 from ..plan.frames import Frame, batch_frames, is_done, write_sidecar
 from ..plan.jobs import RenderJob
 from ..plan.views import turntable_axis
@@ -26,8 +27,10 @@ from ..plan.vtk_camera import orbit_camera
 from ..properties.panel_state import panel_properties, store_panel_state
 from ..scene.atlas import Atlas
 from ..scene.build import job_camera, job_unit_distance, place_camera
-from ..scene.camera import camera_as_vtk
+from ..scene.camera import camera_as_vtk, set_vtk_camera
+from ..scene.combined.parking import members_parked
 from ..scene.combined.volume import discard_combined
+from ..scene.framing import visible_centres_mm
 from .blank import blank_line, shows_only_background
 from .job_scene import build_scene
 
@@ -102,9 +105,20 @@ def _render_frame(frame: Frame, scene: Any, loaded: dict, say: Say, on_frame: On
         axis = turntable_axis(job.turntable_axis, atlas.manifest.space)
         cam = orbit_camera(cam, frame.orbit_deg, axis)
     place_camera(scene, atlas, cam, steady=frame.animated)
+    if cam is None and (job.orthographic or wants_overlays(job)):
+        cam = camera_as_vtk(scene, atlas)  # the framing camera; its focal point: the centre
+    if job.orthographic:  # the camera placed, made parallel: the same framing
+        cam = cam.orthographic(job.parallel_scale)
+        set_vtk_camera(scene, cam, atlas.atlas_to_world, bounds_mm=atlas.bounds_mm())
+    overlays = None
+    if wants_overlays(job):
+        centres = None
+        if job.annotate is not None:
+            centres = visible_centres_mm(atlas, annotated(atlas.manifest, job.annotate))
+        overlays = frame_overlays(job, atlas.manifest, cam, centres=centres)
     frame.path.parent.mkdir(parents=True, exist_ok=True)
     on_frame(frame, "start")
-    path = _render(scene, frame)
+    path = _render(scene, frame, overlays)
     _tell_if_blank(frame, atlas)
     if frame.save_blend is not None:
         discard_combined(atlas.root)  # the file renders without the render cache
@@ -116,10 +130,17 @@ def _render_frame(frame: Frame, scene: Any, loaded: dict, say: Say, on_frame: On
     return path
 
 
-def _render(scene: Any, frame: Frame) -> Path:
+def _render(scene: Any, frame: Frame, overlays: Overlays | None) -> Path:
+    """Render the frame's image (its overlays drawn in before it is put in place, and their
+    SVG written after), then its sidecar: the frame is done once all are there."""
     from .still import render_still
 
-    path = render_still(scene, frame.path, progress=terminal_progress("rendering"))
+    finish = None if overlays is None else overlays.burn
+    with members_parked(scene):
+        path = render_still(scene, frame.path, progress=terminal_progress("rendering"),
+                            finish=finish)  # fmt: skip
+    if overlays is not None:
+        overlays.write_svg(path, frame.job.size)
     write_sidecar(frame)
     return path
 

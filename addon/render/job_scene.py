@@ -12,24 +12,37 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from ...convert.cache import convert_into_cache
 from ...convert.manifest import is_atlas_folder
 from ...convert.progress import Say, say_nothing
+from ..image.overlays import Overlays, frame_overlays
+from ..image.shapes import hex_color
+from ..plan.checks import check_figure
 from ..plan.jobs import DEFAULT_DEVICE, RenderJob, RenderSettings
 from ..plan.presets import RenderPreset
+from ..properties.figure import figure_values
 from ..scene import atlas as atlas_mod
 from ..scene import objects, surfaces
 from ..scene import volume_material as materials
 from ..scene.build import apply_clips, apply_looks, ensure_default_light
+from ..scene.camera import camera_as_vtk
 from ..scene.combined.volume import Volumes, discard_combined, prepare_volumes
+from ..scene.userdata.apply import apply_user_data
 from .device import DEVICE_PROP
 from .settings import configure_render
 
 DEVICE_SAID_PROP = "lv_device_said"  # on the scene: the device line last said
 
-__all__ = ["build_scene", "combined_volumes", "panel_render_settings", "prepare_render"]
+__all__ = [
+    "build_scene",
+    "combined_volumes",
+    "panel_overlays",
+    "panel_render_settings",
+    "prepare_render",
+]
 
 
 def build_scene(
@@ -50,9 +63,11 @@ def build_scene(
     atlas = loaded.get(key)
     if atlas is None:
         atlas = loaded[key] = _load(job, scene, say)
+    atlas_mod.show_time_point(scene, atlas, job.time or 0)  # a series: the frame it reads
     apply_looks(atlas, job)
     surfaces.ensure_surfaces(atlas.root, say=say)  # where shown as surface or both
     apply_clips(atlas, job)
+    apply_user_data(atlas, job, say)  # points and neurons (issue 20)
     prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
     _tell_device(scene, job, say)
     volumes = prepare_volumes(scene, say)  # the command line's own scene: nothing to give back
@@ -172,3 +187,25 @@ def _visible_roots(scene: Any) -> list[Any]:
         r for r in objects.atlas_roots(scene)
         if any(surfaces.structure_visible(o) for o in objects.structure_objects(r).values())
     ]  # fmt: skip
+
+
+def panel_overlays(scene: Any, root: Any | None, path: Path) -> Overlays | None:
+    """The overlays the panel's figure settings ask for on a render of ``scene`` to ``path``
+    (None: none asked for, or no atlas): through the scene's camera, the legend listing the
+    structures as the panel shows them (visible ones, in their edited colours). Raises
+    ArgumentError (one line) where the overlays cannot be drawn (not a PNG, a shared corner)."""
+    values = figure_values(scene.label_volumes.figure)
+    if not values or root is None or scene.camera is None:
+        return None
+    atlas = atlas_mod.atlas_from_root(root)
+    wanted = panel_render_settings(scene, root)
+    job = RenderJob(source=atlas.folder, output=path, size=wanted.size,
+                    transparent=wanted.transparent)  # fmt: skip
+    if wanted.background is not None:
+        job.background = wanted.background
+    for key, value in values.items():
+        setattr(job, key, value)
+    check_figure(job, "Figure")
+    items = root.label_volumes.structures
+    shown = {int(i.label): hex_color(i.color) for i in items if i.visible and not i.is_group}
+    return frame_overlays(job, atlas.manifest, camera_as_vtk(scene, atlas), shown)

@@ -98,7 +98,7 @@ def check_movies(jobs: Sequence[RenderJob], movies: Sequence[Movie]) -> None:
 
 def _over_black(image: np.ndarray) -> np.ndarray:
     """RGB in 8-bit levels; a transparent film's pixels over black (H.264 keeps no alpha)."""
-    from .png import to_levels
+    from ..image.png import to_levels
 
     rgb = to_levels(image)
     if image.shape[-1] == 4:
@@ -111,7 +111,7 @@ def write_movie(movie: Movie, crf: int = 18) -> Path:
     their hashes beside it; the file appears only once complete."""
     import av
 
-    from .png import read_png
+    from ..image.png import read_png
 
     movie.path.parent.mkdir(parents=True, exist_ok=True)
     tmp = movie.path.with_name(f".{movie.path.stem}.partial{movie.path.suffix}")

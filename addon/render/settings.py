@@ -202,6 +202,8 @@ def _preset_in_effect(settings: RenderSettings) -> RenderPreset:
 #: Image metadata Blender would write that changes from run to run (the file name too: a
 #: render is written to a hidden temporary of a new name each time): left out, so that the
 #: same render gives the same bytes (checksum-based pipelines), not only the same pixels.
+#: Cycles' own times and a TIFF's date, which no setting leaves out, are taken out of the
+#: written file (:mod:`..image.metadata`).
 UNSTABLE_STAMPS = ("date", "time", "render_time", "memory", "hostname", "filename")
 
 

@@ -1,5 +1,6 @@
 """Render a still to a file safely: atomically, in the format its extension names, with the
-denoiser's corrupted corners rendered beyond the image and cut off.
+denoiser's corrupted corners rendered beyond the image and cut off, the same bytes for the same
+render.
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ import re
 import shutil
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 from ...convert.errors import RenderError
 from ...convert.progress import Progress, no_progress
+from ..image.metadata import drop_volatile_metadata
 from ..plan.output_paths import ImageFormat, image_format
 
 __all__ = ["OVERSCAN_PX", "cycles_progress", "parse_render_stats", "render_still"]
@@ -33,6 +35,7 @@ def render_still(
     *,
     overscan: int | None = None,
     progress: Progress = no_progress,
+    finish: Callable[[Path], None] | None = None,
 ) -> Path:
     """Render ``scene``'s current frame to ``path`` and return the path.
 
@@ -50,6 +53,12 @@ def render_still(
 
     ``overscan`` pixels (default :data:`OVERSCAN_PX` when denoising, else 0) are rendered
     around the image with the same camera geometry and cut off before the file is placed.
+    The same render gives the same bytes: a PNG is written again without metadata, and the
+    render times Cycles stamps into EXR and JPEG files and the date OpenImageIO puts into TIFFs
+    are taken out (:func:`..image.metadata.drop_volatile_metadata`); the scene's own
+    stamps are left out by :func:`.settings.configure_render`.
+    ``finish(temporary)`` (the figure's overlays) may change the picture before it is
+    checked again and put in place.
     ``progress`` is told Cycles' samples as they are taken, with the time left when Cycles
     knows it (see :func:`cycles_progress`).
     """
@@ -84,10 +93,7 @@ def render_still(
             result = _render_operator(scene)
         if "FINISHED" not in result or not tmp.is_file() or tmp.stat().st_size == 0:
             raise RenderError(f"Blender wrote no image for {dest} (render returned {result})")
-        _check_complete(tmp, dest, fmt)
-        if overscan or fmt.file_format == "PNG":  # a PNG rewritten without Blender's metadata
-            _crop(tmp, overscan, fmt)
-            _check_complete(tmp, dest, fmt)
+        _finish_file(tmp, dest, fmt, overscan, finish)
         os.replace(tmp, dest)
     except RenderError:
         raise
@@ -103,12 +109,29 @@ def render_still(
     return dest
 
 
+def _finish_file(
+    tmp: Path, dest: Path, fmt: ImageFormat, overscan: int, finish: Callable[[Path], None] | None
+) -> None:
+    """Make the rendered temporary the file to put in place: checked whole, the overscan cut
+    off (a PNG always rewritten, without metadata), ``finish`` applied, volatile metadata
+    taken out, and checked again where it was rewritten."""
+    _check_complete(tmp, dest, fmt)
+    rewritten = bool(overscan) or fmt.file_format == "PNG"
+    if rewritten:
+        _crop(tmp, overscan, fmt)
+    if finish is not None:  # the figure's overlays, drawn into the finished picture
+        finish(tmp)
+        rewritten = True
+    if drop_volatile_metadata(tmp, fmt.file_format) or rewritten:
+        _check_complete(tmp, dest, fmt)
+
+
 def _check_complete(tmp: Path, dest: Path, fmt: ImageFormat) -> None:
     """Raise RenderError where the image file written is not whole (a full disk or a file size
     limit cuts a write short, and neither Blender nor VTK's writer says so): a PNG's chunks
     and CRCs up to IEND, a JPEG's end marker, an EXR or TIFF that Blender reads back."""
     if fmt.file_format == "PNG":
-        from .png import png_complete
+        from ..image.png import png_complete
 
         whole = png_complete(tmp)
     elif fmt.file_format == "JPEG":
@@ -191,7 +214,7 @@ def _crop(path: Path, margin: int, fmt: ImageFormat) -> None:
     (PNG bit for bit through :mod:`.png`, which writes no metadata: the same render gives the
     same bytes; the others through Blender's image buffers)."""
     if fmt.file_format == "PNG":
-        from .png import read_png, write_png
+        from ..image.png import read_png, write_png
 
         try:
             image = read_png(path)

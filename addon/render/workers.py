@@ -23,8 +23,11 @@ from ..plan.frames import Frame
 
 #: Told of a frame's events with where it rendered: (frame, "done", " (worker 2)").
 OnFrameAt = Callable[[Frame, str, str], None]
+#: Told of a frame whose job failed in a worker that went on with the other jobs, and why.
+OnFailed = Callable[[Frame, str], None]
 
 __all__ = [
+    "OnFailed",
     "OnFrameAt",
     "WorkerTask",
     "chunks",
@@ -43,10 +46,13 @@ STOP_WAIT_S = 1.5
 
 @dataclass(frozen=True)
 class WorkerTask:
-    """What one worker process renders: its frames, and whether Blender's own output shows."""
+    """What one worker process renders: its frames, whether Blender's own output shows, and
+    whether a job that fails is reported and the others rendered (``keep_going``) or the
+    worker stops at it."""
 
     frames: tuple[Frame, ...]
     verbose: bool = False
+    keep_going: bool = False
 
 
 def worker_command(task_file: Path) -> list[str]:
@@ -79,14 +85,17 @@ def run_worker(
     frames: Sequence[Frame],
     on: Callable[[Frame, str], None],
     verbose: bool = False,
+    on_failed: OnFailed | None = None,
 ) -> None:
     """Render ``frames`` in a new worker process, passing its frame events to ``on`` as they
-    come; raises FarmError where it fails. Its stderr goes to a temporary file (a pipe nobody
-    reads while the events are followed could fill up and stall it)."""
+    come; raises FarmError where it fails. With ``on_failed``, a job that fails is told to it
+    and the worker goes on with the other jobs' frames. Its stderr goes to a temporary file (a
+    pipe nobody reads while the events are followed could fill up and stall it)."""
     by_index = {f.index: f for f in frames}
     error, code, reported = "", 1, False
+    task = WorkerTask(tuple(frames), verbose, keep_going=on_failed is not None)
     with (
-        _task_file(WorkerTask(tuple(frames), verbose)) as file,
+        _task_file(task) as file,
         tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace") as stderr,
         subprocess.Popen(
             worker_command(file), stdout=subprocess.PIPE, stderr=stderr,
@@ -106,6 +115,8 @@ def run_worker(
                 continue
             if "error" in event:
                 error, code, reported = str(event["error"]), int(event.get("code", 1)), True
+            elif "failed" in event and on_failed is not None and event["failed"] in by_index:
+                on_failed(by_index[event["failed"]], str(event.get("why", "")))
             elif event.get("index") in by_index:
                 on(by_index[event["index"]], event["what"])
         proc.wait()
@@ -140,8 +151,16 @@ def chunks(frames: Sequence[Frame], size: int) -> list[list[Frame]]:
     return [list(frames[n : n + size]) for n in range(0, len(frames), size)]
 
 
-def run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: OnFrameAt) -> None:
-    """Each chunk in its own worker process, all at once; combined progress."""
+def run_workers(
+    chunks: Sequence[Sequence[Frame]],
+    verbose: bool,
+    progress: OnFrameAt,
+    on_failed: OnFailed | None = None,
+) -> None:
+    """Each chunk in its own worker process, all at once; combined progress. With
+    ``on_failed``, a job that fails is told to it and every worker goes on with the other
+    jobs; without, the first failure stops the other workers too (SIGTERM: each removes its
+    image in flight) and is raised."""
     errors: list[FarmError] = []
 
     def work(n: int, chunk: Sequence[Frame]) -> None:
@@ -150,9 +169,13 @@ def run_workers(chunks: Sequence[Sequence[Frame]], verbose: bool, progress: OnFr
                 progress(f, what, f" (worker {n})")
 
         try:
-            run_worker(chunk, on, verbose)
+            run_worker(chunk, on, verbose, on_failed)
         except FarmError as exc:
-            errors.append(FarmError(f"worker {n}: {exc}", exc.exit_code))
+            with _RUNNING_LOCK:
+                first = not errors
+                errors.append(FarmError(f"worker {n}: {exc}", exc.exit_code))
+            if first:  # the others' work is lost anyway: no need to wait for it
+                stop_workers(signal.SIGTERM)
 
     threads = [threading.Thread(target=work, args=(n, c)) for n, c in enumerate(chunks, 1)]
     for thread in threads:
@@ -172,14 +195,21 @@ def _worker_main(argv: Sequence[str]) -> int:
     with open(argv[0], "rb") as fh:
         task: WorkerTask = pickle.load(fh)
 
-    def on(frame: Frame, what: str) -> None:  # sys.stdout: the pipe, also inside hidden_output
-        sys.stdout.write(json.dumps({"index": frame.index, "what": what}) + "\n")
+    def tell(event: dict) -> None:  # sys.stdout: the pipe, also inside hidden_output
+        sys.stdout.write(json.dumps(event) + "\n")
         sys.stdout.flush()
 
+    def on(frame: Frame, what: str) -> None:
+        tell({"index": frame.index, "what": what})
+
+    def failed(frame: Frame, exc: LabelVolumesError) -> None:
+        tell({"failed": frame.index, "why": str(exc), "code": exc.exit_code})
+
     flight = InFlight(on)
+    on_failure = failed if task.keep_going else None
     try:
         with hidden_output(hide=not task.verbose), stop_on_signals(flight):
-            render_frames(task.frames, on_frame=flight)
+            render_frames(task.frames, on_frame=flight, on_failure=on_failure)
     except LabelVolumesError as exc:
         sys.stdout.write(json.dumps({"error": str(exc), "code": exc.exit_code}) + "\n")
         return exc.exit_code

@@ -132,8 +132,9 @@ def load_atlas(
         material = materials.atlas_material(f"{name} transfer function", root)
         materials.set_shading(material, shading)
         structures = {}
+        length = len(getattr(manifest, "time_points", None) or [])
         for s in manifest.structures:
-            obj = _structure_object(s, folder, collection, root, material)
+            obj = _structure_object(s, folder, collection, root, material, length)
             set_structure_look(
                 obj, color_srgb=s.color, alpha=alpha, unit_distance_mm=unit_distance_mm
             )
@@ -144,11 +145,20 @@ def load_atlas(
     return Atlas(name, folder, manifest, collection, root, material, structures)
 
 
-def _structure_object(s: Any, folder: Path, collection: Any, root: Any, material: Any) -> Any:
+def _structure_object(
+    s: Any, folder: Path, collection: Any, root: Any, material: Any, series: int = 0
+) -> Any:
+    """The structure's volume object; of a series (``series`` time points), a volume
+    sequence whose time point ``t`` shows at the scene's frame ``1 + t``."""
     import bpy
 
     volume = bpy.data.volumes.new(s.name)
     volume.filepath = str(folder / s.file)
+    if series:
+        volume.is_sequence = True
+        # frame f reads file f - start + 1 + offset (measured): time point t at frame 1 + t
+        volume.frame_start, volume.frame_duration, volume.frame_offset = 1, series, -1
+        volume.sequence_mode = "EXTEND"
     volume.grids.load()
     if not volume.grids.is_loaded:
         message = volume.grids.error_message or "unknown error"
@@ -198,3 +208,10 @@ def structures_matching(atlas: Atlas, selector: str) -> list[Any]:
 
     labels = structures_selected(atlas.manifest, selector)
     return [atlas.structures[v] for v in labels if v in atlas.structures]
+
+
+def show_time_point(scene: Any, atlas: Atlas, t: int) -> None:
+    """Show time point ``t`` of a series atlas: the scene's frame that its volume sequences
+    read it at (:func:`.objects.time_point`)."""
+    if getattr(atlas.manifest, "time_points", None):
+        scene.frame_current = 1 + int(t)

@@ -20,6 +20,7 @@ from .atlas import Atlas, structures_matching
 from .camera import frame_bounds_camera, set_vtk_camera
 from .framing import visible_camera
 from .look import set_structure_look
+from .objects import HEMISPHERE_PROP
 
 __all__ = [
     "apply_clips",
@@ -41,6 +42,7 @@ def apply_looks(atlas: Atlas, job: RenderJob) -> None:
     materials.set_shading(atlas.material, job.shading)
     materials.set_compositing(atlas.material, job.compositing)
     materials.set_edge_emphasis(atlas.material, job.edge)
+    atlas.root[HEMISPHERE_PROP] = job.hemisphere or ""
     table = {s.label: s for s in atlas.manifest.structures}
     for label, obj in atlas.structures.items():
         set_structure_look(

@@ -123,9 +123,13 @@ def set_vtk_camera(
         scene.collection.objects.link(obj)
     obj.parent = None
     data = obj.data
-    data.type = "PERSP"
     data.sensor_fit = "VERTICAL"
     data.angle_y = math.radians(cam.view_angle_deg)
+    if cam.parallel_scale is None:
+        data.type = "PERSP"
+    else:  # the vertical extent (sensor fit) is twice VTK's parallel scale
+        data.type = "ORTHO"
+        data.ortho_scale = 2.0 * cam.parallel_scale * _uniform_scale(atlas_to_world)
     data.shift_x = 0.0
     data.shift_y = 0.0
 
@@ -215,4 +219,7 @@ def camera_as_vtk(scene: Any, atlas: Atlas) -> VtkCamera:
     distance = float(np.dot(np.subtract(centre, position), forward))
     focal = np.asarray(position) + distance * np.asarray(forward)
     angle = float(np.degrees(cam.data.angle_y))
-    return VtkCamera(tuple(position), tuple(focal.tolist()), tuple(up), angle)
+    parallel = None
+    if cam.data.type == "ORTHO":
+        parallel = cam.data.ortho_scale / 2.0 / _uniform_scale(atlas.atlas_to_world)
+    return VtkCamera(tuple(position), tuple(focal.tolist()), tuple(up), angle, parallel)

@@ -15,7 +15,7 @@ from .objects import world_matrix
 from .surfaces import structure_visible
 from .volume_material import CLIPPED_PROP
 
-__all__ = ["occupied_cells", "visible_camera", "visible_points_mm"]
+__all__ = ["occupied_cells", "visible_camera", "visible_centres_mm", "visible_points_mm"]
 
 
 def _clip_half_spaces(root: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], Any]:
@@ -95,8 +95,8 @@ def visible_points_mm(atlas: Any) -> np.ndarray | None:
             points = _kept_points(lows, highs, planes, box)
         else:
             points = _kept_points(lows, highs, [], None)
-        if len(points):
-            chosen.append(points)
+        if len(points):  # neighbouring cells share corners: each once (4,000 cells: 8x less)
+            chosen.append(np.unique(points, axis=0))
     return np.concatenate(chosen) if chosen else None
 
 
@@ -109,3 +109,28 @@ def visible_camera(
     if points is None:
         return None
     return frame_points(points, towards_camera, view_up, view_angle_deg, aspect, margin=1.1)
+
+
+def visible_centres_mm(atlas: Any, labels: Any) -> dict[int, np.ndarray]:
+    """The centre (atlas mm) of what the render shows of each structure of ``labels``: the
+    mean of its occupied cells' centres that the clips keep (where it is clipped); left out
+    where it is hidden or cut away whole."""
+    planes, box = _clip_half_spaces(atlas.root)
+    wanted = set(labels)
+    out = {}
+    for s in atlas.manifest.structures:
+        obj = atlas.structures.get(s.label)
+        if s.label not in wanted or obj is None or not structure_visible(obj):
+            continue
+        lows, highs = occupied_cells(*s.bbox_world, getattr(s, "occupancy", None))
+        centres = (lows + highs) / 2.0
+        if float(obj.get(CLIPPED_PROP, 1.0)) > 0.5:
+            keep = np.ones(len(centres), dtype=bool)
+            for origin, normal in planes:
+                keep &= (centres - origin) @ normal >= 0.0
+            if box is not None:
+                keep &= np.all((centres >= box[0]) & (centres <= box[1]), axis=1)
+            centres = centres[keep]
+        if len(centres):
+            out[s.label] = centres.mean(axis=0)
+    return out

@@ -13,6 +13,7 @@ from ...convert.manifest import STRUCTURES_DIR, is_atlas_folder, read_manifest
 
 MM_TO_M = 0.001  # atlas files are in millimetres; Blender scenes in metres
 ATLAS_PROP = "lv_atlas"  # on the root empty and the collection: the atlas folder
+HEMISPHERE_PROP = "lv_hemisphere"  # on the root: "left" or "right" renders only that side
 LABEL_PROP = "lv_label"  # on every structure object: its label value
 SOURCE_PROP = "lv_source"  # on the root and the collection: the label field it was imported from
 NAME_PROP = "lv_name"  # the structure's name as the colour table writes it
@@ -151,3 +152,11 @@ def atlases_from_source(source: str | os.PathLike[str], scene: Any) -> list[Any]
     """The atlas collections in ``scene`` imported from the label field ``source``."""
     key = str(Path(source).resolve())
     return [c for c in scene.collection.children_recursive if c.get(SOURCE_PROP) == key]
+
+
+def time_point(scene: Any, volume: Any) -> int | None:
+    """The time point a structure's volume shows at ``scene``'s frame (None: no series)."""
+    if not volume.is_sequence:
+        return None
+    t = scene.frame_current - volume.frame_start + 1 + volume.frame_offset
+    return max(0, min(int(volume.frame_duration) - 1, int(t)))

@@ -6,8 +6,9 @@ them), its root may have been deleted the same way, and its surfaces, clip plane
 volume, materials and clip node group are datablocks of their own. Root and structures
 reference each other, so orphan purge cannot free any of it: :func:`remove_atlas_data` removes
 it all. The atlas's objects are those of its collection and the root's descendants the add-on
-marked (an ``lv_`` custom property: structure, surface, clip, combined volume); an object of
-the user's own parented to the root stays, where in the world it was. Plain ``bpy.data``.
+marked (an ``lv_`` custom property: structure, surface, clip, combined volume, points,
+neuron); an object of the user's own parented to the root stays, where in the world it was.
+Plain ``bpy.data``.
 """
 
 from __future__ import annotations
@@ -110,8 +111,13 @@ def remove_atlas_data(atlas: str | os.PathLike[str] | Any) -> int:
     _keep_in_place(theirs, roots)
     data, mats, groups = _datablocks(ours, roots)
     structures = sum(1 for o in ours if o.type == "VOLUME" and LABEL_PROP in o)
+    modifier_groups = {m.node_group for o in ours for m in o.modifiers
+                       if getattr(m, "node_group", None) is not None}  # fmt: skip
     for obj in ours:
         bpy.data.objects.remove(obj)
+    for group in modifier_groups:  # geometry nodes (points' spheres): before their materials
+        if group.users == 0:
+            bpy.data.node_groups.remove(group)
     for block in data:
         if block.users == 0:
             bpy.data.batch_remove([block])

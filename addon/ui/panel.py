@@ -4,7 +4,7 @@ Panels only draw properties (see :mod:`..properties.groups`) and operator button
 :mod:`.operators`); they change nothing themselves.
 """
 
-from typing import Any
+from typing import Any, ClassVar
 
 import bpy
 
@@ -169,6 +169,7 @@ class VIEW3D_PT_label_volumes_look(_AtlasSubPanel, bpy.types.Panel):
         layout.prop(settings, "look", expand=True)  # volume, surface, both (issue 10)
         layout.prop(settings, "surface_opacity", slider=True)
         layout.operator("label_volumes.load_surfaces", icon="MESH_ICOSPHERE")
+        layout.operator("label_volumes.load_points", icon="POINTCLOUD_DATA")  # your data
 
 
 class VIEW3D_PT_label_volumes_clip(_AtlasSubPanel, bpy.types.Panel):
@@ -229,6 +230,32 @@ class VIEW3D_PT_label_volumes_render(_AtlasSubPanel, bpy.types.Panel):
         layout.operator("label_volumes.export_vdb", icon="EXPORT")
 
 
+class VIEW3D_PT_label_volumes_figure(_AtlasSubPanel, bpy.types.Panel):
+    bl_idname = "VIEW3D_PT_label_volumes_figure"
+    bl_label = "Figure"
+    bl_options: ClassVar[set[str]] = {"DEFAULT_CLOSED"}
+
+    def draw(self, context):
+        figure = context.scene.label_volumes.figure
+        col = self.layout.column()
+        col.use_property_split = True
+        for toggle, details in (
+            ("scale_bar", ("scale_bar_mm", "scale_bar_corner")),
+            ("legend", ("legend_selector", "legend_corner")),
+            ("axes", ("axes_corner",)),
+        ):
+            col.prop(figure, toggle)
+            sub = col.column()
+            sub.active = getattr(figure, toggle)
+            for name in details:
+                sub.prop(figure, name)
+        col.prop(figure, "own_color")
+        sub = col.column()
+        sub.active = figure.own_color
+        sub.prop(figure, "color")
+        col.prop(figure, "svg")
+
+
 classes = (
     LABEL_VOLUMES_UL_structures,
     VIEW3D_PT_label_volumes,
@@ -237,4 +264,5 @@ classes = (
     VIEW3D_PT_label_volumes_clip,
     VIEW3D_PT_label_volumes_camera,
     VIEW3D_PT_label_volumes_render,
+    VIEW3D_PT_label_volumes_figure,
 )

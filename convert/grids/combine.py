@@ -28,7 +28,7 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -229,6 +229,13 @@ class _Slab:
         return sum(s.nbytes for s in self.sums.values() if s is not None)
 
 
+def _keep_only(slab: _Slab, mask: np.ndarray) -> None:
+    """Zero the slab's sums where ``mask`` (its shape) is False."""
+    for sums in slab.sums.values():
+        if sums is not None:
+            sums *= mask[None].astype(np.float32)
+
+
 def _new_grids(exempt: bool, transform: object) -> dict[str, object]:
     vdb = openvdb()
     names = [EXTINCTION_GRID, *channel_grids(EMISSION_GRID)]
@@ -263,6 +270,7 @@ def combine_grids(
     slab_voxels: int = SLAB_VOXELS,
     grid_name: str = GRID_NAME,
     metadata: dict[str, object] | None = None,
+    keep: Callable[[tuple[int, int, int], tuple[int, int, int]], np.ndarray] | None = None,
 ) -> CombinedGrids:
     """Sum ``parts`` into the combined grids and write them to ``path`` (atomically).
 
@@ -270,6 +278,8 @@ def combine_grids(
     clipped parts, and where some part is exempt from clipping ``extinction_exempt`` and
     ``emission_exempt`` of those; grids share the parts' transform. Parts without extinction
     or active voxels are skipped. Raises ValueError where the parts' transforms differ.
+    ``keep(ijk, shape)`` (one hemisphere, :mod:`.hemispheres`) says which voxels of a box of
+    the lattice stay: the others are left out of every grid.
     """
     start = time.perf_counter()
     path = Path(path)
@@ -305,6 +315,8 @@ def combine_grids(
                 slab.add(item.part, at, block)
                 biggest = max(biggest, 2 * block.nbytes)
             buffer_bytes = max(buffer_bytes, slab.nbytes + biggest)
+            if keep is not None:
+                _keep_only(slab, keep((a, int(lo[1]), int(lo[2])), slab.sums[False].shape[1:]))
             _store(grids, slab, (a, int(lo[1]), int(lo[2])))
             for item in loaded:
                 if item.hi[0] < b:  # summed in full: its tree goes

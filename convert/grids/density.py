@@ -8,9 +8,10 @@ voxels above a small tolerance active.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -36,8 +37,12 @@ class LabelVoxels:
         return int(self.flat.size)
 
 
-def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
-    """Yield every non-zero label with its voxels, in increasing label order.
+def group_voxels(
+    labels: np.ndarray, workers: int = 2, wanted: Collection[int] | None = None
+) -> Iterator[LabelVoxels]:
+    """Yield every non-zero label (or those of ``wanted`` present) with its voxels, in
+    increasing label order. With ``wanted``, only their voxels are sorted and held (``convert
+    --labels`` then takes the memory of the structures it makes, not of the whole field's).
 
     ``labels`` is indexed [i, j, k]; flat indices are ``i + nx * (j + ny * k)``, increasing
     within each label (except for a field reversed along i, below). The volume is cut into
@@ -54,8 +59,10 @@ def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
     buf = np.ravel(labels, order="F")  # a view for the Fortran-ordered arrays readers give
     edges = np.linspace(0, buf.size, max(1, workers) + 1).astype(np.int64)
     nx = labels.shape[0] if flip else 0
+    keep = None if wanted is None else np.array(sorted(set(wanted) - {0}), dtype=np.int64)
     with ThreadPoolExecutor(max(1, workers)) as pool:
-        parts = list(pool.map(_sorted_slab, [buf] * workers, edges[:-1], edges[1:], [nx] * workers))
+        slab = partial(_sorted_slab, buf, flip_nx=nx, keep=keep)
+        parts = list(pool.map(slab, edges[:-1], edges[1:]))
     parts = [p for p in parts if p[1].size]
     if not parts:
         return
@@ -70,10 +77,19 @@ def group_voxels(labels: np.ndarray, workers: int = 2) -> Iterator[LabelVoxels]:
         yield LabelVoxels(int(label), pieces[0] if len(pieces) == 1 else np.concatenate(pieces))
 
 
-def _sorted_slab(buf: np.ndarray, lo: int, hi: int, flip_nx: int = 0) -> tuple[np.ndarray, ...]:
-    """Flat indices of the slab's non-zero voxels sorted by label, the labels, group starts;
-    with ``flip_nx``, index i of the flat indices is reversed (i -> flip_nx - 1 - i)."""
-    flat = np.flatnonzero(buf[lo:hi])
+def _sorted_slab(
+    buf: np.ndarray, lo: int, hi: int, flip_nx: int = 0, keep: np.ndarray | None = None
+) -> tuple[np.ndarray, ...]:
+    """Flat indices of the slab's non-zero voxels (of the labels in ``keep``, where given)
+    sorted by label, the labels, group starts; with ``flip_nx``, index i of the flat indices
+    is reversed (i -> flip_nx - 1 - i)."""
+    if keep is None:
+        flat = np.flatnonzero(buf[lo:hi])
+    else:  # a few million voxels at a time: np.isin's temporaries stay small
+        step, found = 1 << 22, [np.zeros(0, np.int64)]
+        for a in range(lo, hi, step):
+            found.append(np.flatnonzero(np.isin(buf[a : min(a + step, hi)], keep)) + (a - lo))
+        flat = np.concatenate(found)
     values = buf[lo:hi][flat]
     flat += lo
     if flip_nx:

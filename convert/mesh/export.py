@@ -15,9 +15,33 @@ from pathlib import Path
 from ..errors import ArgumentError
 from ..labelfield import LabelField, present_labels
 from ..manifest import Manifest
+from ..readers import Peak, check_run_fits
 from ..tables.structures import safe_name
 from .extract import DEFAULT_MESH_SMOOTHING, Mesh, check_mesh_options, extract_meshes
 from .files import COMBINED_GLB, FORMATS, MESHES_DIR, write_glb, write_obj, write_ply, write_stl
+
+#: A mesh run's peak memory beside its label array (:class:`.readers.Peak`), measured with
+#: ``/usr/bin/time`` (max RSS less the 107 MB a 16^3 ``label-volumes mesh`` takes: the
+#: imports, VTK's included) on the 256^3 NIfTI fields of :data:`..pipeline.CONVERT_PEAK`, in
+#: MB (the same in repeated runs):
+#:
+#:     field (uint16 unless said)    labelled  peak  x raw  B/voxel  estimate
+#:     ball of 300 parcels               38 %   235    7.0     14.0      120
+#:       --labels 1-10 (10 parcels)       0 %    49    1.4      2.9       44
+#:     the same, uint32                  38 %   312    4.7     18.6      271
+#:     cube of 294 blocks               100 %   270    8.1     16.1      245
+#:     300 cells (radius 3-5)             1 %    52    1.6      3.1       45
+#:
+#: VTK's surface nets classify every voxel (under 1 B each) and are given an int64 copy of
+#: uint32 labels (7-8 B a voxel); the rest is the shared mesh (its points, quads, label
+#: pairs, smoothed copy and the split into structures), which grows with the structures'
+#: surface more than their volume. The estimate charges less than the least measured per
+#: labelled voxel (12 B), so it refuses no run that fits; ``--labels`` meshes only the
+#: labels asked for.
+MESH_PEAK = Peak(
+    "meshing it", per_voxel=0.6, per_labelled=12.0, wide_copy=7.0,
+    advice="mesh fewer structures (--labels)",
+)  # fmt: skip
 
 
 @dataclass
@@ -51,9 +75,11 @@ def write_meshes(
     *,
     subdir: str = MESHES_DIR,
     glb_name: str = COMBINED_GLB,
+    suffix: str = "",
     progress: Callable[[str], None] = lambda step: None,
 ) -> dict[int, WrittenMesh]:
-    """Extract and write the meshes of (label, name, sRGB colour) structures into folder."""
+    """Extract and write the meshes of (label, name, sRGB colour) structures into folder
+    (``suffix`` ends the names of ply, stl and obj files: a series' ``_0007``)."""
     options.check()
     meshes = extract_meshes(
         field,
@@ -62,9 +88,8 @@ def write_meshes(
         decimate=options.decimate,
         progress=progress,
     )
-    return write_mesh_files(
-        meshes, structures, folder, options, subdir=subdir, glb_name=glb_name, progress=progress
-    )
+    return write_mesh_files(meshes, structures, folder, options, subdir=subdir,
+                            glb_name=glb_name, suffix=suffix, progress=progress)  # fmt: skip
 
 
 def write_mesh_files(
@@ -75,6 +100,7 @@ def write_mesh_files(
     *,
     subdir: str = MESHES_DIR,
     glb_name: str = COMBINED_GLB,
+    suffix: str = "",
     progress: Callable[[str], None] = lambda step: None,
 ) -> dict[int, WrittenMesh]:
     """Write the meshes (by label) of (label, name, sRGB colour) structures into folder."""
@@ -90,7 +116,7 @@ def write_mesh_files(
             written[label] = WrittenMesh(prefix + glb_name, mesh.triangle_count)
         return written
     for label, name, color, mesh in present:
-        stem = f"{label}_{safe_name(name)}"
+        stem = f"{label}_{safe_name(name)}{suffix}"
         path = target / f"{stem}.{options.format}"
         _write_one(path, mesh, name, color, options.format)
         written[label] = WrittenMesh(prefix + path.name, mesh.triangle_count)
@@ -178,7 +204,7 @@ def make_meshes(
     else:
         check_output_folder(out, force, Path(source), colors)
     table = read_color_table(colors) if colors is not None else None
-    field = read_label_field(source, level=level, voxel_size=voxel_size)
+    field = read_label_field(source, level=level, voxel_size=voxel_size, peak=MESH_PEAK)
     for line in field.notes:
         info(line)
     present, meshes = _field_meshes(field, labels, treat_as_labels, options, progress, warn)
@@ -220,6 +246,7 @@ def _field_meshes(
         return select_labels(found, labels, warn), meshes
     if labels is None and not treat_as_labels:
         check_label_field(field.labels, field.source or Path())
+    check_run_fits(field.source or Path(), field.labels, MESH_PEAK, labels)
     field = field.right_handed()
     present = select_labels([int(v) for v in present_labels(field.labels)], labels, warn)
     return present, extract_meshes(field, present, **mesh)

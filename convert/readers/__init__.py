@@ -22,14 +22,15 @@ from __future__ import annotations
 
 import struct
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ArgumentError, InputError
 from ..grids.chunked import ChunkedLabels
 from ..labelfield import LabelField
-from ._common import Raw, as_labels, geometry
+from ._common import READING, Peak, Raw, as_labels, check_run_fits, geometry
 from .brainglobe import is_brainglobe, read_brainglobe
 from .metaimage import read_metaimage
 from .mgh import read_mgh
@@ -40,12 +41,17 @@ from .vti import read_vti
 
 __all__ = [
     "FORMATS",
+    "READING",
     "SUFFIXES",
     "Format",
+    "Peak",
+    "check_run_fits",
+    "field_of",
     "file_browser_glob",
     "format_of",
     "formats_help",
     "read_label_field",
+    "reading",
     "stem",
 ]
 
@@ -57,7 +63,8 @@ class Format:
     name: str
     #: File name endings, lower case, matched case-insensitively; double extensions included.
     suffixes: tuple[str, ...]
-    #: Reads a file of this format into voxels and geometry (validated by the caller).
+    #: Reads a file of this format into voxels and geometry (validated by the caller); takes
+    #: ``peak`` (the run's memory, checked against the header before reading the voxels).
     reader: Callable[..., Raw]
     #: One line for help texts.
     description: str
@@ -177,7 +184,12 @@ def folder_message(path: Path) -> str:
 
 
 def read_label_field(
-    path: str | Path, *, level: int | None = None, voxel_size: float | None = None
+    path: str | Path,
+    *,
+    level: int | None = None,
+    voxel_size: float | None = None,
+    peak: Peak = READING,
+    background_ok: bool = False,
 ) -> LabelField:
     """Read a 3D integer label field and its index-to-world geometry from ``path``.
 
@@ -186,11 +198,14 @@ def read_label_field(
     the smallest integer type that holds them. ``level`` or ``voxel_size`` (mm) choose the
     pyramid level of an OME-Zarr image (default: the finest that fits the memory budget,
     :func:`.omezarr.budget_bytes`); its labels are then read chunk by chunk by the converter.
+    ``peak`` is the memory the run to follow takes (:class:`Peak`): a header claiming more
+    voxels than the memory available holds for it is refused before its voxels are read.
+    ``background_ok``: a field of background alone is accepted (a time point of a series).
 
     Raises:
         InputError: one line naming the file, when it is missing or a folder, of an unknown type,
             unreadable or truncated, not 3D, multi-component, non-integer, of a 64-bit type,
-            or when every voxel is background (0).
+            or when every voxel is background (0), or when the run does not fit in memory.
     """
     path = Path(path)
     fmt = format_of(path)
@@ -207,8 +222,17 @@ def read_label_field(
         raise ArgumentError(
             f"--level and --voxel-size choose an OME-Zarr pyramid level; {path} is {fmt.name}"
         )
+    with reading(path):
+        raw = fmt.reader(path, peak=peak, **(pyramid if fmt.pyramid else {}))
+    return field_of(raw, path, background_ok=background_ok)
+
+
+@contextmanager
+def reading(path: Path) -> Iterator[None]:
+    """Turn what reading ``path`` raises on a damaged or oversized file into one InputError
+    line naming it (InputError itself passes through)."""
     try:
-        raw = fmt.reader(path, **pyramid) if fmt.pyramid else fmt.reader(path)
+        yield
     except InputError:
         raise
     except MemoryError:
@@ -220,7 +244,14 @@ def read_label_field(
         raise InputError(f"{path}: cannot read the file ({exc})") from exc
     except (KeyError, TypeError) as exc:  # metadata (JSON, TOML) of the wrong shape
         raise InputError(f"{path}: its metadata is damaged ({type(exc).__name__}: {exc})") from exc
-    labels = raw.data if isinstance(raw.data, ChunkedLabels) else as_labels(raw.data, path)
+
+
+def field_of(raw: Raw, path: Path, *, background_ok: bool = False) -> LabelField:
+    """A reader's voxels and geometry, validated (:func:`._common.as_labels`,
+    :func:`._common.geometry`), as the LabelField of ``path``."""
+    labels = raw.data
+    if not isinstance(labels, ChunkedLabels):
+        labels = as_labels(labels, path, background_ok=background_ok)
     spacing, origin, direction = geometry(raw.spacing, raw.origin, raw.direction, path)
     return LabelField(
         labels=labels,
@@ -231,4 +262,5 @@ def read_label_field(
         source=path,
         segments=raw.segments,
         notes=list(raw.notes),
+        hemispheres=raw.hemispheres,
     )

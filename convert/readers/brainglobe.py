@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,7 @@ import numpy as np
 from ..colors import rgb255_to_unit
 from ..errors import InputError
 from ..labelfield import Segment
-from ._common import Raw
+from ._common import READING, Peak, Raw, check_fits_memory, reading_bytes
 from .omezarr import read_omezarr
 
 CLASSIC_FILES = ("metadata.json", "structures.json", "annotation.tiff")
@@ -72,14 +73,16 @@ def _v3_manifest(path: Path) -> Path | None:
     return None
 
 
-def read_brainglobe(path: Path, **_: Any) -> Raw:
-    """Read a BrainGlobe atlas folder: its annotation, names, colours and hierarchy."""
+def read_brainglobe(path: Path, *, peak: Peak = READING, **_: Any) -> Raw:
+    """Read a BrainGlobe atlas folder: its annotation, names, colours and hierarchy (the
+    classic annotation.tiff, read whole, once its header shows that the run ``peak``
+    describes fits in memory; version 3's OME-Zarr as :func:`.omezarr.read_omezarr` does)."""
     if _is_classic(path):
-        return _read_classic(path)
+        return _read_classic(path, peak)
     manifest = _v3_manifest(path)
     if manifest is None:
         raise InputError(f"{path}: not a BrainGlobe atlas folder")
-    return _read_v3(manifest)
+    return _read_v3(manifest, peak)
 
 
 def _json(path: Path) -> Any:
@@ -89,7 +92,7 @@ def _json(path: Path) -> Any:
         raise InputError(f"{path}: cannot read ({exc})") from None
 
 
-def _read_classic(path: Path) -> Raw:
+def _read_classic(path: Path, peak: Peak) -> Raw:
     meta = _json(path / "metadata.json")
     try:
         import tifffile
@@ -103,9 +106,18 @@ def _read_classic(path: Path) -> Raw:
         level = quiet.level
         quiet.setLevel(logging.CRITICAL)
         try:
-            data = tifffile.imread(path / "annotation.tiff")
+            with tifffile.TiffFile(path / "annotation.tiff") as tif:
+                series = tif.series[0]  # what imread reads: the header says its size
+                dtype = np.dtype(series.dtype)
+                voxels = math.prod(int(n) for n in series.shape)
+                check_fits_memory(
+                    path / "annotation.tiff", voxels, dtype, peak, reading=reading_bytes(dtype)
+                )
+                data = tif.asarray()
         finally:
             quiet.setLevel(level)
+    except InputError:
+        raise
     except Exception as exc:  # tifffile raises many kinds for a damaged file
         raise InputError(f"{path / 'annotation.tiff'}: cannot read ({exc})") from None
     if data.ndim != 3:
@@ -124,10 +136,28 @@ def _read_classic(path: Path) -> Raw:
     structures = _json(path / "structures.json")
     segments = _segments_from_json(structures, path / "structures.json")
     note = _note(meta.get("name", path.name), "classic", res_um, orientation)
-    return Raw(labels, spacing, origin, direction, "RAS", segments, [note])
+    raw = Raw(labels, spacing, origin, direction, "RAS", segments, [note])
+    raw.hemispheres = _hemispheres(path, meta, data.shape, tifffile)
+    return raw
 
 
-def _read_v3(manifest: Path) -> Raw:
+def _hemispheres(path: Path, meta: dict, shape: tuple, tifffile: Any) -> Any:
+    """The atlas's hemisphere map (``hemispheres.tiff``, indexed [i, j, k] as the labels),
+    "symmetric" where metadata.json says so and there is no map, or None."""
+    file = path / "hemispheres.tiff"
+    if not file.is_file():
+        return "symmetric" if meta.get("symmetric") is True else None
+    try:
+        data = tifffile.imread(file)
+    except Exception as exc:  # tifffile raises many kinds for a damaged file
+        raise InputError(f"{file}: cannot read ({exc})") from None
+    if data.shape != tuple(shape):
+        raise InputError(f"{file}: holds {list(data.shape)} voxels, annotation.tiff "
+                         f"{list(shape)}")  # fmt: skip
+    return np.ascontiguousarray(data.transpose(2, 1, 0)).astype(np.uint8)
+
+
+def _read_v3(manifest: Path, peak: Peak) -> Raw:
     meta = _json(manifest)
     root = manifest.parents[3] if len(manifest.parents) > 3 else manifest.parent
     try:
@@ -140,11 +170,12 @@ def _read_v3(manifest: Path) -> Raw:
             raise InputError(f"{manifest}: the atlas's {needed.name} is missing ({needed})")
     res_um, orientation = _resolution_orientation(meta, manifest)
     level = _level_of_resolution(annotation, res_um)
-    raw = read_omezarr(annotation, level=level)
+    raw = read_omezarr(annotation, level=level, peak=peak, level_option=False)
     raw.origin = _corner_origin(np.asarray(raw.direction), np.asarray(raw.spacing),
                                 raw.data.shape)  # fmt: skip
     raw.space = "RAS"
     raw.segments = _segments_from_csv(terminology)
+    raw.hemispheres = "symmetric" if meta.get("symmetric") is True else None
     raw.notes = [_note(meta.get("name", manifest.parent.parent.name), "version 3", res_um,
                        orientation)]  # fmt: skip
     return raw

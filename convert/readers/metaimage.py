@@ -16,19 +16,21 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ._common import WIDE_INTEGERS, Raw, check_fits_memory, floats
+from ._common import READING, WIDE_INTEGERS, Peak, Raw, check_fits_memory, floats, reading_bytes
 
-_MET_SIZES = {
-    "MET_CHAR": 1,
-    "MET_UCHAR": 1,
-    "MET_SHORT": 2,
-    "MET_USHORT": 2,
-    "MET_INT": 4,
-    "MET_UINT": 4,
-    "MET_LONG": 4,
-    "MET_ULONG": 4,
-    "MET_FLOAT": 4,
-    "MET_DOUBLE": 8,
+#: The voxel types MetaIO reads, as numpy types (in the machine's byte order, as MetaIO
+#: gives them).
+_MET_TYPES = {
+    "MET_CHAR": np.dtype("i1"),
+    "MET_UCHAR": np.dtype("u1"),
+    "MET_SHORT": np.dtype("i2"),
+    "MET_USHORT": np.dtype("u2"),
+    "MET_INT": np.dtype("i4"),
+    "MET_UINT": np.dtype("u4"),
+    "MET_LONG": np.dtype("i4"),
+    "MET_ULONG": np.dtype("u4"),
+    "MET_FLOAT": np.dtype("f4"),
+    "MET_DOUBLE": np.dtype("f8"),
 }
 _MET_64BIT = ("MET_LONG_LONG", "MET_ULONG_LONG")
 _ORIENTATION_CODE = re.compile(r"^(?=.*[RL])(?=.*[AP])(?=.*[SI])[RLAPSI]{3}$")
@@ -49,8 +51,9 @@ def _read_metaimage_header(path: Path) -> tuple[dict[str, str], int]:
     return header, match.end()
 
 
-def read_metaimage(path: Path) -> Raw:
-    """MetaImage .mha/.mhd: geometry from the text header, voxels via VTK's MetaIO.
+def read_metaimage(path: Path, *, peak: Peak = READING) -> Raw:
+    """MetaImage .mha/.mhd: geometry from the text header, voxels via VTK's MetaIO once the
+    header shows that the run ``peak`` describes fits in memory.
 
     Raises:
         InputError: for a file that is not MetaImage, not a 3D single-channel image of a
@@ -75,9 +78,10 @@ def read_metaimage(path: Path) -> Raw:
     etype = header.get("ElementType", "")
     if etype in _MET_64BIT:
         raise InputError(f"{path}: {etype} {WIDE_INTEGERS}")
-    if etype not in _MET_SIZES:
+    if etype not in _MET_TYPES:
         raise InputError(f"{path}: MetaImage ElementType {etype!r} is not a supported voxel type")
-    _check_metaimage_size(path, header, data_offset, dims, _MET_SIZES[etype])
+    dtype = _MET_TYPES[etype]
+    _check_metaimage_size(path, header, data_offset, dims, dtype.itemsize)
 
     spacing = floats(header.get("ElementSpacing", "1 1 1"), 3, "ElementSpacing", path)
     origin_text = next(
@@ -95,7 +99,8 @@ def read_metaimage(path: Path) -> Raw:
     code = header.get("AnatomicalOrientation", "").upper()
     space = "LPS" if _ORIENTATION_CODE.match(code) else "unknown"
 
-    check_fits_memory(path, math.prod(int(n) for n in dims), _MET_SIZES[etype])
+    voxels = math.prod(int(n) for n in dims)
+    check_fits_memory(path, voxels, dtype, peak, reading=reading_bytes(dtype))
     from .vtk_io import metaimage_voxels  # VTK is loaded only when a file is read
 
     data = metaimage_voxels(path, dims)  # type: ignore[arg-type]

@@ -25,7 +25,16 @@ from typing import BinaryIO
 import numpy as np
 
 from ..errors import InputError
-from ._common import Raw, check_data_size, fortran_volume, read_voxels
+from ._common import (
+    READING,
+    Peak,
+    Raw,
+    check_data_size,
+    check_fits_memory,
+    fortran_volume,
+    read_voxels,
+    reading_bytes,
+)
 
 DATA_OFFSET = 284
 #: version, width, height, depth, nframes, type, dof, goodRASFlag, delta (3), Mdc (9), c_ras (3)
@@ -78,8 +87,9 @@ def _check_header(fields: tuple, path: Path) -> tuple[tuple[int, int, int], np.d
     return (width, height, depth), np.dtype(_TYPES[code]), good_ras
 
 
-def read_mgh(path: Path) -> Raw:
-    """FreeSurfer .mgz/.mgh: geometry from the header (FreeSurfer's vox2ras), space RAS.
+def read_mgh(path: Path, *, peak: Peak = READING) -> Raw:
+    """FreeSurfer .mgz/.mgh: geometry from the header (FreeSurfer's vox2ras), space RAS; the
+    voxels are read once the header shows that the run ``peak`` describes fits in memory.
 
     Raises:
         InputError: for a file that is not MGH, several frames (4D), an unsupported voxel
@@ -101,6 +111,7 @@ def read_mgh(path: Path) -> Raw:
             count = dims[0] * dims[1] * dims[2]
             if not isinstance(f, gzip.GzipFile):  # refuse before allocating the volume
                 check_data_size(path, DATA_OFFSET, count, dtype)
+            check_fits_memory(path, count, dtype, peak, reading=reading_bytes(dtype))
             flat = read_voxels(f, dtype, count, path)
             while f.read(1 << 16):  # the footer: reading to the end checks a gzip stream's CRC
                 pass

@@ -4,12 +4,18 @@ The header is parsed once, from the stream the data is then read from (gzip or n
 (``vtkNIFTIImageReader`` reverses the slice order when qfac is -1, even if the sform is the
 transform in use.) The transform is the sform, else the qform, else the voxel sizes alone;
 units are converted to mm and the space is ``RAS``.
+
+A 4D file is a label field over time (``dim[4]`` volumes, ``pixdim[4]`` apart in the time unit
+of ``xyzt_units``): :func:`nifti_time` reads its header, :func:`read_nifti_volumes` its volumes
+one at a time, in order, through the (gzip) stream (convert/series reads it so).
 """
 
 from __future__ import annotations
 
 import gzip
 import struct
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -17,11 +23,15 @@ import numpy as np
 
 from ..errors import InputError
 from ._common import (
+    READING,
     WIDE_INTEGERS,
+    Peak,
     Raw,
     check_data_size,
+    check_fits_memory,
     fortran_volume,
     read_voxels,
+    reading_bytes,
     spacing_and_direction,
 )
 
@@ -109,13 +119,18 @@ def _quaternion_matrix(b: float, c: float, d: float) -> np.ndarray:
     )
 
 
-def _dims(hdr: dict[str, Any], path: Path) -> tuple[int, int, int]:
-    """The three voxel counts, refusing 4D, multi-component and empty images."""
+def _sizes(hdr: dict[str, Any], path: Path) -> list[int]:
+    """dim[1] .. dim[7] (1 past dim[0]), refusing an invalid dim[0]."""
     dim = hdr["dim"]
     ndim = int(dim[0])
     if not 1 <= ndim <= 7:
         raise InputError(f"{path}: NIfTI dim[0] = {ndim} is invalid")
-    sizes = [int(dim[n]) if n <= ndim else 1 for n in range(1, 8)]
+    return [int(dim[n]) if n <= ndim else 1 for n in range(1, 8)]
+
+
+def _dims(hdr: dict[str, Any], path: Path) -> tuple[int, int, int]:
+    """The three voxel counts, refusing 4D, multi-component and empty images."""
+    sizes = _sizes(hdr, path)
     if sizes[3] > 1:
         raise InputError(
             f"{path}: the image is 4D ({sizes[3]} volumes); a 3D label field is needed"
@@ -173,6 +188,12 @@ def _data_offset(hdr: dict[str, Any], path: Path) -> int:
     return max(int(vox_offset), hdr["size"] + 4)
 
 
+def _scaled(hdr: dict[str, Any]) -> bool:
+    """Whether the voxels are to be scaled (``scl_slope`` finite, not 0, and not identity)."""
+    slope, inter = float(hdr["scl_slope"]), float(hdr["scl_inter"])
+    return bool(np.isfinite(slope) and slope != 0 and (slope != 1 or inter != 0))
+
+
 def _open(path: Path) -> BinaryIO:
     """The file as a binary stream, decompressed when its name ends in .gz."""
     if path.name.lower().endswith(".gz"):
@@ -180,8 +201,9 @@ def _open(path: Path) -> BinaryIO:
     return path.open("rb")
 
 
-def read_nifti(path: Path) -> Raw:
-    """NIfTI .nii/.nii.gz: geometry from sform, else qform, else pixdim; voxels from vox_offset.
+def read_nifti(path: Path, *, peak: Peak = READING) -> Raw:
+    """NIfTI .nii/.nii.gz: geometry from sform, else qform, else pixdim; voxels from vox_offset,
+    once the header shows that the run ``peak`` describes fits in memory.
 
     Raises:
         InputError: for a file that is not a single-file NIfTI, not 3D with one component,
@@ -195,11 +217,92 @@ def read_nifti(path: Path) -> Raw:
         count = dims[0] * dims[1] * dims[2]
         if not path.name.lower().endswith(".gz"):  # refuse before allocating the volume
             check_data_size(path, offset, count, dtype)
+        reading = reading_bytes(dtype, scaled=_scaled(hdr))
+        check_fits_memory(path, count, dtype, peak, reading=reading)
         f.seek(offset)
         flat = read_voxels(f, dtype, count, path)
-    data = fortran_volume(flat, dims)
-    slope, inter = float(hdr["scl_slope"]), float(hdr["scl_inter"])
-    if np.isfinite(slope) and slope != 0 and (slope != 1 or inter != 0):
-        data = data * slope + (inter if np.isfinite(inter) else 0.0)
     spacing, origin, direction = _transform(hdr, path)
-    return Raw(data, spacing, origin, direction, "RAS")
+    return Raw(_volume(flat, dims, hdr), spacing, origin, direction, "RAS")
+
+
+def _volume(flat: np.ndarray, dims: tuple[int, int, int], hdr: dict[str, Any]) -> np.ndarray:
+    """A volume's voxels as an [i, j, k] array, scaled by ``scl_slope`` where the header says."""
+    data = fortran_volume(flat, dims)
+    if _scaled(hdr):
+        slope, inter = float(hdr["scl_slope"]), float(hdr["scl_inter"])
+        data = data * slope + (inter if np.isfinite(inter) else 0.0)
+    return data
+
+
+# --------------------------------------------------------------------------- 4D: time series
+
+#: NIfTI's time units (``xyzt_units & 0x38``) in seconds; 32, 40, 48 (Hz, ppm, rad/s) are not.
+_NIFTI_TIME_UNITS = {8: (1.0, "s"), 16: (1e-3, "ms"), 24: (1e-6, "us")}
+
+
+@dataclass(frozen=True)
+class NiftiTime:
+    """A NIfTI file's fourth dimension: its volumes (``dim[4]``) and the step between them."""
+
+    count: int
+    #: Seconds between volumes (``pixdim[4]`` in the header's time unit), or None where the
+    #: header gives no positive step in a time unit.
+    step: float | None
+    #: How the step was read, for the note line (``pixdim[4] = 500 ms``).
+    said: str
+
+
+def _time_dims(hdr: dict[str, Any], path: Path) -> tuple[int, int, int, int]:
+    """The voxel counts along i, j, k and the number of volumes (dim[4]; dim[5] up must be 1),
+    refusing multi-component and empty images."""
+    sizes = _sizes(hdr, path)
+    if any(n > 1 for n in sizes[4:]):
+        raise InputError(f"{path}: voxels have several components; a label field needs one")
+    if any(n < 1 for n in sizes[:4]):
+        raise InputError(f"{path}: NIfTI dims {sizes[:4]} are empty")
+    return sizes[0], sizes[1], sizes[2], sizes[3]
+
+
+def nifti_time(path: Path) -> NiftiTime:
+    """The fourth dimension of a NIfTI file, from its header alone (a 3D file has 1 volume).
+
+    Raises:
+        InputError: for a file that is not a single-file NIfTI, or multi-component.
+    """
+    with _open(path) as f:
+        hdr = _parse_header(f.read(540), path)
+    count = _time_dims(hdr, path)[3]
+    step, bits = float(hdr["pixdim"][4]), int(hdr["xyzt_units"]) & 0x38
+    if bits not in _NIFTI_TIME_UNITS:
+        what = "no time unit" if bits == 0 else f"time unit code {bits} (not a time)"
+        return NiftiTime(count, None, f"xyzt_units gives {what}")
+    scale, unit = _NIFTI_TIME_UNITS[bits]
+    if not (np.isfinite(step) and step > 0):
+        return NiftiTime(count, None, f"pixdim[4] = {step:g} {unit}, not a time step")
+    return NiftiTime(count, step * scale, f"pixdim[4] = {step:g} {unit}")
+
+
+def read_nifti_volumes(path: Path, *, peak: Peak = READING) -> Iterator[Raw]:
+    """The volumes of a 4D NIfTI file one at a time, read in order through its stream (gzip
+    too): memory holds one volume, against which the run ``peak`` describes is checked before
+    the first is read.
+
+    Raises:
+        InputError: as :func:`read_nifti`, and when the data ends before the last volume.
+    """
+    with _open(path) as f:
+        hdr = _parse_header(f.read(540), path)
+        *dims, count = _time_dims(hdr, path)
+        dtype = _dtype(hdr, path)
+        offset = _data_offset(hdr, path)
+        voxels = dims[0] * dims[1] * dims[2]
+        if not path.name.lower().endswith(".gz"):
+            check_data_size(path, offset, voxels * count, dtype)
+        reading = reading_bytes(dtype, scaled=_scaled(hdr))
+        claim = "each of its time points holds"
+        check_fits_memory(path, voxels, dtype, peak, reading=reading, claim=claim)
+        spacing, origin, direction = _transform(hdr, path)
+        f.seek(offset)
+        for _ in range(count):  # no name holds a volume while the next one is read
+            yield Raw(_volume(read_voxels(f, dtype, voxels, path), tuple(dims), hdr),
+                      spacing, origin, direction, "RAS")  # fmt: skip

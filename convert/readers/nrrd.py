@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import bz2
 import gzip
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,17 @@ import numpy as np
 
 from ..errors import InputError
 from ..labelfield import Segment
-from ._common import WIDE_INTEGERS, Raw, floats, read_voxels, spacing_and_direction
+from ._common import (
+    READING,
+    WIDE_INTEGERS,
+    Peak,
+    Raw,
+    check_fits_memory,
+    floats,
+    read_voxels,
+    reading_bytes,
+    spacing_and_direction,
+)
 
 _NRRD_TYPES = {
     **dict.fromkeys(("signed char", "int8", "int8_t"), "i1"),
@@ -120,8 +131,9 @@ def _nrrd_vectors(text: str, path: Path) -> list[list[float] | None]:
     return out
 
 
-def read_nrrd(path: Path) -> Raw:
-    """NRRD / .seg.nrrd: header and data both read here (vtkNrrdReader misreads axes).
+def read_nrrd(path: Path, *, peak: Peak = READING) -> Raw:
+    """NRRD / .seg.nrrd: header and data both read here (vtkNrrdReader misreads axes);
+    refused before its data is read when the run ``peak`` describes does not fit in memory.
 
     Raises:
         InputError: for a file that is not NRRD, lacks required fields, is not 3D with one
@@ -165,7 +177,9 @@ def read_nrrd(path: Path) -> Raw:
 
     if dtype.itemsize > 1 and fields.get("endian", "little").lower() == "big":
         dtype = dtype.newbyteorder(">")
-    count = int(np.prod(sizes))
+    count = math.prod(sizes)  # a Python int: a damaged header's sizes do not wrap around
+    text = encoding in ("ascii", "text", "txt")
+    check_fits_memory(path, count, dtype, peak, reading=reading_bytes(dtype, text=text))
     flat = _read_nrrd_data(path, fields, offset, encoding, dtype, count)
     data = flat.reshape(sizes[::-1]).transpose(tuple(range(ndim))[::-1])
     if extra:  # singleton non-spatial axes

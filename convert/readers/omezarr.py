@@ -13,7 +13,8 @@ anatomical orientations (BrainGlobe's version 3 atlases) they are used instead: 
 :func:`.brainglobe.anatomical_direction`.
 
 The voxels are not read here: the field's ``labels`` is a :class:`~..chunked.ChunkedLabels`
-that the converter reads chunk by chunk.
+that the converter reads chunk by chunk. A t axis of several entries is a label field over
+time (:func:`omezarr_time`): the converter reads it a time point at a time (convert/series).
 
 An OME-Zarr image (``image.ome.zarr``: intensities in its own ``multiscales``, label images in
 its ``labels/`` group) given instead of one of its label images is refused, naming them
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +35,7 @@ from ..colors import rgb255_to_unit
 from ..errors import ArgumentError, InputError
 from ..grids.chunked import ChunkedLabels
 from ..labelfield import Segment
-from ._common import Raw
+from ._common import READING, Peak, Raw, check_fits_memory
 from .zarrio import group_attributes, is_zarr_group, open_array
 
 #: The default level is the finest whose label array (voxels x bytes per voxel) fits this.
@@ -89,8 +91,20 @@ def budget_bytes() -> int:
     return int(gb * 1e9)
 
 
-def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | None = None) -> Raw:
-    """Read an OME-Zarr label image's metadata and open the chosen pyramid level lazily."""
+def read_omezarr(
+    path: Path,
+    *,
+    level: int | None = None,
+    voxel_size: float | None = None,
+    peak: Peak = READING,
+    level_option: bool = True,
+    time_axis: bool = False,
+) -> Raw:
+    """Read an OME-Zarr label image's metadata and open the chosen pyramid level lazily,
+    refusing a level whose working set (:func:`check_slab_fits`) does not fit in memory;
+    ``level_option``: whether the user can choose another level (``--level``); ``time_axis``:
+    the t axis may hold several time points (the labels are time point 0's; convert/series
+    reads the others)."""
     attrs = group_attributes(path)
     if "multiscales" not in attrs:
         labels = attrs.get("labels")
@@ -129,8 +143,9 @@ def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | No
             ".zarray?)"
         )
     for n, a in enumerate(axes[:-3]):
-        if int(array.shape[n]) != 1:
+        if int(array.shape[n]) != 1 and not (time_axis and n == _time_index(axes)):
             raise InputError(f"{path}: the {a['name']} axis has {array.shape[n]} entries, not 1")
+    check_slab_fits(path, array, chosen, peak, level_option)
     _, scale_kji, shift_kji = levels[chosen]
     spacing = scale_kji[::-1]  # i is the last (fastest) array axis
     direction = _direction(axes[-3:])
@@ -141,6 +156,34 @@ def read_omezarr(path: Path, *, level: int | None = None, voxel_size: float | No
 
 #: A label image's stored size at most (bytes): 1 PB, far beyond what converts in a day.
 MAX_ARRAY_BYTES = 10**15
+
+
+def check_slab_fits(path: Path, array: Any, level: int, peak: Peak, level_option: bool) -> None:
+    """Refuse a pyramid level whose working set exceeds the memory available: the converter and
+    the meshes read it a slab of chunks at a time (``ChunkedLabels.slabs``: every chunk of
+    one chunk row along k), and each chunk is sorted once (``np.unique``: a copy and its
+    booleans). Measured (256^3 uint16, 38 % labelled, whole ``convert``): chunks of 64^3
+    peak at 157 MB; chunks of 256 x 64 x 64 (a slab the whole volume) 247 MB; one chunk the
+    whole volume 664 MB, as the labelled voxels of a chunk each take about 90 B while it is
+    grouped: the estimate counts the slab and the sort (a lower bound, the labelled voxels
+    unknown before reading)."""
+    nk, nj, ni = (int(n) for n in array.shape[-3:])
+    ck, cj, ci = (int(n) for n in tuple(array.chunks)[-3:])
+    slab = ni * nj * min(ck, nk)
+    chunk = min(ci, ni) * min(cj, nj) * min(ck, nk)
+    dtype = np.dtype(array.dtype)
+    advice = "use a larger machine, or a copy with thinner chunks along z"
+    if level_option:
+        advice = "choose a coarser pyramid level (--level, --voxel-size), or " + advice
+    check_fits_memory(
+        path,
+        slab,
+        dtype,
+        Peak(peak.doing),
+        reading=dtype.itemsize * (1 + chunk / slab) + chunk / slab,
+        claim=f"pyramid level {level} is read in slabs of chunks of",
+        advice=advice,
+    )
 
 
 def _unit_mm(unit: Any, path: Path) -> float:
@@ -188,10 +231,67 @@ def _choose_level(
         return n, says(n, f"the coarsest with voxels of at most {size:g} mm (--voxel-size)")
     budget = budget_bytes()
     for n, a in enumerate(arrays):
-        if int(np.prod(a.shape)) * np.dtype(a.dtype).itemsize <= budget:
+        if int(np.prod(a.shape[-3:])) * np.dtype(a.dtype).itemsize <= budget:
             why = f"the finest that fits the {budget / 1e9:g} GB budget (${BUDGET_ENV})"
             return n, says(n, why + "; choose another with --level or --voxel-size")
     return len(arrays) - 1, says(len(arrays) - 1, "the coarsest (none fits the budget)")
+
+
+#: Time units NGFF names (UDUNITS-2) in seconds.
+UNITS_S = {
+    "nanosecond": 1e-9, "microsecond": 1e-6, "millisecond": 1e-3, "second": 1.0,
+    "minute": 60.0, "hour": 3600.0, "day": 86400.0,
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ZarrTime:
+    """The t axis of an OME-Zarr label image: where it is among the axes, its time points and
+    the step between them."""
+
+    axis: int
+    count: int
+    #: Seconds between time points (the axis' scale in its unit), or None where the axis has
+    #: no time unit this reader knows.
+    step: float | None
+    #: How the step was read, for the note line (``its t axis: 30 second``).
+    said: str
+
+
+def _time_index(axes: list[dict[str, Any]]) -> int | None:
+    """The index of the time axis (type ``time``, or named ``t``) before the space axes."""
+    found = [n for n, a in enumerate(axes[:-3]) if a.get("type") == "time" or a.get("name") == "t"]
+    return found[0] if found else None
+
+
+def omezarr_time(path: Path) -> ZarrTime | None:
+    """The t axis of an OME-Zarr label image from its metadata (its finest level's shape and
+    scale), or None where it has none (or no multiscales: the reader says what it is)."""
+    attrs = group_attributes(path)
+    if "multiscales" not in attrs:
+        return None
+    ms = attrs["multiscales"][0]
+    axes = [a if isinstance(a, dict) else {"name": a, "type": "space"} for a in ms["axes"]]
+    n = _time_index(axes)
+    if n is None or len(axes) < 4:
+        return None
+    first = ms["datasets"][0]
+    shape = tuple(open_array(path / first["path"]).shape)
+    if len(shape) != len(axes):
+        return None  # the reader refuses it, in its words
+    scale = _transform(first.get("coordinateTransformations"), len(axes))[0]
+    scale = scale * _transform(ms.get("coordinateTransformations"), len(axes))[0]
+    unit = axes[n].get("unit")
+    factor = UNITS_S.get(str(unit).lower()) if unit is not None else None
+    if factor is None:
+        said = f"its {axes[n].get('name', 't')} axis has " + (
+            f"the unit {unit!r}, not a time unit known here" if unit else "no unit"
+        )
+        return ZarrTime(n, int(shape[n]), None, said)
+    step = float(scale[n]) * factor
+    if not (math.isfinite(step) and step > 0):
+        return ZarrTime(n, int(shape[n]), None, f"its t axis' scale {scale[n]:g} is no time step")
+    return ZarrTime(n, int(shape[n]), step, f"its t axis: {scale[n]:g} {unit}")
 
 
 def _direction(axes: list[dict[str, Any]]) -> np.ndarray:

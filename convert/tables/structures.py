@@ -15,7 +15,7 @@ from ..colors import distinct_colors
 from ..errors import InputError
 from .read import ColorTable
 
-__all__ = ["resolve_structures", "safe_name"]
+__all__ = ["SeriesNames", "resolve_structures", "safe_name"]
 
 # How many labels a warning lists before it summarises the rest.
 _MAX_LISTED = 10
@@ -79,11 +79,12 @@ def resolve_structures(
 
 
 def _name_labels(
-    labels: list[int], table: ColorTable | None, segments: dict
+    labels: list[int], table: ColorTable | None, segments: dict, generated_before: int = 0
 ) -> tuple[dict[int, Named], list[int]]:
     """Each label's name and colour: the table's entry, else the segment's name and colour,
     else ``label_<n>``; a label left without a colour (a name-only table's too) gets a
-    generated one, distinct from the table's and the segments' colours. Returns
+    generated one, distinct from the table's and the segments' colours (and from the first
+    ``generated_before`` generated ones, given to labels named before). Returns
     ``({label: (name, srgb)}, the labels whose colour was generated)``, the result in label
     order."""
     result: dict[int, Named] = {}
@@ -100,8 +101,8 @@ def _name_labels(
         else:
             needs_color.append(label)
             result[label] = (name, (0.0, 0.0, 0.0))  # placeholder keeps label order
-    colors = distinct_colors(len(needs_color), _colors_in_use(table, segments))
-    for label, color in zip(needs_color, colors, strict=True):
+    colors = distinct_colors(generated_before + len(needs_color), _colors_in_use(table, segments))
+    for label, color in zip(needs_color, colors[generated_before:], strict=True):
         result[label] = (result[label][0], color)
     return result, needs_color
 
@@ -163,6 +164,30 @@ def _unnamed_segments_warnings(labels: list[int], segments: dict) -> list[str]:
         f"{'have' if len(unnamed) != 1 else 'has'} no name in the image "
         f"({_list_labels(unnamed)}); named label_<n>"
     ]
+
+
+class SeriesNames:
+    """Names and colours of the labels of a label field over time, met a time point at a time:
+    each label is named when it first occurs, as :func:`resolve_structures` names it, and
+    keeps its name and colour at every later time point; generated colours continue one
+    sequence (:func:`.colors.distinct_colors` is prefix-stable), so they stay distinct from
+    every earlier one. The labels of the first time point get the colours a conversion of it
+    alone gives them."""
+
+    def __init__(self, table: ColorTable | None) -> None:
+        self.table = table
+        self.named: dict[int, Named] = {}
+        self._generated = 0
+
+    def name(self, present: Iterable[int], segments: dict | None = None) -> dict[int, Named]:
+        """The name and colour of each present label (those new here are named now)."""
+        labels = sorted({int(v) for v in present} - {0})
+        new = [label for label in labels if label not in self.named]
+        if new:
+            result, generated = _name_labels(new, self.table, segments or {}, self._generated)
+            self.named.update(result)
+            self._generated += len(generated)
+        return {label: self.named[label] for label in labels}
 
 
 # --------------------------------------------------------------------------------------------

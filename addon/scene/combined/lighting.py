@@ -25,6 +25,7 @@ from ....convert.grids.shadow import (
 )
 from ...plan.presets import BOUNCES
 from ..clip import CLIP_INVERT_PROP, CLIP_KIND_PROP, clip_objects
+from ..objects import world_matrix
 
 __all__ = ["LIGHT_KEY_PROP", "lit_file", "scene_lighting"]
 
@@ -61,24 +62,26 @@ def _lights(scene: Any) -> list[Any]:
 def scene_lighting(scene: Any, root: Any) -> Lighting | str:
     """The lights of ``scene`` and the clips of the atlas ``root`` in the atlas's millimetres,
     or why fast lit shading cannot stand in for them (a reason for ``lit-traced``)."""
-    scene.view_layers[0].update()  # objects' matrix_world, stale after scripted edits
+    # world_matrix, not matrix_world (stale after scripted edits) and not a view layer
+    # update, which would load every structure's grids (3,997 cells: 1.7 GB) to evaluate them
     world = _world_radiance(scene.world)
     if isinstance(world, str):
         return world
-    to_atlas = np.linalg.inv(np.array(root.matrix_world, dtype=np.float64))
+    atlas_to_world = np.array(world_matrix(root), dtype=np.float64)
+    to_atlas = np.linalg.inv(atlas_to_world)
     suns = []
     for obj in _lights(scene):
         if obj.data.type != "SUN":
             return f"{obj.data.type.lower()} lights need path tracing"
-        toward = to_atlas[:3, :3] @ np.array(obj.matrix_world, dtype=np.float64)[:3, 2]
+        toward = to_atlas[:3, :3] @ np.array(world_matrix(obj), dtype=np.float64)[:3, 2]
         toward /= np.linalg.norm(toward)
         energy = float(obj.data.energy)
         suns.append(Sun(tuple(float(v) for v in toward),  # type: ignore[arg-type]
                         tuple(float(c) * energy for c in obj.data.color)))  # type: ignore[arg-type]  # fmt: skip
     clips = []
     for clip in clip_objects(root):
-        local = np.linalg.inv(np.array(clip.matrix_world, dtype=np.float64))
-        matrix = local @ np.array(root.matrix_world, dtype=np.float64)
+        local = np.linalg.inv(np.array(world_matrix(clip), dtype=np.float64))
+        matrix = local @ atlas_to_world
         clips.append(Clip(str(clip[CLIP_KIND_PROP]), bool(clip.get(CLIP_INVERT_PROP, False)),
                           tuple(tuple(float(v) for v in row) for row in matrix)))  # fmt: skip
     orders = 1 + int(BOUNCES[True]["volume_bounces"])

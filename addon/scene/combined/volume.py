@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from ....convert.cache import cache_root
-from ....convert.errors import InputError
+from ....convert.errors import ArgumentError, InputError
 from ....convert.grids.combine import (
     CombinedGrids,
     Part,
@@ -49,11 +49,20 @@ from ....convert.grids.combine import (
     combined_key,
     prune_combined,
 )
+from ....convert.grids.hemispheres import hemisphere_mask
 from ....convert.grids.shadow import LightGrid
+from ....convert.manifest import read_manifest, time_point_file
 from ....convert.progress import Say, say_nothing
 from .. import volume_material as materials
 from ..clip import clip_group
-from ..objects import atlas_material_of, atlas_roots, structure_objects
+from ..objects import (
+    HEMISPHERE_PROP,
+    atlas_folder,
+    atlas_material_of,
+    atlas_roots,
+    structure_objects,
+    time_point,
+)
 from .lighting import lit_file, scene_lighting
 
 __all__ = [
@@ -176,13 +185,18 @@ def _members(root: Any, material: Any, least: int) -> tuple[list[Any], list[Any]
     return members, own, "; ".join(reasons)
 
 
-def _parts(members: list[Any], display: bool) -> list[Part]:
+def _parts(members: list[Any], display: bool, scene: Any) -> list[Part]:
     import bpy
+
+    def file(o: Any) -> Path:  # of a series: the time point the scene's frame shows
+        path = bpy.path.abspath(o.data.filepath, library=o.data.library)
+        t = time_point(scene, o.data)
+        return Path(path if t is None else time_point_file(path, t)).resolve()
 
     color_prop = materials.COLOR_SRGB_PROP if display else materials.COLOR_PROP
     return [
         Part(
-            file=Path(bpy.path.abspath(o.data.filepath, library=o.data.library)).resolve(),
+            file=file(o),
             extinction=float(o.get(materials.EXTINCTION_PROP, 0.0)),
             color=tuple(float(c) for c in o.get(color_prop, (1.0, 1.0, 1.0))),
             clipped=float(o.get(materials.CLIPPED_PROP, 1.0)) > 0.5,
@@ -209,6 +223,7 @@ def _combined_volume(root: Any, path: Path, key: str, material: Any) -> Any:
         collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
         collections[0].objects.link(obj)
     volume = obj.data
+    volume.render.precision = "HALF"  # Cycles' copy in 16-bit floats: 3,997 cells 2.36 -> 1.95 GB
     if obj.get(KEY_PROP) != key or Path(volume.filepath) != path or not volume.grids.is_loaded:
         volume.grids.unload()
         volume.filepath = str(path)
@@ -277,19 +292,29 @@ def choose_volumes(root: Any, say: Say = say_nothing, scene: Any | None = None) 
     choice or the grids changed."""
     material = atlas_material_of(root)
     fast_lit = material is not None and materials.shading(material) == "lit"
-    members, own, reason = _members(root, material, 1 if fast_lit else MIN_STRUCTURES)
+    side = root.get(HEMISPHERE_PROP) or None  # one hemisphere: only a combined volume shows it
+    least = 1 if fast_lit or side else MIN_STRUCTURES
+    members, own, reason = _members(root, material, least)
+    if side and own:
+        raise ArgumentError(f"--hemisphere {side} shows one side through the atlas's combined "
+                            f"volume, and here structures render as their own objects "
+                            f"({reason})")  # fmt: skip
     if not members:
         use_objects(root)
         traced = (reason or FEW) if fast_lit and own else ""
         return _told(root, Volumes(0, len(own), reason, traced=traced), say)
     display = str(material.get(materials.COMPOSITING_PROP, "linear")) == "display"
-    parts = _parts(members, display)
-    key = combined_key(parts)
+    parts = _parts(members, display, scene or _scene_of(root))
+    key = combined_key(parts) + (f"-{side}" if side else "")
     path = combined_file(key, cache_root())
     built = None
     if not path.is_file():
+        keep = None
+        if side:
+            folder = atlas_folder(root)
+            keep = hemisphere_mask(folder, read_manifest(folder), side)
         try:
-            built = combine_grids(parts, path, metadata={"lv_key": key})
+            built = combine_grids(parts, path, metadata={"lv_key": key}, keep=keep)
         except ValueError as exc:  # structures on different voxel lattices
             use_objects(root)
             return _told(root, Volumes(0, len(members) + len(own), f"not combined: {exc}"), say)

@@ -9,6 +9,7 @@ module lists them all, in registration order, for :func:`label_volumes.addon.reg
 
 from . import edit as operators_edit
 from . import load as operators_import
+from . import points as operators_points
 from . import render as operators_render
 from . import surfaces as operators_surfaces
 from . import view as operators_view
@@ -22,4 +23,5 @@ classes = (
     *operators_view.classes,
     *operators_render.classes,
     *operators_surfaces.classes,
+    *operators_points.classes,
 )

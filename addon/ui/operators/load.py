@@ -6,6 +6,7 @@ the atlas cache, stepped by the operator's modal timer.
 """
 
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,9 @@ class ConversionJob:
     (at once when the cache already holds it). Errors propagate from ``step()``; the
     converter has then already removed what it wrote. A cache hit counts as a use of its
     folder; a finished conversion also applies the cache's cap (:func:`cache.record_use`).
+    The conversion holds the cache folder's lock (:class:`cache.ConversionLock`) as the
+    command line's does: while another process converts the same field, ``step()`` waits
+    (returns False, ``what`` says so) and then uses that process's folder.
     ``labels`` and ``treat_as_labels`` are the command line's ``--labels`` and
     ``--treat-as-labels``; a field refused as an intensity image is refused in the words of
     the import operator's options.
@@ -53,7 +57,7 @@ class ConversionJob:
         labels: set[int] | None = None,
         treat_as_labels: bool = False,
     ):
-        from ....convert.pipeline import ConvertOptions, iter_convert
+        from ....convert.pipeline import ConvertOptions
 
         self.source = Path(source)
         self.colors = Path(colors) if colors else None
@@ -62,49 +66,71 @@ class ConversionJob:
         self.name = atlas_mod.stem(self.source)
         self.done, self.total, self.what = 0, 0, f"reading {self.source.name}"
         self._steps = None
-        if not is_atlas_folder(self.folder):
-            options = ConvertOptions(colors=self.colors, smooth=self.smooth, labels=labels,
-                                     treat_as_labels=treat_as_labels, force=True)  # fmt: skip
-            self._steps = iter_convert(self.source, self.folder, options)
-        else:
+        self._lock = cache.ConversionLock(self.folder)
+        self.finished = is_atlas_folder(self.folder)
+        if self.finished:
             cache.record_use(self.folder, converted=False)
-
-    @property
-    def finished(self) -> bool:
-        return self._steps is None
+        else:
+            self._options = ConvertOptions(colors=self.colors, smooth=self.smooth, labels=labels,
+                                           treat_as_labels=treat_as_labels, force=True)  # fmt: skip
 
     @property
     def fraction(self) -> float:
         return 1.0 if self.finished else self.done / max(self.total, 1)
 
     def step(self) -> bool:
-        if self._steps is None:
+        if self.finished:
             return True
+        if self._steps is None and not self._begin():
+            return self.finished
         try:
             self.done, self.total, self.what = next(self._steps)
         except StopIteration:
-            self._steps = None
+            self._end()
             cache.record_use(self.folder, converted=True)
             return True
         except IntensityImageError as exc:
-            self._steps = None
+            self._end()
             raise InputError(exc.worded(IMPORT_OPERATOR)) from None
         except BaseException:
-            self._steps = None
+            self._end()
             raise
         return False
+
+    def _begin(self) -> bool:
+        """Take the folder's lock and start converting; False while another process holds
+        the lock, or where it has just made the folder (then ``finished``)."""
+        from ....convert.pipeline import iter_convert
+
+        if not self._lock.acquire(wait=False):
+            self.what = f"waiting for another process converting {self.source.name}"
+            return False
+        if is_atlas_folder(self.folder):  # made by the process that held the lock
+            self._end()
+            cache.record_use(self.folder, converted=False)
+            return False
+        self._steps = iter_convert(self.source, self.folder, self._options)
+        return True
+
+    def _end(self) -> None:
+        self._steps = None
+        self.finished = True
+        self._lock.release()
 
     def run(self) -> Path:
         """Convert to completion; returns the atlas folder."""
         while not self.step():
-            pass
+            if self._steps is None:  # waiting for another process's conversion
+                time.sleep(0.1)
         return self.folder
 
     def cancel(self) -> None:
         """Stop converting: the converter removes everything it wrote."""
         if self._steps is not None:
             self._steps.close()
-            self._steps = None
+        self._steps = None
+        self.finished = True
+        self._lock.release()
 
 
 def labels_option(text: str) -> set[int] | None:

@@ -12,6 +12,7 @@ from ...render.still import render_still
 from ...scene import objects
 from ...scene.atlas import atlas_from_root
 from ...scene.build import place_camera
+from ...scene.combined.parking import members_parked
 from ...scene.export import export_root
 from .common import (
     REGISTER_ONLY,
@@ -45,7 +46,12 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
     )
 
     def run(self, context: Any) -> set[str]:
-        from ...render.job_scene import combined_volumes, panel_render_settings, prepare_render
+        from ...render.job_scene import (
+            combined_volumes,
+            panel_overlays,
+            panel_render_settings,
+            prepare_render,
+        )
 
         scene = context.scene
         settings = scene.label_volumes
@@ -58,9 +64,13 @@ class LABEL_VOLUMES_OT_render_still(Guarded, bpy.types.Operator):
         if scene.camera is None and root is not None:
             place_camera(scene, atlas_from_root(root), None)  # framing what the render shows
         check_writable(path, "image")  # a file where a folder should be, named as such
+        overlays = panel_overlays(scene, root, path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with combined_volumes(scene, settings=wanted, apply_preset=apply):
-            written = render_still(scene, path)
+        with combined_volumes(scene, settings=wanted, apply_preset=apply), members_parked(scene):
+            finish = None if overlays is None else overlays.burn
+            written = render_still(scene, path, finish=finish)
+        if overlays is not None:
+            overlays.write_svg(written, wanted.size)
         self.report({"INFO"}, f"rendered {written}{note}")
         return {"FINISHED"}
 
