@@ -27,18 +27,40 @@ COMMON = ["--size", "64", "64", "--preset", "draft", "--opacity", "0.9", "--unit
           "0.5", *CAMERA]  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def series(tmp_path_factory) -> Path:
+def _write_source(folder: Path, labels: np.ndarray, kind: str) -> Path:
+    """The series as a 4D NIfTI, an OME-Zarr image with a t axis, or numbered 3D files (a
+    quoted pattern), every kind with voxel (i, j, k) at world (i, j, k) mm, 2 s apart."""
+    if kind == "nifti4d":
+        img = nib.Nifti1Image(labels, AFFINE)
+        img.header.set_xyzt_units("mm", "sec")
+        img.header["pixdim"][4] = 2.0
+        nib.save(img, str(folder / "cells.nii.gz"))
+        return folder / "cells.nii.gz"
+    if kind == "files":
+        for t in range(labels.shape[3]):
+            nib.save(nib.Nifti1Image(labels[..., t], AFFINE), str(folder / f"seg_t{t}.nii.gz"))
+        return folder / "seg_t*.nii.gz"
+    from zarr_fixtures import multiscales, write_ome_zarr2
+
+    axes = [{"name": "t", "type": "time", "unit": "second"},
+            *({"name": a, "type": "space", "unit": "millimeter"} for a in "zyx")]  # fmt: skip
+    ms = multiscales(axes, [[2.0, 1.0, 1.0, 1.0]], [[0.0, 0.0, 0.0, 0.0]])
+    data = np.ascontiguousarray(labels.transpose(3, 2, 1, 0))  # t, z, y, x
+    return write_ome_zarr2(folder / "cells.ome.zarr", [data], ms, chunks=(1, 4, 4, 4))
+
+
+@pytest.fixture(scope="module", params=["nifti4d", "omezarr", "files"])
+def series(request, tmp_path_factory) -> Path:
+    """A converted series from each kind of input (:func:`_converted`)."""
+    return _converted(tmp_path_factory.mktemp(f"series_{request.param}"), request.param)
+
+
+def _converted(folder: Path, kind: str) -> Path:
     """A converted series: label 1 a 3-voxel cube moving +1 voxel in i and j per time point,
     label 2 a voxel block present at time points 0-2 only."""
-    folder = tmp_path_factory.mktemp("series")
     labels = moving_cube(SHAPE, T)
     labels[12:15, 1:3, 2:5, :3] = 2
-    src = folder / "cells.nii.gz"
-    img = nib.Nifti1Image(labels, AFFINE)
-    img.header.set_xyzt_units("mm", "sec")
-    img.header["pixdim"][4] = 2.0
-    nib.save(img, str(src))
+    src = _write_source(folder, labels, kind)
     table = folder / "t.txt"
     table.write_text("1,cube,230,60,40\n2,block,40,80,230\n")
     out = folder / "atlas"
@@ -141,3 +163,19 @@ def test_in_blender_the_scene_frame_is_the_time_point(series, blender):
         assert Path(evaluated.data.grids.frame_filepath).name == f"1_cube_{t:04d}.vdb"
         (part,) = _parts([cube], display=False, scene=scene)
         assert part.file.name == f"1_cube_{t:04d}.vdb"
+
+
+@pytest.mark.farm
+def test_worker_processes_render_the_series_as_one_process_does(tmp_path):
+    """``--workers 2``: the same frames, time point by time point, as the serial run."""
+    (tmp_path / "in").mkdir()
+    series = _converted(tmp_path / "in", "nifti4d")
+    cmd = [sys.executable, "-m", "label_volumes", "render", str(series), *COMMON]
+    for name, extra in (("serial", []), ("workers", ["--workers", "2"])):
+        (tmp_path / name).mkdir()
+        proc = subprocess.run([*cmd, "-o", str(tmp_path / name / "f_{frame}.png"), *extra],
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    for t in range(T):
+        a, b = (read_png(tmp_path / n / f"f_{t}.png") for n in ("serial", "workers"))
+        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1, t

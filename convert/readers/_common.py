@@ -54,7 +54,7 @@ def floats(text: str, count: int, what: str, path: Path) -> list[float]:
 
 
 #: The most bytes :func:`read_voxels` asks a stream for at once.
-READ_STEP = 1 << 24
+READ_STEP = 1 << 22
 
 
 def read_voxels(stream: BinaryIO, dtype: np.dtype, count: int, path: Path) -> np.ndarray:
