@@ -179,3 +179,21 @@ def test_worker_processes_render_the_series_as_one_process_does(tmp_path):
     for t in range(T):
         a, b = (read_png(tmp_path / n / f"f_{t}.png") for n in ("serial", "workers"))
         assert np.abs(a.astype(int) - b.astype(int)).max() <= 1, t
+
+
+def test_the_panel_imports_a_4d_field_as_volume_sequences(tmp_path, blender, monkeypatch):
+    """*Import Label Field* of a 4D NIfTI: converted into the cache as a series, loaded with
+    every structure a volume sequence of its time points."""
+    import label_volumes
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    src = _write_source(tmp_path, moving_cube(SHAPE, T), "nifti4d")
+    label_volumes.register()
+    try:
+        bpy = blender
+        assert bpy.ops.label_volumes.import_label_field(filepath=str(src)) == {"FINISHED"}
+        root = bpy.context.scene.label_volumes.atlas
+        volumes = [o.data for o in root.children if o.type == "VOLUME"]
+        assert volumes and all(v.is_sequence and v.frame_duration == T for v in volumes)
+    finally:
+        label_volumes.unregister()
