@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -192,12 +193,19 @@ def run_dask(
                              keep_going=on_failed is not None, stop=name,
                              retries=TASK_RETRIES, pure=False)  # fmt: skip
 
+        # a local cluster's worker processes share our stderr: once their tasks have stopped
+        # they are ended at once, before they can log the scheduler going with this process
+        local = list(client.run(os.getpid).values()) if address.startswith("local:") else []
+
         def stop() -> None:
             with contextlib.suppress(Exception):
                 Event(name, client=client).set()
                 wait(futures, timeout=STOP_WAIT_S + 2 * STOP_POLL_S)
             with contextlib.suppress(Exception):
                 client.cancel(futures, force=True)
+            for pid in local:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
 
         by_index = {f.index: f for f in frames}
         finished = 0
