@@ -6,11 +6,8 @@ only when every grid and the manifest are written: a failure leaves the output a
 
 from __future__ import annotations
 
-import os
 import time
-from collections import deque
 from collections.abc import Callable, Generator, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -18,10 +15,11 @@ from .digest import file_sha256
 from .errors import ArgumentError
 from .export import write_combined
 from .grids.chunked import ChunkedLabels, group_chunked, survey
-from .grids.density import DensityBlock, LabelVoxels, density_block, density_grid, group_voxels
+from .grids.density import DensityBlock, LabelVoxels, group_voxels
 from .grids.hemispheres import write_hemispheres
-from .grids.levelset import HALF_WIDTH, LevelSetBlock, level_set_block, level_set_grid
+from .grids.levelset import HALF_WIDTH, LevelSetBlock
 from .grids.smoothing import DEFAULT_SMOOTH, check_smooth
+from .grids.structures import smoothed_in_order, structure_grids
 from .labelcheck import check_label_field
 from .labelfield import LabelField
 from .manifest import (
@@ -42,8 +40,6 @@ from .series import Source, convert_series, one_path, open_series
 from .tables.read import read_color_table
 from .tables.structures import resolve_structures, safe_name, select_labels
 from .vdb import newest_file_version, openvdb
-
-WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)
 
 
 @dataclass
@@ -307,12 +303,12 @@ def _write_atlas(
     (folder / STRUCTURES_DIR).mkdir()
     source_name = field_.source.name if field_.source else ""
 
-    def write(g: LabelVoxels, blocks: tuple) -> tuple[Structure, list]:
-        (block, surface), (name, color) = blocks, structures[g.label]
-        meta = _metadata(g, name, color, source_name)
-        grids = [density_grid(block, m, meta, half=options.half)]
-        if surface is not None:
-            grids.append(level_set_grid(surface, m, meta, half=options.half))
+    def write(
+        g: LabelVoxels, block: DensityBlock, surface: LevelSetBlock | None
+    ) -> tuple[Structure, list]:
+        name, color = structures[g.label]
+        grids = structure_grids(block, surface, m, _metadata(g, name, color, source_name),
+                                options.half)  # fmt: skip
         rel = f"{STRUCTURES_DIR}/{g.label}_{safe_name(name)}.vdb"
         openvdb().write(str(folder / rel), grids=grids)
         entry = Structure(g.label, name, [float(c) for c in color], rel, g.count, block.bbox_world,
@@ -321,24 +317,12 @@ def _write_atlas(
         entry.grids = [grid.name for grid in grids]
         return entry, (grids if options.combined else [])
 
-    # Cropping and smoothing (numpy, releases the GIL) run in worker threads, largest structure
-    # first; OpenVDB objects are made and freed on this thread only (its bindings crash at exit
-    # when a grid crosses threads). A bounded window keeps few blocks in memory at once.
+    # in the stream's order, smoothed in worker threads (.grids.structures)
     results: dict[int, tuple[Structure, list]] = {}
-    pending: deque = deque()
-
-    def write_next() -> tuple[int, int, str]:
-        g, future = pending.popleft()
-        results[g.label] = write(g, future.result())
-        return len(results), total, results[g.label][0].name
-
-    with ThreadPoolExecutor(WORKERS) as pool:
-        for g in stream:
-            pending.append((g, pool.submit(_blocks, g, field_.dims, options, m)))
-            if len(pending) > 2 * WORKERS:
-                yield write_next()
-        while pending:
-            yield write_next()
+    for g, block, surface in smoothed_in_order(stream, field_.dims, m, options.smooth,
+                                               options.level_set):  # fmt: skip
+        results[g.label] = write(g, block, surface)
+        yield len(results), total, results[g.label][0].name
     order = sorted(results)
     entries = [results[label][0] for label in order]
     combined = None
@@ -353,14 +337,6 @@ def _write_atlas(
         structures=entries, combined_file=combined,
         vdb_file_version=newest_file_version(folder.rglob("*.vdb")),
     )  # fmt: skip
-
-
-def _blocks(
-    g: LabelVoxels, dims: tuple[int, int, int], options: ConvertOptions, m
-) -> tuple[DensityBlock, LevelSetBlock | None]:
-    """A structure's smoothed density and, where asked for, its level set (worker threads)."""
-    surface = level_set_block(g, dims, m) if options.level_set else None
-    return density_block(g, dims, options.smooth, m), surface
 
 
 def _metadata(g: LabelVoxels, name: str, color, source_name: str) -> dict[str, object]:

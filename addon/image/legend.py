@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from ...convert.manifest import Manifest
 from ...convert.tables.hierarchy import matching_labels, structures_selected
-from ..plan.jobs import StructureSpec
+from ..plan.jobs import StructureSpec, split_selectors
 from .shapes import RGB8, Measure, Rect, Shape, Text, hex_color, in_corner, layout_sizes
 
 __all__ = ["BESIDE", "Entry", "beside_width", "legend_entries", "legend_shapes",
@@ -51,9 +51,7 @@ def legend_entries(manifest: Manifest, shown: dict[int, RGB8], selector: str = "
     groups = {g.label: g for g in manifest.groups}
     entries: list[Entry] = []
     seen: set[int] = set()
-    for part in (p.strip() for p in selector.split(",")):
-        if not part:
-            continue
+    for part in split_selectors(selector):
         exact = not any(c in part for c in "*?[")  # a glob lists structures, not groups
         named = [v for v in sorted(matching_labels(manifest, part)) if v in groups and exact]
         for label in named:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,7 @@ import numpy as np
 from ...convert.errors import RenderError
 from ...convert.manifest import Manifest
 from ...convert.tables.hierarchy import structures_selected
-from ..plan.jobs import RenderJob
+from ..plan.jobs import RenderJob, split_selectors
 from ..plan.userdata.job import legend_entries as user_data_legend
 from ..plan.vtk_camera import VtkCamera, project_vtk
 from .annotate import annotation_shapes
@@ -53,6 +53,8 @@ class Overlays:
     #: Pixels added right of the picture (a legend beside it), in the background's colour.
     widen: int = 0
     fill: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    #: The picture as rendered, before the overlays were burnt in (for the SVG).
+    _png: bytes = field(default=b"", repr=False)
 
     def burn(self, image: Path) -> None:
         """Draw the shapes into the PNG ``image`` (a hidden temporary, before it is put in
@@ -89,9 +91,8 @@ class Overlays:
 def annotated(manifest: Manifest, selectors: str) -> list[int]:
     """The labels ``--annotate`` picks (comma-separated selectors), in manifest order."""
     chosen: set[int] = set()
-    for part in (p.strip() for p in selectors.split(",")):
-        if part:
-            chosen.update(structures_selected(manifest, part))
+    for part in split_selectors(selectors):
+        chosen.update(structures_selected(manifest, part))
     return [s.label for s in manifest.structures if s.label in chosen]
 
 

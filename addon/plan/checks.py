@@ -14,7 +14,7 @@ from ...convert.manifest import Manifest, is_atlas_folder, read_manifest
 from ...convert.tables.hierarchy import did_you_mean, structures_selected
 from .animation import ANIMATION_KEYS, frame_count, is_animated, structure_values
 from .frames import frame_of
-from .jobs import RenderJob, image_paths
+from .jobs import RenderJob, image_paths, split_selectors
 from .output_paths import check_frame_name, check_writable, image_format
 from .series import check_series
 from .userdata.job import check_user_data, data_plan
@@ -206,12 +206,12 @@ def selector_problems(jobs: Sequence[RenderJob]) -> list[str]:
     problems = []
     for n, job in enumerate(jobs, start=1):
         selectors = [s.selector for s in job.structures]
-        legend = [p.strip() for p in (job.legend or "").split(",") if p.strip() not in ("", "*")]
-        labelled = [p.strip() for p in (job.annotate or "").split(",") if p.strip()]
-        legend += [p for p in labelled if p not in legend]
         if job.structure_keys:
             selectors += [sel for sel, _, _ in structure_values(job.structure_keys, 0)]
-        wanted = selectors or legend or job.hemisphere
+        named = [("--structure", s) for s in selectors]
+        named += [("--legend", s) for s in split_selectors(job.legend) if s != "*"]
+        named += [("--annotate", s) for s in split_selectors(job.annotate)]
+        wanted = named or job.hemisphere
         manifest = _known_manifest(job) if wanted else None  # keying a field reads it
         if manifest is None:
             continue
@@ -220,9 +220,7 @@ def selector_problems(jobs: Sequence[RenderJob]) -> list[str]:
             no_map = "has no hemisphere map and is not known to be symmetric"
             problems.append(f"{which}--hemisphere: {job.source.name} {no_map} (BrainGlobe "
                             "atlases tell both)")  # fmt: skip
-        named = [("--structure", s) for s in dict.fromkeys(selectors)]
-        figure = [("--annotate" if s in labelled else "--legend", s) for s in legend]
-        for option, selector in [*named, *dict.fromkeys(figure)]:
+        for option, selector in dict.fromkeys(named):
             if not structures_selected(manifest, selector):
                 hint = did_you_mean(manifest, selector)
                 problems.append(f"{which}{option} {selector!r} matches no structure{hint}")

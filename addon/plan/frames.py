@@ -36,6 +36,7 @@ from .series import time_point_of
 __all__ = [
     "Frame",
     "batch_frames",
+    "file_identity",
     "frame_of",
     "is_done",
     "parse_frame_range",
@@ -183,7 +184,7 @@ def sidecar_path(image: Path) -> Path:
     return image.with_name(image.name + ".json")
 
 
-def _file_identity(path: Path | None) -> Any:
+def file_identity(path: Path | None) -> Any:
     """What stands for a file's content in the hash: its size and modification time (the
     manifest's, for a converted folder)."""
     if path is None:
@@ -214,14 +215,14 @@ def settings_hash(frame: Frame) -> str:
     data = {
         "job": values,
         "orbit": frame.orbit_deg,
-        "source": _file_identity(frame.job.source),
-        "colors": _file_identity(frame.job.colors),
+        "source": file_identity(frame.job.source),
+        "colors": file_identity(frame.job.colors),
         "version": __version__,
         "bpy": _bpy_version(),
     }
     data_files = [*frame.job.points, *frame.job.neurons]
     if data_files:  # points and neurons (issue 20): their files' content too
-        data["data_files"] = [_file_identity(p) for p in data_files]
+        data["data_files"] = [file_identity(p) for p in data_files]
     text = json.dumps(data, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 

@@ -47,6 +47,7 @@ __all__ = [
     "StructureSpec",
     "image_paths",
     "parse_structure_spec",
+    "split_selectors",
 ]
 
 SHADINGS = SHADING_MODES
@@ -238,6 +239,12 @@ class RenderJob:
             compositing=self.compositing,
             device=self.device,
         )
+
+
+def split_selectors(text: str | None) -> list[str]:
+    """The selectors of a comma-separated list (``--legend``, ``--annotate``), stripped, empty
+    ones left out."""
+    return [part.strip() for part in (text or "").split(",") if part.strip()]
 
 
 def parse_structure_spec(text: str) -> StructureSpec:

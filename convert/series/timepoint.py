@@ -9,17 +9,15 @@ thread only. Each grid's metadata is a 3D conversion's plus ``time_point``.
 
 from __future__ import annotations
 
-import os
-from collections import deque
 from collections.abc import Generator, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..grids.density import LabelVoxels, density_block, density_grid, finish_grid
-from ..grids.levelset import band_background, level_set_block, level_set_grid
+from ..grids.density import LabelVoxels, finish_grid
+from ..grids.levelset import band_background
+from ..grids.structures import smoothed_in_order, structure_grids
 from ..labelfield import LabelField
 from ..manifest import GRID_NAME, LEVEL_SET_NAME, STRUCTURES_DIR, time_suffix
 from ..tables.structures import Named, safe_name
@@ -28,8 +26,6 @@ from .tracks import Seen
 
 if TYPE_CHECKING:
     from ..pipeline import ConvertOptions
-
-WORKERS = max(1, min(2, os.cpu_count() or 1))  # threads for numpy work (it releases the GIL)
 
 
 def structure_file(label: int, name: str, t: int) -> str:
@@ -63,36 +59,17 @@ def write_time_point(
     m = field_.index_to_world()
     source = field_.source.name if field_.source else ""
     seen: dict[int, Seen] = {}
-    pending: deque = deque()
-
-    def write_next() -> str:
-        g, future = pending.popleft()
-        block, surface = future.result()
+    for g, block, surface in smoothed_in_order(stream, field_.dims, m, options.smooth,
+                                               options.level_set):  # fmt: skip
         name, color = named[g.label]
         meta = metadata(g.label, name, color, source, g.count, t)
-        grids = [density_grid(block, m, meta, half=options.half)]
-        if surface is not None:
-            grids.append(level_set_grid(surface, m, meta, half=options.half))
+        grids = structure_grids(block, surface, m, meta, options.half)
         path = folder / structure_file(g.label, name, t)
         openvdb().write(str(path), grids=grids)
         names = [grid.name for grid in grids]
         seen[g.label] = Seen(g.count, block.bbox_world, block.occupancy, path.stat().st_size, names)
-        return name
-
-    with ThreadPoolExecutor(WORKERS) as pool:
-        for g in stream:
-            pending.append((g, pool.submit(_blocks, g, field_.dims, options, m)))
-            if len(pending) > 2 * WORKERS:
-                yield write_next()
-        while pending:
-            yield write_next()
+        yield name
     return seen
-
-
-def _blocks(g: LabelVoxels, dims: tuple[int, int, int], options: ConvertOptions, m: np.ndarray):
-    """A structure's smoothed density and, where asked for, its level set (worker threads)."""
-    surface = level_set_block(g, dims, m) if options.level_set else None
-    return density_block(g, dims, options.smooth, m), surface
 
 
 def write_empty(

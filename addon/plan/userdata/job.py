@@ -12,9 +12,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from ....convert.errors import ArgumentError
+from ..frames import file_identity
 from .neurons import DEFAULT_NEURON_COLOR, NEURON_COLORINGS, NeuronPart, neuron_legend, neuron_parts
 from .palette import LegendEntry
-from .point_files import file_key
 from .points import PointLayer, point_layer
 
 if TYPE_CHECKING:
@@ -76,5 +76,7 @@ def legend_entries(job: RenderJob) -> list[LegendEntry]:
 def data_key(job: RenderJob) -> str:
     """What the job's own data is drawn from (files' content by size and time, sizes,
     colouring): equal keys draw the same objects."""
-    files = [file_key(p) for p in job.points] + [["swc", *file_key(p)] for p in job.neurons]
+    files = [file_identity(p) for p in job.points] + [
+        ["swc", file_identity(p)] for p in job.neurons
+    ]
     return repr((files, job.point_radius, job.neuron_scale, job.neuron_color))

@@ -60,15 +60,23 @@ class PointFile:
 def read_point_file(path: Path) -> PointFile:
     """The points of ``path`` (.csv, .npy, .npz), checked; InputError (one line) otherwise."""
     path = Path(path)
+    st = input_file(path, "points", "a .csv, .npy or .npz file")
+    return _read_cached(str(path), st.st_mtime_ns, st.st_size)
+
+
+def input_file(path: Path, what: str, kinds: str) -> os.stat_result:
+    """The status of the ``what`` file ``path`` (``points``, ``neuron``: the words of its
+    errors), a file of ``kinds``; InputError (one line) where it is missing, unreadable or a
+    folder."""
     try:
         st = path.stat()
     except FileNotFoundError:
-        raise InputError(f"points file not found: {path}") from None
+        raise InputError(f"{what} file not found: {path}") from None
     except OSError as exc:
-        raise InputError(f"cannot read points file {path}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {what} file {path}: {exc.strerror or exc}") from None
     if not path.is_file():
-        raise InputError(f"points file {path} is a folder, not a .csv, .npy or .npz file")
-    return _read_cached(str(path), st.st_mtime_ns, st.st_size)
+        raise InputError(f"{what} file {path} is a folder, not {kinds}")
+    return st
 
 
 @functools.lru_cache(maxsize=16)
@@ -249,12 +257,3 @@ def _colors(path: Path, values: object, where: _Where) -> np.ndarray:
             raise InputError(f"{path.name} {where(i)}: colour {text!r} is not #rrggbb")
         out[i] = rgb
     return out
-
-
-def file_key(path: Path) -> list:
-    """What stands for a file's content (its path, size and modification time)."""
-    try:
-        st = os.stat(path)
-    except OSError:
-        return [str(path)]
-    return [str(path), st.st_size, st.st_mtime_ns]

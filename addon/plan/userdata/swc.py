@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ....convert.errors import InputError
+from .point_files import input_file
 
 __all__ = ["COMPARTMENTS", "SOMA", "Neuron", "read_swc"]
 
@@ -53,14 +54,7 @@ def read_swc(path: Path, scale: float = 1.0) -> Neuron:
     """The neuron in the SWC file ``path``, positions and radii times ``scale``; InputError
     (one line) where the file is missing or malformed."""
     path = Path(path)
-    try:
-        st = path.stat()
-    except FileNotFoundError:
-        raise InputError(f"neuron file not found: {path}") from None
-    except OSError as exc:
-        raise InputError(f"cannot read neuron file {path}: {exc.strerror or exc}") from None
-    if not path.is_file():
-        raise InputError(f"neuron file {path} is a folder, not an .swc file")
+    st = input_file(path, "neuron", "an .swc file")
     return _read_cached(str(path), st.st_mtime_ns, st.st_size, float(scale))
 
 
