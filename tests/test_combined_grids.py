@@ -208,3 +208,40 @@ def test_files_live_in_the_cache_and_the_least_recent_go(tmp_path, monkeypatch):
     removed = prune_combined(files[0], max_files=3)  # the oldest, just used again: kept
     assert sorted(p.name for p in removed) == ["1.vdb", "2.vdb"]
     assert sorted(p.name for p in folder.iterdir()) == ["0.vdb", "3.vdb", "4.vdb"]
+
+
+def test_blocks_hold_the_means_of_their_voxels_where_their_voxels_are(blocks, tmp_path):
+    from label_volumes.convert.grids.blocks import block_mean
+
+    parts = [
+        Part(blocks[0][0], 0.288, (1.0, 0.2, 0.0)),
+        Part(blocks[1][0], 1.5, (0.1, 0.9, 0.4)),
+        Part(blocks[2][0], 0.7, (0.3, 0.3, 1.0), clipped=False),
+    ]
+    fine = combine_grids(parts, tmp_path / "fine.vdb")
+    f = (2, 3, 1)  # any whole sizes, one per axis; slabs of 3 voxels become whole blocks
+    coarse = combine_grids(parts, tmp_path / "coarse.vdb", factor=f, slab_voxels=3)
+    gf, gc = by_name(fine.path), by_name(coarse.path)
+    assert set(gf) == set(gc)
+    lo, shape = (-4, 0, 0), (24, 24, 16)  # the union box, whole blocks from index 0
+    clo, cshape = (-2, 0, 0), (12, 8, 16)
+    for exempt, (e_name, s_name) in (
+        (False, (EXTINCTION_GRID, EMISSION_GRID)),
+        (True, (EXTINCTION_EXEMPT_GRID, EMISSION_EXEMPT_GRID)),
+    ):
+        ext, emit = expected(blocks, parts, lo, shape, exempt)
+        want = block_mean(ext.astype(np.float32), f)
+        got = dense(gc[e_name], clo, cshape)
+        assert got == pytest.approx(want, abs=1e-5)
+        assert dense(gc[s_name], clo, (*cshape, 3)) == pytest.approx(
+            block_mean(emit.astype(np.float32), f), abs=1e-5
+        )
+        # the same extinction integrated: each block stands for 6 voxels
+        assert got.sum() * 6 == pytest.approx(ext.sum(), rel=1e-5)
+        assert gc[e_name].activeVoxelCount() == int(np.count_nonzero(want))
+    assert coarse.active_voxels < fine.active_voxels / 3
+    # a block sits at the mean of its voxels' places
+    t_fine, t_coarse = gf[EXTINCTION_GRID].transform, gc[EXTINCTION_GRID].transform
+    for ijk in ((0, 0, 0), (-2, 5, 11), (3, 1, 2)):
+        mean = (2 * ijk[0] + 0.5, 3 * ijk[1] + 1.0, ijk[2])
+        assert t_coarse.indexToWorld(ijk) == pytest.approx(t_fine.indexToWorld(mean), abs=1e-9)

@@ -32,7 +32,7 @@ from ..scene.combined.parking import members_parked
 from ..scene.combined.volume import discard_combined
 from ..scene.framing import visible_centres_mm
 from .blank import blank_line, shows_only_background
-from .job_scene import build_scene
+from .job_scene import build_scene, job_volumes
 
 __all__ = ["OnFailure", "OnFrame", "render_frames", "render_jobs", "save_blend"]
 
@@ -96,7 +96,7 @@ def _render_frame(frame: Frame, scene: Any, loaded: dict, say: Say, on_frame: On
     """Build the frame's scene, place the camera, render the image and (the last frame of a
     job with ``save_blend``) save the scene; returns the image."""
     job = frame.job
-    atlas = build_scene(job, scene, loaded, say)
+    atlas = build_scene(job, scene, loaded, say, volumes=False)
     cam = job_camera(atlas, job)
     if frame.orbit_deg is not None:
         if cam is None:
@@ -110,6 +110,7 @@ def _render_frame(frame: Frame, scene: Any, loaded: dict, say: Say, on_frame: On
     if job.orthographic:  # the camera placed, made parallel: the same framing
         cam = cam.orthographic(job.parallel_scale)
         set_vtk_camera(scene, cam, atlas.atlas_to_world, bounds_mm=atlas.bounds_mm())
+    job_volumes(scene, job, say)  # the camera placed: the combined volume's detail follows it
     overlays = None
     if wants_overlays(job):
         centres = None

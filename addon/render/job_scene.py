@@ -39,6 +39,7 @@ DEVICE_SAID_PROP = "lv_device_said"  # on the scene: the device line last said
 __all__ = [
     "build_scene",
     "combined_volumes",
+    "job_volumes",
     "panel_overlays",
     "panel_render_settings",
     "prepare_render",
@@ -46,12 +47,19 @@ __all__ = [
 
 
 def build_scene(
-    job: RenderJob, scene: Any | None = None, loaded: dict | None = None, say: Say = say_nothing
+    job: RenderJob,
+    scene: Any | None = None,
+    loaded: dict | None = None,
+    say: Say = say_nothing,
+    *,
+    volumes: bool = True,
 ) -> atlas_mod.Atlas:
     """Load (or reuse) the job's atlas and set looks, clips and render settings.
 
     ``loaded`` caches atlases between jobs of one batch: an atlas of another source is
     removed from the scene first, so each job renders (and saves) its own atlas only.
+    ``volumes`` False leaves choosing how the volumes render (:func:`job_volumes`) to the
+    caller, once the camera is placed: the combined volume's detail follows the camera.
     """
     import bpy
 
@@ -70,10 +78,21 @@ def build_scene(
     apply_user_data(atlas, job, say)  # points and neurons (issue 20)
     prepare_render(scene, job.render_settings, apply_preset=True, keep_world=False)
     _tell_device(scene, job, say)
+    if volumes:
+        job_volumes(scene, job, say)
+    else:
+        surfaces.prepare_scene(scene, atlas.root)
+    return atlas
+
+
+def job_volumes(scene: Any, job: RenderJob, say: Say = say_nothing) -> list[Volumes]:
+    """How each atlas of the job's scene renders its volumes, chosen (and the combined grids
+    built or found) for the camera as placed now; lit shading path-traced where needed."""
     volumes = prepare_volumes(scene, say)  # the command line's own scene: nothing to give back
     trace_where_needed(scene, job.render_settings, volumes, apply_preset=True, keep_world=False)
-    surfaces.prepare_scene(scene, atlas.root)
-    return atlas
+    for root in objects.atlas_roots(scene):  # after the settings: the bounces surfaces need
+        surfaces.prepare_scene(scene, root)
+    return volumes
 
 
 def _load(job: RenderJob, scene: Any, say: Say) -> atlas_mod.Atlas:

@@ -36,6 +36,7 @@ import numpy as np
 
 from ..manifest import GRID_NAME
 from ..vdb import openvdb
+from .blocks import Blocks, block_matrix, block_mean, block_sizes
 
 __all__ = [
     "EMISSION_EXEMPT_GRID",
@@ -252,15 +253,18 @@ def _new_grids(exempt: bool, transform: object) -> dict[str, object]:
     return grids
 
 
-def _store(grids: dict[str, object], slab: _Slab, ijk: tuple[int, int, int]) -> None:
-    """Hand one slab's sums to the output grids at index ``ijk`` (zeros stay inactive)."""
+def _store(grids: dict[str, object], slab: _Slab, ijk: tuple[int, int, int], f: Blocks) -> None:
+    """Hand one slab's sums, averaged in blocks of ``f`` voxels, to the output grids at (fine)
+    index ``ijk``, whole blocks from index 0 (zeros stay inactive)."""
+    at = tuple(v // n for v, n in zip(ijk, block_sizes(f), strict=True))
     for exempt, sums in slab.sums.items():
         if sums is None:
             continue
         suffix = "_exempt" if exempt else ""
         names = [EXTINCTION_GRID + suffix, *channel_grids(EMISSION_GRID + suffix)]
         for name, plane in zip(names, sums, strict=True):
-            grids[name].copyFromArray(np.ascontiguousarray(plane), ijk=ijk, tolerance=0.0)  # type: ignore[attr-defined]
+            coarse = np.ascontiguousarray(block_mean(plane, f))
+            grids[name].copyFromArray(coarse, ijk=at, tolerance=0.0)  # type: ignore[attr-defined]
 
 
 def combine_grids(
@@ -271,6 +275,7 @@ def combine_grids(
     grid_name: str = GRID_NAME,
     metadata: dict[str, object] | None = None,
     keep: Callable[[tuple[int, int, int], tuple[int, int, int]], np.ndarray] | None = None,
+    factor: Blocks = 1,
 ) -> CombinedGrids:
     """Sum ``parts`` into the combined grids and write them to ``path`` (atomically).
 
@@ -279,7 +284,10 @@ def combine_grids(
     ``emission_exempt`` of those; grids share the parts' transform. Parts without extinction
     or active voxels are skipped. Raises ValueError where the parts' transforms differ.
     ``keep(ijk, shape)`` (one hemisphere, :mod:`.hemispheres`) says which voxels of a box of
-    the lattice stay: the others are left out of every grid.
+    the lattice stay: the others are left out of every grid. ``factor`` (one block size or
+    one per index axis) over 1: the grids hold the means of blocks of that many voxels
+    (:func:`block_matrix` places them): they integrate the same extinction and emission with
+    as many times fewer voxels as a block holds.
     """
     start = time.perf_counter()
     path = Path(path)
@@ -290,13 +298,17 @@ def combine_grids(
         if loaded
         else openvdb().createLinearTransform()
     )
+    f = np.array(block_sizes(factor))
+    if f.prod() > 1 and loaded:
+        fine = index_matrix(openvdb().readGridMetadata(str(loaded[0].part.file), grid_name))
+        transform = openvdb().createLinearTransform(block_matrix(fine, factor).T.tolist())
     grids = _new_grids(exempt, transform)
     buffer_bytes = 0
     if loaded:
-        lo = np.min([item.lo for item in loaded], axis=0)
-        hi = np.max([item.hi for item in loaded], axis=0)
+        lo = np.min([item.lo for item in loaded], axis=0) // f * f  # whole blocks
+        hi = (np.max([item.hi for item in loaded], axis=0) // f + 1) * f - 1
         plane = 16 * int(hi[1] - lo[1] + 1) * int(hi[2] - lo[2] + 1) * (2 if exempt else 1)
-        step = max(1, min(int(slab_voxels), SLAB_BYTES // plane))
+        step = max(1, min(int(slab_voxels), SLAB_BYTES // plane) // int(f[0])) * int(f[0])
         for a in range(int(lo[0]), int(hi[0]) + 1, step):
             b = min(a + step, int(hi[0]) + 1)  # the slab: i in [a, b)
             slab = _Slab((b - a, int(hi[1] - lo[1]) + 1, int(hi[2] - lo[2]) + 1), exempt)
@@ -317,7 +329,7 @@ def combine_grids(
             buffer_bytes = max(buffer_bytes, slab.nbytes + biggest)
             if keep is not None:
                 _keep_only(slab, keep((a, int(lo[1]), int(lo[2])), slab.sums[False].shape[1:]))
-            _store(grids, slab, (a, int(lo[1]), int(lo[2])))
+            _store(grids, slab, (a, int(lo[1]), int(lo[2])), factor)
             for item in loaded:
                 if item.hi[0] < b:  # summed in full: its tree goes
                     item.grid = None

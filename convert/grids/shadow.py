@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from ..vdb import openvdb
+from .blocks import block_matrix, block_mean
 from .combine import (
     EMISSION_EXEMPT_GRID,
     EMISSION_GRID,
@@ -191,18 +192,6 @@ def _factor(size: np.ndarray) -> int:
     return factor
 
 
-def _block_mean(a: np.ndarray, f: int) -> np.ndarray:
-    """Means of f x f x f blocks over the first three axes (sizes multiples of f): a sum of
-    strided views (numpy reduces a reshaped 6-d view of RGB four times slower)."""
-    out = np.zeros((a.shape[0] // f, a.shape[1] // f, a.shape[2] // f, *a.shape[3:]), a.dtype)
-    for i in range(f):
-        for j in range(f):
-            for k in range(f):
-                out += a[i::f, j::f, k::f]
-    out *= np.float32(1.0 / f**3)
-    return out
-
-
 def _target(c: Coarse, name: str) -> np.ndarray | None:
     """The coarse array (a view) a combined grid called ``name`` is averaged into."""
     if name in (EXTINCTION_GRID, EXTINCTION_EXEMPT_GRID):
@@ -244,7 +233,7 @@ def coarse_grids(grids: dict[str, object], clips: Sequence[Clip]) -> Coarse:
                 continue
             slab = np.zeros(fine, np.float32)
             grid.copyToArray(slab, ijk=ijk)  # type: ignore[attr-defined]
-            coarse = _block_mean(slab, factor)
+            coarse = block_mean(slab, factor)
             if keep is not None and "_exempt" not in name:
                 coarse *= keep
             target[c0 : c0 + n] += coarse
@@ -306,10 +295,7 @@ def write_light_grid(
     light = _light(c, lighting, m[:3, :3] * f)
     grid = vdb.Vec3SGrid()
     grid.name = LIGHT_GRID
-    coarse = m @ np.array([[f, 0, 0, lo[0] + (f - 1) / 2],
-                           [0, f, 0, lo[1] + (f - 1) / 2],
-                           [0, 0, f, lo[2] + (f - 1) / 2],
-                           [0, 0, 0, 1]])  # fmt: skip
+    coarse = block_matrix(m, f, lo)
     grid.transform = vdb.createLinearTransform(coarse.T.tolist())  # OpenVDB uses row vectors
     grid.copyFromArray(np.ascontiguousarray(light), ijk=(0, 0, 0), tolerance=(0.0, 0.0, 0.0))
     for key, value in (metadata or {}).items():

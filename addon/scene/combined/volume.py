@@ -25,6 +25,11 @@ shows it): their ray visibility is switched off instead (the original flags are 
 ``lv_in_combined`` and given back by :func:`use_objects`). The combined object is a child of
 the atlas root, invisible in the solid viewport, and is removed with the atlas.
 
+Detail follows the render (:mod:`.detail`): where the atlas's voxels are much smaller than a
+pixel of the render at the atlas's nearest depth, the combined grids are built from blocks of
+voxels that each fit in one pixel (their means), with a key of their own; a render whose
+pixels are as fine as the voxels builds them from the atlas's own voxels.
+
 Moving clip planes and boxes needs no rebuild: the combined material uses the atlas's clip
 group like the structures' material. The combined volume lives only while Label Volumes
 renders: the command line's scene holds it (and removes it before ``--save-blend``), the
@@ -63,6 +68,7 @@ from ..objects import (
     structure_objects,
     time_point,
 )
+from .detail import FULL, detail_factor
 from .lighting import lit_file, scene_lighting
 
 __all__ = [
@@ -111,6 +117,9 @@ class Volumes:
     lit: LightGrid | None = None
     #: Why lit shading is path-traced although fast lit was asked for ("" where it is not).
     traced: str = ""
+    #: The combined grids' voxels: blocks of this many of the atlas's along each index axis
+    #: (:mod:`.detail`).
+    factor: tuple[int, int, int] = FULL
 
     def line(self, *, build: bool = True) -> str:
         """One line for the render's progress: which path, for how many, and why (and, with
@@ -119,6 +128,9 @@ class Volumes:
             why = f" ({self.reason})" if self.reason else ""
             return f"volumes: {_objects(self.objects)}{why}"
         text = f"volumes: one combined volume of {self.combined} structures"
+        if self.factor != FULL:
+            blocks = " x ".join(str(n) for n in self.factor)
+            text += f" in blocks of {blocks} voxels (each fits in a pixel)"
         if self.objects:
             text += f", {self.objects} as their own objects ({self.reason})"
         if self.built is not None and build:
@@ -304,8 +316,12 @@ def choose_volumes(root: Any, say: Say = say_nothing, scene: Any | None = None) 
         traced = (reason or FEW) if fast_lit and own else ""
         return _told(root, Volumes(0, len(own), reason, traced=traced), say)
     display = str(material.get(materials.COMPOSITING_PROP, "linear")) == "display"
-    parts = _parts(members, display, scene or _scene_of(root))
+    scene = scene or _scene_of(root)
+    parts = _parts(members, display, scene)
+    factor = detail_factor(scene, root)
     key = combined_key(parts) + (f"-{side}" if side else "")
+    if factor != FULL:
+        key += "-" + "x".join(str(n) for n in factor)
     path = combined_file(key, cache_root())
     built = None
     if not path.is_file():
@@ -314,14 +330,14 @@ def choose_volumes(root: Any, say: Say = say_nothing, scene: Any | None = None) 
             folder = atlas_folder(root)
             keep = hemisphere_mask(folder, read_manifest(folder), side)
         try:
-            built = combine_grids(parts, path, metadata={"lv_key": key}, keep=keep)
+            built = combine_grids(parts, path, metadata={"lv_key": key}, keep=keep, factor=factor)
         except ValueError as exc:  # structures on different voxel lattices
             use_objects(root)
             return _told(root, Volumes(0, len(members) + len(own), f"not combined: {exc}"), say)
     prune_combined(path)
     lit, traced = None, ""
     if fast_lit:
-        lighting = scene_lighting(scene or _scene_of(root), root)
+        lighting = scene_lighting(scene, root)
         if isinstance(lighting, str):
             traced = lighting
         elif own:
@@ -333,7 +349,8 @@ def choose_volumes(root: Any, say: Say = say_nothing, scene: Any | None = None) 
     materials.follow_atlas_material(combined, material, light_grid=fast_lit and not traced)
     _combined_volume(root, path, key, combined)
     _switch(root, members)
-    return _told(root, Volumes(len(members), len(own), reason, built, lit, traced), say)
+    volumes = Volumes(len(members), len(own), reason, built, lit, traced, factor)
+    return _told(root, volumes, say)
 
 
 def _told(root: Any, volumes: Volumes, say: Say) -> Volumes:

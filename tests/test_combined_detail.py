@@ -1,0 +1,132 @@
+"""The combined volume's detail follows the render's pixels (addon/scene/combined/detail.py):
+blocks of voxels that fit in one pixel at the atlas's nearest depth, the atlas's own voxels
+where the camera is close; the picture stays the picture. Renders of the sample, 16 px.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from label_volumes.addon.scene.combined import detail
+from label_volumes.addon.scene.combined import volume as combined
+from label_volumes.addon.scene.objects import world_matrix
+
+from helpers import COLORS, SAMPLE, read_rgb_levels
+
+pytestmark = pytest.mark.render
+
+#: Mean and largest |blocks - own voxels| per silhouette pixel, 8-bit levels (measured at
+#: 16 px, blocks of 2 x 2 x 1: 1.15 and 21.3, over 147 pixels).
+MEAN_GAP, MAX_GAP = 2.0, 32.0
+
+
+def sample_job(tmp_path: Path, **kw):
+    from label_volumes.addon.plan.jobs import RenderJob
+
+    kw.setdefault("size", (16, 16))
+    return RenderJob(source=Path(SAMPLE), colors=Path(COLORS), output=tmp_path / "out.png",
+                     preset="final", **kw)  # fmt: skip
+
+
+@pytest.fixture
+def sample_scene(blender, tmp_path, monkeypatch):
+    """The sample's scene as the command line builds it, its camera placed, 20 x 20 px."""
+    from label_volumes.addon.render.job_scene import build_scene
+    from label_volumes.addon.scene.build import place_camera
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    scene = blender.data.scenes[0]
+    atlas = build_scene(sample_job(tmp_path, size=(20, 20)), scene, {}, volumes=False)
+    place_camera(scene, atlas, None)
+    return scene, atlas
+
+
+def mm(root) -> float:
+    """World units per atlas mm (the root's scale)."""
+    return float(np.linalg.norm(np.array(world_matrix(root))[:3, 0]))
+
+
+def test_pixel_footprint_is_blenders_camera(sample_scene):
+    scene, _ = sample_scene
+    cam = scene.camera
+    cam.data.type = "PERSP"
+    cam.data.sensor_fit = "AUTO"
+    cam.data.sensor_width, cam.data.lens = 36.0, 50.0
+    cam.data.shift_x = cam.data.shift_y = 0.0
+    scene.render.resolution_percentage = 100
+    # a 36 mm sensor behind a 50 mm lens spans 2 x 0.36 x depth across its 20 pixels
+    assert detail.pixel_footprint(scene, cam, 100.0) == pytest.approx(2 * 0.36 * 100 / 20)
+    scene.render.resolution_percentage = 50  # 10 pixels
+    assert detail.pixel_footprint(scene, cam, 100.0) == pytest.approx(2 * 0.36 * 100 / 10)
+    cam.data.type = "ORTHO"
+    cam.data.ortho_scale = 7.0
+    assert detail.pixel_footprint(scene, cam, 1e6) == pytest.approx(7.0 / 10)
+    cam.data.type = "PANO"
+    assert detail.pixel_footprint(scene, cam, 100.0) is None
+
+
+def test_blocks_fit_in_a_pixel_on_each_axis(sample_scene):
+    scene, atlas = sample_scene
+    cam = scene.camera
+    scale = mm(atlas.root)
+    cam.data.type = "ORTHO"
+    scene.render.resolution_percentage = 100
+    # the sample's voxels: 0.8 x 0.8 x 1.2 mm; 3.3 mm a pixel holds 4 x 4 x 2 of them
+    cam.data.ortho_scale = 20 * 3.3 * scale
+    assert detail.detail_factor(scene, atlas.root) == (4, 4, 2)
+    cam.data.ortho_scale = 20 * 1.0 * scale  # 1 mm a pixel: only 0.8 mm fits once
+    assert detail.detail_factor(scene, atlas.root) == (1, 1, 1)
+    cam.data.ortho_scale = 20 * 1e4 * scale  # a dot: the coarsest blocks, no more
+    m = detail.MAX_FACTOR
+    assert detail.detail_factor(scene, atlas.root) == (m, m, m)
+
+
+def test_near_inside_and_missing_cameras_keep_the_atlas_voxels(sample_scene):
+    import mathutils
+
+    scene, atlas = sample_scene
+    cam = scene.camera
+    cam.data.type = "PERSP"
+    placed = np.array(world_matrix(cam))
+    assert max(detail.detail_factor(scene, atlas.root)) > 1  # 20 px for a 96-voxel field
+    inside = placed.copy()
+    inside[:3, 3] = np.array(world_matrix(atlas.root))[:3, 3]  # at the field's corner
+    cam.matrix_basis = mathutils.Matrix(inside.tolist())
+    assert detail.detail_factor(scene, atlas.root) == detail.FULL
+    cam.matrix_basis = mathutils.Matrix(placed.tolist())
+    cam.data.type = "PANO"
+    assert detail.detail_factor(scene, atlas.root) == detail.FULL
+    scene.camera = None
+    assert detail.detail_factor(scene, atlas.root) == detail.FULL
+
+
+def test_small_renders_use_blocks_and_show_the_same_picture(blender, tmp_path, monkeypatch):
+    from label_volumes.addon.render.frame_loop import render_jobs
+
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    lines: list[str] = []
+    coarse = render_jobs([sample_job(tmp_path / "a")], say=lines.append)[0]
+    said = [line for line in lines if line.startswith("volumes:")]
+    assert len(said) == 1 and " in blocks of " in said[0], lines
+    blocks = tuple(
+        int(n) for n in said[0].split(" in blocks of ")[1].split(" voxels")[0].split(" x ")
+    )
+    assert max(blocks) > 1
+    files = sorted((tmp_path / "cache" / "combined").glob("*.vdb"))
+    assert len(files) == 1 and files[0].stem.endswith("-" + "x".join(map(str, blocks)))
+
+    monkeypatch.setattr(combined, "detail_factor", lambda scene, root: detail.FULL)
+    lines.clear()
+    full = render_jobs([sample_job(tmp_path / "b")], say=lines.append)[0]
+    assert not any(" in blocks of " in line for line in lines)
+    a, b = read_rgb_levels(coarse), read_rgb_levels(full)
+    shown = (a.min(-1) < 250) | (b.min(-1) < 250)
+    d = np.abs(a - b).mean(-1)[shown]
+    assert shown.sum() > 100
+    assert d.mean() <= MEAN_GAP and d.max() <= MAX_GAP, (d.mean(), d.max())
+    # fewer voxels held: the coarse grids' file is the smaller
+    both = sorted((tmp_path / "cache" / "combined").glob("*.vdb"), key=lambda p: p.stat().st_size)
+    assert both[0] == files[0] and both[0].stat().st_size < both[1].stat().st_size / 2
