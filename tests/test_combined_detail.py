@@ -1,6 +1,7 @@
 """The combined volume's detail follows the render's pixels (addon/scene/combined/detail.py):
-blocks of voxels that fit in one pixel at the atlas's nearest depth, the atlas's own voxels
-where the camera is close; the picture stays the picture. Renders of the sample, 16 px.
+blocks of 2 voxels along an axis where they span at most two thirds of a pixel at the atlas's
+nearest depth, the atlas's own voxels where the camera is close; the picture stays the
+picture. Renders of the sample, 24 px.
 """
 
 from __future__ import annotations
@@ -19,14 +20,19 @@ from helpers import COLORS, SAMPLE, read_rgb_levels
 pytestmark = pytest.mark.render
 
 #: Mean and largest |blocks - own voxels| per silhouette pixel, 8-bit levels (measured at
-#: 16 px, blocks of 2 x 2 x 1: 1.15 and 21.3, over 147 pixels).
-MEAN_GAP, MAX_GAP = 2.0, 32.0
+#: 24 px, orthographic, blocks of 2 x 2 x 1: 1.47 and 16.3, over 290 pixels).
+MEAN_GAP, MAX_GAP = 2.0, 24.0
+#: How much farther than the atlas's own voxels the blocks may be from the picture rendered
+#: at 4x the pixels and averaged down (measured: 2.03 against 2.01 levels; with blocks up to
+#: a whole pixel, a rule tried before, 2 x 2 x 2 here: 2.74, and a gap of 2.64 above).
+TRUTH_RATIO = 1.1
 
 
 def sample_job(tmp_path: Path, **kw):
     from label_volumes.addon.plan.jobs import RenderJob
 
-    kw.setdefault("size", (16, 16))
+    kw.setdefault("size", (24, 24))
+    kw.setdefault("orthographic", True)  # 3.5 mm a pixel: blocks of 2 x 2 x 1
     return RenderJob(source=Path(SAMPLE), colors=Path(COLORS), output=tmp_path / "out.png",
                      preset="final", **kw)  # fmt: skip
 
@@ -39,7 +45,8 @@ def sample_scene(blender, tmp_path, monkeypatch):
 
     monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
     scene = blender.data.scenes[0]
-    atlas = build_scene(sample_job(tmp_path, size=(20, 20)), scene, {}, volumes=False)
+    job = sample_job(tmp_path, size=(20, 20), orthographic=False)
+    atlas = build_scene(job, scene, {}, volumes=False)
     place_camera(scene, atlas, None)
     return scene, atlas
 
@@ -74,14 +81,14 @@ def test_blocks_fit_in_a_pixel_on_each_axis(sample_scene):
     scale = mm(atlas.root)
     cam.data.type = "ORTHO"
     scene.render.resolution_percentage = 100
-    # the sample's voxels: 0.8 x 0.8 x 1.2 mm; 3.3 mm a pixel holds 4 x 4 x 2 of them
-    cam.data.ortho_scale = 20 * 3.3 * scale
-    assert detail.detail_factor(scene, atlas.root) == (4, 4, 2)
-    cam.data.ortho_scale = 20 * 1.0 * scale  # 1 mm a pixel: only 0.8 mm fits once
-    assert detail.detail_factor(scene, atlas.root) == (1, 1, 1)
+    # the sample's voxels: 0.8 x 0.8 x 1.2 mm; blocks of 2 span 1.6 x 1.6 x 2.4 mm, within
+    # two thirds of a pixel where a pixel spans 2.4 x 2.4 x 3.6 mm
+    for mm_per_pixel, blocks in ((2.3, (1, 1, 1)), (2.5, (2, 2, 1)), (3.7, (2, 2, 2))):
+        cam.data.ortho_scale = 20 * mm_per_pixel * scale
+        assert detail.detail_factor(scene, atlas.root) == blocks, mm_per_pixel
     cam.data.ortho_scale = 20 * 1e4 * scale  # a dot: the coarsest blocks, no more
     m = detail.MAX_FACTOR
-    assert detail.detail_factor(scene, atlas.root) == (m, m, m)
+    assert m == 2 and detail.detail_factor(scene, atlas.root) == (m, m, m)
 
 
 def test_near_inside_and_missing_cameras_keep_the_atlas_voxels(sample_scene):
@@ -91,7 +98,8 @@ def test_near_inside_and_missing_cameras_keep_the_atlas_voxels(sample_scene):
     cam = scene.camera
     cam.data.type = "PERSP"
     placed = np.array(world_matrix(cam))
-    assert max(detail.detail_factor(scene, atlas.root)) > 1  # 20 px for a 96-voxel field
+    scene.render.resolution_percentage = 50
+    assert max(detail.detail_factor(scene, atlas.root)) > 1  # 10 px for a 96-voxel field
     inside = placed.copy()
     inside[:3, 3] = np.array(world_matrix(atlas.root))[:3, 3]  # at the field's corner
     cam.matrix_basis = mathutils.Matrix(inside.tolist())
@@ -114,7 +122,7 @@ def test_small_renders_use_blocks_and_show_the_same_picture(blender, tmp_path, m
     blocks = tuple(
         int(n) for n in said[0].split(" in blocks of ")[1].split(" voxels")[0].split(" x ")
     )
-    assert max(blocks) > 1
+    assert blocks == (2, 2, 1)
     files = sorted((tmp_path / "cache" / "combined").glob("*.vdb"))
     assert len(files) == 1 and files[0].stem.endswith("-" + "x".join(map(str, blocks)))
 
@@ -127,6 +135,11 @@ def test_small_renders_use_blocks_and_show_the_same_picture(blender, tmp_path, m
     d = np.abs(a - b).mean(-1)[shown]
     assert shown.sum() > 100
     assert d.mean() <= MEAN_GAP and d.max() <= MAX_GAP, (d.mean(), d.max())
+    # the picture at 4x the pixels, averaged down: the blocks are no farther from it
+    fine = read_rgb_levels(render_jobs([sample_job(tmp_path / "c", size=(96, 96))])[0])
+    truth = fine.reshape(24, 4, 24, 4, 3).mean(axis=(1, 3))
+    to_truth = [float(np.abs(x - truth).mean(-1)[shown].mean()) for x in (a, b)]
+    assert to_truth[0] <= to_truth[1] * TRUTH_RATIO, to_truth
     # fewer voxels held: the coarse grids' file is the smaller
     both = sorted((tmp_path / "cache" / "combined").glob("*.vdb"), key=lambda p: p.stat().st_size)
     assert both[0] == files[0] and both[0].stat().st_size < both[1].stat().st_size / 2

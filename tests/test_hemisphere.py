@@ -118,6 +118,27 @@ def test_an_atlas_without_a_map_is_refused_before_rendering(tmp_path, capsys, mo
     assert code == 2 and stdout == ""
     assert err.strip() == (
         "label-volumes: error: --hemisphere: atlas has no hemisphere map and is not known to "
-        "be symmetric (BrainGlobe atlases tell both)"
+        "be symmetric (BrainGlobe atlases tell both): cut it with --clip-plane instead"
     )
     assert not out.exists()
+
+
+def test_an_asymmetric_atlas_without_a_map_is_told_so(tmp_path, capsys, monkeypatch):
+    """A BrainGlobe atlas saying it is not symmetric yet shipping no hemispheres.tiff: no map
+    to cut by, whenever it was converted (not "converted before hemisphere maps were kept")."""
+    monkeypatch.setenv("LABEL_VOLUMES_CACHE", str(tmp_path / "cache"))
+    source = _atlas(tmp_path / "hemi", symmetric=False)
+    (source / "hemispheres.tiff").unlink()
+    out = tmp_path / "x.png"
+    for atlas in (source, tmp_path / "atlas"):  # converted in the render, then beforehand
+        if atlas != source:
+            assert run(capsys, "convert", str(source), "-o", str(atlas))[0] == 0
+        argv = ["render", str(atlas), "-o", str(out), "--hemisphere", "left"]
+        code, stdout, err = run(capsys, *argv)
+        assert code == 2 and stdout == ""
+        assert err.strip().splitlines()[-1] == (
+            f"label-volumes: error: --hemisphere: {atlas.name} has no hemisphere map and is not "
+            "known to be symmetric (BrainGlobe atlases tell both): cut it with --clip-plane "
+            "instead"
+        )
+        assert not out.exists()

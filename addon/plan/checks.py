@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ...convert.errors import ArgumentError, InputError, LabelVolumesError
+from ...convert.grids.hemispheres import NO_MAP
 from ...convert.manifest import Manifest, is_atlas_folder, read_manifest
 from ...convert.tables.hierarchy import did_you_mean, structures_selected
 from .animation import ANIMATION_KEYS, frame_count, is_animated, structure_values
@@ -217,9 +218,7 @@ def selector_problems(jobs: Sequence[RenderJob]) -> list[str]:
             continue
         which = f"job {n} ({job.source.name} -> {job.output.name}): " if len(jobs) > 1 else ""
         if job.hemisphere and manifest.hemispheres is None:
-            no_map = "has no hemisphere map and is not known to be symmetric"
-            problems.append(f"{which}--hemisphere: {job.source.name} {no_map} (BrainGlobe "
-                            "atlases tell both)")  # fmt: skip
+            problems.append(f"{which}--hemisphere: {job.source.name} {NO_MAP}")
         for option, selector in dict.fromkeys(named):
             if not structures_selected(manifest, selector):
                 hint = did_you_mean(manifest, selector)

@@ -11,6 +11,7 @@ whatever the shape of the midline. No bpy here.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -22,13 +23,25 @@ from ..manifest import Manifest
 from ..vdb import openvdb
 from .density import vdb_transform
 
-__all__ = ["HEMISPHERE_FILE", "SIDES", "SYMMETRIC", "hemisphere_mask", "write_hemispheres"]
+__all__ = [
+    "HEMISPHERE_FILE",
+    "NO_MAP",
+    "SIDES",
+    "SYMMETRIC",
+    "hemisphere_mask",
+    "write_hemispheres",
+]
 
 #: The value of each side in a hemisphere map (BrainGlobe's).
 SIDES = {"left": 1, "right": 2}
 SYMMETRIC = "symmetric"
 HEMISPHERE_FILE = "hemispheres.vdb"
 GRID = "hemisphere"
+#: Why an atlas cannot be cut by hemisphere (after "--hemisphere: NAME ").
+NO_MAP = (
+    "has no hemisphere map and is not known to be symmetric (BrainGlobe atlases tell both): "
+    "cut it with --clip-plane instead"
+)
 #: A box of the lattice, (i, j, k) of its first voxel and its shape: which of its voxels keep.
 Mask = Callable[[tuple[int, int, int], tuple[int, int, int]], np.ndarray]
 
@@ -49,22 +62,32 @@ def write_hemispheres(hemispheres: Any, index_to_world: np.ndarray, folder: Path
     return HEMISPHERE_FILE
 
 
+def _source_tells_hemispheres(source: Path) -> bool:
+    """Whether the BrainGlobe atlas ``source`` (where it still is) tells its hemispheres: a map,
+    or metadata.json saying it is symmetric. A folder converted from it that kept neither was
+    converted before hemisphere maps were kept."""
+    if (source / "hemispheres.tiff").is_file():
+        return True
+    try:
+        meta = json.loads((source / "metadata.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(meta, dict) and meta.get("symmetric") is True
+
+
 def hemisphere_mask(folder: Path, manifest: Manifest, side: str) -> Mask:
     """Which voxels of a box lie on ``side`` (left or right); ArgumentError where the atlas
     does not tell its hemispheres."""
     if side not in SIDES:
         raise ArgumentError(f"--hemisphere must be left or right, got {side!r}")
     how = manifest.hemispheres
-    if how is None and (Path(manifest.source_path) / "metadata.json").is_file():
+    if how is None and _source_tells_hemispheres(Path(manifest.source_path)):
         raise ArgumentError(
             f"--hemisphere: {folder} was converted before hemisphere maps were kept: convert "
             "it again (in the cache: label-volumes cache clear)"
         )
     if how is None:
-        raise ArgumentError(
-            f"--hemisphere: {folder.name} has no hemisphere map and is not known to be "
-            "symmetric (BrainGlobe atlases tell both); cut it with --clip-plane instead"
-        )
+        raise ArgumentError(f"--hemisphere: {Path(manifest.source_path).name} {NO_MAP}")
     if how == SYMMETRIC:
         return _midline_mask(manifest, side)
     tree = openvdb().read(str(folder / how), GRID)

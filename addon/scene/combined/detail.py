@@ -7,12 +7,12 @@ picture: about 3.5 voxels a pixel), the combined grids are built from blocks of 
 extinction and emission with as many times fewer voxels as a block holds.
 
 Along each index axis the block is the largest power of two of voxels (at most
-:data:`MAX_FACTOR`) that still fits in one pixel at the nearest depth of the atlas's bounding
-sphere, where its voxels look largest: those cells' 0.25 x 0.25 x 0.5 um voxels become blocks
-of 2 x 2 x 1. The sphere, not the box, keeps the blocks the same through a turntable around
-its centre. Where the camera is inside that sphere, or is not a perspective or orthographic
-one, or the atlas has no converted folder, the blocks are single voxels: the atlas's own. No
-grid is read here: the geometry comes from atlas.json.
+:data:`MAX_FACTOR`) that spans at most :data:`BLOCK_PIXELS` of a pixel at the nearest depth
+of the atlas's bounding sphere, where its voxels look largest: those cells' 0.25 x 0.25 x
+0.5 um voxels become blocks of 2 x 2 x 1. The sphere, not the box, keeps the blocks the same
+through a turntable around its centre. Where the camera is inside that sphere, or is not a
+perspective or orthographic one, or the atlas has no converted folder, the blocks are single
+voxels: the atlas's own. No grid is read here: the geometry comes from atlas.json.
 """
 
 from __future__ import annotations
@@ -28,10 +28,16 @@ import numpy as np
 from ....convert.manifest import read_manifest
 from ..objects import atlas_folder, world_matrix
 
-__all__ = ["FULL", "MAX_FACTOR", "detail_factor", "pixel_footprint"]
+__all__ = ["BLOCK_PIXELS", "FULL", "MAX_FACTOR", "detail_factor", "pixel_footprint"]
 
-#: The coarsest block: 8 voxels along an axis.
-MAX_FACTOR = 8
+#: The coarsest block: 2 voxels along an axis. Blocks are interpolated between their centres,
+#: which blurs by about half a block: blocks of 4 and 8 voxels a pixel wide made small opaque
+#: structures a pixel fatter and edges up to 50-100 levels darker (measured on the sample
+#: upsampled 3x at 24 px); blocks of 2 within two thirds of a pixel changed 0.5 levels on
+#: average (48 px) and the cells' picture by an RMSE of 3 (benchmarks/memory.py).
+MAX_FACTOR = 2
+#: The most of a pixel (at the nearest depth) a block may span.
+BLOCK_PIXELS = 2 / 3
 #: The atlas's own voxels.
 FULL = (1, 1, 1)
 
@@ -97,7 +103,8 @@ def detail_factor(scene: Any, root: Any) -> tuple[int, int, int]:
     footprint = pixel_footprint(scene, camera, nearest)
     if footprint is None:
         return FULL
+    room = footprint * BLOCK_PIXELS
     return tuple(  # type: ignore[return-value]
-        min(MAX_FACTOR, 2 ** math.floor(math.log2(footprint / side))) if footprint > side else 1
+        min(MAX_FACTOR, 2 ** math.floor(math.log2(room / side))) if room >= side else 1
         for side in voxel
     )

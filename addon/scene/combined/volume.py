@@ -27,8 +27,9 @@ the atlas root, invisible in the solid viewport, and is removed with the atlas.
 
 Detail follows the render (:mod:`.detail`): where the atlas's voxels are much smaller than a
 pixel of the render at the atlas's nearest depth, the combined grids are built from blocks of
-voxels that each fit in one pixel (their means), with a key of their own; a render whose
-pixels are as fine as the voxels builds them from the atlas's own voxels.
+2 voxels along an axis (their means) that each span at most two thirds of a pixel, with a key
+of their own; a render whose pixels are as fine as the voxels builds them from the atlas's own
+voxels.
 
 Moving clip planes and boxes needs no rebuild: the combined material uses the atlas's clip
 group like the structures' material. The combined volume lives only while Label Volumes
@@ -130,7 +131,7 @@ class Volumes:
         text = f"volumes: one combined volume of {self.combined} structures"
         if self.factor != FULL:
             blocks = " x ".join(str(n) for n in self.factor)
-            text += f" in blocks of {blocks} voxels (each fits in a pixel)"
+            text += f" in blocks of {blocks} voxels (each smaller than a pixel)"
         if self.objects:
             text += f", {self.objects} as their own objects ({self.reason})"
         if self.built is not None and build:
