@@ -187,6 +187,10 @@ def test_key_follows_every_input_and_not_the_order(blocks):
     keys = {combined_key([c, b]) for c in changed}
     assert key not in keys and len(keys) == len(changed)
     assert combined_key([a]) != key
+    # one hemisphere and blocks of voxels: keys of their own, the atlas's voxels none
+    assert combined_key([a, b], "left", (2, 2, 1)) == key + "-left-2x2x1"
+    assert combined_key([a, b], factor=2) == key + "-2x2x2"
+    assert combined_key([a, b], "", (1, 1, 1)) == key
     st = blocks[0][0].stat()
     os.utime(blocks[0][0], ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # the grid file changed
     assert combined_key([a, b]) != key

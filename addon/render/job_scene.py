@@ -58,8 +58,9 @@ def build_scene(
 
     ``loaded`` caches atlases between jobs of one batch: an atlas of another source is
     removed from the scene first, so each job renders (and saves) its own atlas only.
-    ``volumes`` False leaves choosing how the volumes render (:func:`job_volumes`) to the
-    caller, once the camera is placed: the combined volume's detail follows the camera.
+    ``volumes`` False leaves choosing how the volumes render and preparing the surfaces
+    (:func:`job_volumes`) to the caller, once the camera is placed: the combined volume's
+    detail follows the camera.
     """
     import bpy
 
@@ -80,8 +81,6 @@ def build_scene(
     _tell_device(scene, job, say)
     if volumes:
         job_volumes(scene, job, say)
-    else:
-        surfaces.prepare_scene(scene, atlas.root)
     return atlas
 
 

@@ -108,9 +108,10 @@ class CombinedGrids:
     buffer_bytes: int
 
 
-def combined_key(parts: Sequence[Part]) -> str:
+def combined_key(parts: Sequence[Part], side: str = "", factor: Blocks = 1) -> str:
     """A hash of everything the combined grids depend on: each part's grid file (path, size,
-    modification time), extinction, colour and clipping, and :data:`FORMAT_VERSION`."""
+    modification time), extinction, colour and clipping, and :data:`FORMAT_VERSION`; then the
+    hemisphere kept (``-left``) and the blocks (``-2x2x1``) where there are any."""
     rows = []
     for p in sorted(parts, key=lambda p: str(p.file)):
         st = Path(p.file).stat()
@@ -120,7 +121,9 @@ def combined_key(parts: Sequence[Part]) -> str:
             [file, st.st_size, st.st_mtime_ns, repr(float(p.extinction)), color, bool(p.clipped)]
         )
     text = json.dumps([FORMAT_VERSION, rows], separators=(",", ":"))
-    return hashlib.sha1(text.encode("utf-8")).hexdigest()[:20]
+    key = hashlib.sha1(text.encode("utf-8")).hexdigest()[:20] + (f"-{side}" if side else "")
+    sizes = block_sizes(factor)
+    return key + ("-" + "x".join(map(str, sizes)) if max(sizes) > 1 else "")
 
 
 @dataclass
@@ -293,15 +296,15 @@ def combine_grids(
     path = Path(path)
     loaded = _load(parts, grid_name)
     exempt = any(not item.part.clipped for item in loaded)
-    transform = (
-        openvdb().readGridMetadata(str(loaded[0].part.file), grid_name).transform
-        if loaded
-        else openvdb().createLinearTransform()
-    )
     f = np.array(block_sizes(factor))
-    if f.prod() > 1 and loaded:
-        fine = index_matrix(openvdb().readGridMetadata(str(loaded[0].part.file), grid_name))
-        transform = openvdb().createLinearTransform(block_matrix(fine, factor).T.tolist())
+    first = openvdb().readGridMetadata(str(loaded[0].part.file), grid_name) if loaded else None
+    if first is None:
+        transform = openvdb().createLinearTransform()
+    elif f.prod() > 1:
+        coarse = block_matrix(index_matrix(first), factor)
+        transform = openvdb().createLinearTransform(coarse.T.tolist())
+    else:
+        transform = first.transform  # type: ignore[attr-defined]
     grids = _new_grids(exempt, transform)
     buffer_bytes = 0
     if loaded:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ....convert.manifest import read_manifest
+from ....convert.manifest import MANIFEST_NAME, is_atlas_folder, read_manifest
 from ..objects import atlas_folder, world_matrix
 
 __all__ = ["BLOCK_PIXELS", "FULL", "MAX_FACTOR", "detail_factor", "pixel_footprint"]
@@ -52,16 +52,22 @@ def _field(folder: str, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
 def _atlas_geometry(root: Any) -> tuple[np.ndarray, float, np.ndarray] | None:
     """(centre, radius, each index axis's voxel side), world units, of the atlas of ``root``
     (None: no converted folder to read them from, e.g. a scene built by hand)."""
-    manifest = atlas_folder(root) / "atlas.json"
-    if not manifest.is_file():
+    folder = atlas_folder(root)
+    if not is_atlas_folder(folder):
         return None
-    matrix, dims = _field(str(manifest.parent), manifest.stat().st_mtime_ns)
+    matrix, dims = _field(str(folder), (folder / MANIFEST_NAME).stat().st_mtime_ns)
     to_world = np.array(world_matrix(root), dtype=np.float64) @ matrix
     corners = np.array([[*c, 1.0] for c in itertools.product(*[(-0.5, n - 0.5) for n in dims])])
     world = (corners @ to_world.T)[:, :3]
     centre = world.mean(axis=0)
     radius = float(np.max(np.linalg.norm(world - centre, axis=1)))
     return centre, radius, np.linalg.norm(to_world[:3, :3], axis=0)
+
+
+def _eye(camera: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(world matrix 4x4, position, unit view direction) of ``camera`` (it looks along -z)."""
+    m = np.array(world_matrix(camera), dtype=np.float64)
+    return m, m[:3, 3], -m[:3, 2] / np.linalg.norm(m[:3, 2])
 
 
 def pixel_footprint(scene: Any, camera: Any, depth: float) -> float | None:
@@ -73,7 +79,7 @@ def pixel_footprint(scene: Any, camera: Any, depth: float) -> float | None:
     r = scene.render
     pixels = (r.resolution_x * r.resolution_percentage / 100.0,
               r.resolution_y * r.resolution_percentage / 100.0)  # fmt: skip
-    m = np.array(world_matrix(camera), dtype=np.float64)
+    m, position, forward = _eye(camera)
     frame = np.array([m @ np.array([*v, 1.0]) for v in data.view_frame(scene=scene)])[:, :3]
     # view_frame: top right, bottom right, bottom left, top left
     width = np.linalg.norm(frame[0] - frame[3]) / max(pixels[0], 1.0)
@@ -81,8 +87,7 @@ def pixel_footprint(scene: Any, camera: Any, depth: float) -> float | None:
     footprint = float(min(width, height))
     if data.type == "ORTHO":
         return footprint
-    forward = -m[:3, 2] / np.linalg.norm(m[:3, 2])
-    frame_depth = float(np.dot(frame.mean(axis=0) - m[:3, 3], forward))
+    frame_depth = float(np.dot(frame.mean(axis=0) - position, forward))
     return footprint * depth / frame_depth
 
 
@@ -95,9 +100,8 @@ def detail_factor(scene: Any, root: Any) -> tuple[int, int, int]:
     if geometry is None:
         return FULL
     centre, radius, voxel = geometry
-    m = np.array(world_matrix(camera), dtype=np.float64)
-    forward = -m[:3, 2] / np.linalg.norm(m[:3, 2])
-    nearest = float(np.dot(centre - m[:3, 3], forward)) - radius
+    _, position, forward = _eye(camera)
+    nearest = float(np.dot(centre - position, forward)) - radius
     if camera.data.type == "PERSP" and nearest <= 0.0:
         return FULL
     footprint = pixel_footprint(scene, camera, nearest)

@@ -320,9 +320,7 @@ def choose_volumes(root: Any, say: Say = say_nothing, scene: Any | None = None) 
     scene = scene or _scene_of(root)
     parts = _parts(members, display, scene)
     factor = detail_factor(scene, root)
-    key = combined_key(parts) + (f"-{side}" if side else "")
-    if factor != FULL:
-        key += "-" + "x".join(str(n) for n in factor)
+    key = combined_key(parts, side, factor)
     path = combined_file(key, cache_root())
     built = None
     if not path.is_file():
