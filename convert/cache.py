@@ -77,7 +77,7 @@ def cache_folder(
     labels chosen (``--labels``; None: all, the same key as before) and the manifest's schema
     version (so that a cache an older converter wrote is never reused).
     """
-    from .pipeline import file_sha256
+    from .digest import file_sha256
     from .readers import stem
 
     source = Path(source)

@@ -218,7 +218,8 @@ def test_svg_holds_the_render_and_each_overlay(capsys, tmp_path):
     assert "5 mm" in texts and "right_cerebral_cortex" in texts
     assert not any(t.startswith("left_") for t in texts if t)
     assert len(list(root.iter(f"{ns}line"))) >= 2  # the triad's arrows
-    assert image.with_suffix(".svg").stat().st_mode & 0o044  # readable as the image is
+    mode = image.with_suffix(".svg").stat().st_mode & 0o777
+    assert mode == image.stat().st_mode & 0o777  # readable as the image is
 
 
 def test_overlays_are_the_same_in_a_still_and_every_frame_and_shard(tmp_path):

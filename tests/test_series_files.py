@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from label_volumes.convert.colors import distinct_colors
+from label_volumes.convert.errors import InputError
 from label_volumes.convert.manifest import read_manifest, time_point_file
 from label_volumes.convert.pipeline import ConvertOptions, convert, iter_convert
 from label_volumes.convert.series.sources import expand, natural_key, open_series, pattern_of
@@ -123,7 +124,7 @@ def test_a_time_point_of_background_alone_is_a_time_point(tmp_path):
     assert s.time_points == [0, 2, 3]
     empty = np.zeros_like(labels)
     write_series(tmp_path / "zero", empty)
-    with pytest.raises(Exception, match="holds only background"):
+    with pytest.raises(InputError, match="holds only background"):
         convert(tmp_path / "zero" / "seg_t*.nii.gz", tmp_path / "out2")
 
 

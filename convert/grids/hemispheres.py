@@ -24,11 +24,13 @@ from ..vdb import openvdb
 from .density import vdb_transform
 
 __all__ = [
+    "BRAINGLOBE_MAP",
     "HEMISPHERE_FILE",
     "NO_MAP",
     "SIDES",
     "SYMMETRIC",
     "hemisphere_mask",
+    "said_symmetric",
     "write_hemispheres",
 ]
 
@@ -36,6 +38,8 @@ __all__ = [
 SIDES = {"left": 1, "right": 2}
 SYMMETRIC = "symmetric"
 HEMISPHERE_FILE = "hemispheres.vdb"
+#: A classic BrainGlobe atlas's hemisphere map, beside its annotation.tiff.
+BRAINGLOBE_MAP = "hemispheres.tiff"
 GRID = "hemisphere"
 #: Why an atlas cannot be cut by hemisphere (after "--hemisphere: NAME ").
 NO_MAP = (
@@ -62,17 +66,22 @@ def write_hemispheres(hemispheres: Any, index_to_world: np.ndarray, folder: Path
     return HEMISPHERE_FILE
 
 
+def said_symmetric(meta: Any) -> bool:
+    """Whether a BrainGlobe atlas's metadata says it is symmetric (``"symmetric": true``)."""
+    return isinstance(meta, dict) and meta.get("symmetric") is True
+
+
 def _source_tells_hemispheres(source: Path) -> bool:
-    """Whether the BrainGlobe atlas ``source`` (where it still is) tells its hemispheres: a map,
-    or metadata.json saying it is symmetric. A folder converted from it that kept neither was
-    converted before hemisphere maps were kept."""
-    if (source / "hemispheres.tiff").is_file():
+    """Whether the BrainGlobe atlas ``source`` (where it still is) tells its hemispheres: a map
+    (:data:`BRAINGLOBE_MAP`), or metadata.json saying it is symmetric. A folder converted from
+    it that kept neither was converted before hemisphere maps were kept."""
+    if (source / BRAINGLOBE_MAP).is_file():
         return True
     try:
         meta = json.loads((source / "metadata.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
-    return isinstance(meta, dict) and meta.get("symmetric") is True
+    return said_symmetric(meta)
 
 
 def hemisphere_mask(folder: Path, manifest: Manifest, side: str) -> Mask:

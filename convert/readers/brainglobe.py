@@ -33,6 +33,7 @@ import numpy as np
 
 from ..colors import rgb255_to_unit
 from ..errors import InputError
+from ..grids.hemispheres import BRAINGLOBE_MAP, SYMMETRIC, said_symmetric
 from ..labelfield import Segment
 from ._common import READING, Peak, Raw, check_fits_memory, reading_bytes
 from .omezarr import read_omezarr
@@ -144,9 +145,9 @@ def _read_classic(path: Path, peak: Peak) -> Raw:
 def _hemispheres(path: Path, meta: dict, shape: tuple, tifffile: Any) -> Any:
     """The atlas's hemisphere map (``hemispheres.tiff``, indexed [i, j, k] as the labels),
     "symmetric" where metadata.json says so and there is no map, or None."""
-    file = path / "hemispheres.tiff"
+    file = path / BRAINGLOBE_MAP
     if not file.is_file():
-        return "symmetric" if meta.get("symmetric") is True else None
+        return SYMMETRIC if said_symmetric(meta) else None
     try:
         data = tifffile.imread(file)
     except Exception as exc:  # tifffile raises many kinds for a damaged file
@@ -154,7 +155,7 @@ def _hemispheres(path: Path, meta: dict, shape: tuple, tifffile: Any) -> Any:
     if data.shape != tuple(shape):
         raise InputError(f"{file}: holds {list(data.shape)} voxels, annotation.tiff "
                          f"{list(shape)}")  # fmt: skip
-    return np.ascontiguousarray(data.transpose(2, 1, 0)).astype(np.uint8)
+    return data.transpose(2, 1, 0).astype(np.uint8, copy=False)  # a view where uint8
 
 
 def _read_v3(manifest: Path, peak: Peak) -> Raw:
@@ -175,7 +176,7 @@ def _read_v3(manifest: Path, peak: Peak) -> Raw:
                                 raw.data.shape)  # fmt: skip
     raw.space = "RAS"
     raw.segments = _segments_from_csv(terminology)
-    raw.hemispheres = "symmetric" if meta.get("symmetric") is True else None
+    raw.hemispheres = SYMMETRIC if said_symmetric(meta) else None
     raw.notes = [_note(meta.get("name", manifest.parent.parent.name), "version 3", res_um,
                        orientation)]  # fmt: skip
     return raw
