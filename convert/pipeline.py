@@ -253,10 +253,8 @@ def _add_meshes(manifest: Manifest, field_: LabelField, folder: Path, options: M
 def _select(
     groups: list[LabelVoxels], wanted: set[int] | None, warn: Callable[[str], None]
 ) -> list[LabelVoxels]:
-    """The groups of the labels to convert (``group_voxels`` gave only those of ``wanted``:
-    none of them present is [0] to :func:`select_labels`, not an all-background field)."""
-    found = [g.label for g in groups] or ([0] if wanted else [])
-    chosen = set(select_labels(found, wanted, warn))
+    """The groups of the labels to convert (``group_voxels`` gave only those of ``wanted``)."""
+    chosen = set(select_labels([g.label for g in groups], wanted, warn, filtered=True))
     return [g for g in groups if g.label in chosen]
 
 

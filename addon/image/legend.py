@@ -48,6 +48,7 @@ def legend_entries(manifest: Manifest, shown: dict[int, RGB8], selector: str = "
     colour, :func:`shown_structures`) those each selector picks (``*``: all), and a group
     named by a selector once, where any of its structures shows."""
     names = {s.label: s.name for s in manifest.structures}
+    paths = {s.label: list(s.id_path or [s.label]) for s in manifest.structures}
     groups = {g.label: g for g in manifest.groups}
     entries: list[Entry] = []
     seen: set[int] = set()
@@ -59,16 +60,12 @@ def legend_entries(manifest: Manifest, shown: dict[int, RGB8], selector: str = "
                 seen.add(label)
                 entries.append(Entry(groups[label].name, hex_color(groups[label].color)))
         for label in structures_selected(manifest, part):
-            inside = any(v in named for v in _path(manifest, label))
-            if label in shown and label not in seen and not inside:
+            if label not in shown or label in seen:
+                continue
+            if not any(v in named for v in paths[label]):
                 seen.add(label)
                 entries.append(Entry(names[label], shown[label]))
     return entries
-
-
-def _path(manifest: Manifest, label: int) -> list[int]:
-    s = next(s for s in manifest.structures if s.label == label)
-    return list(s.id_path or [label])
 
 
 def _below(manifest: Manifest, group: int) -> list[int]:

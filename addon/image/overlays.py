@@ -7,9 +7,6 @@ depend only on its job and camera), so they look the same everywhere.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +15,7 @@ import numpy as np
 
 from ...convert.errors import RenderError
 from ...convert.manifest import Manifest
+from ...convert.output import atomic_file
 from ...convert.tables.hierarchy import structures_selected
 from ..plan.jobs import RenderJob, split_selectors
 from ..plan.userdata.job import legend_entries as user_data_legend
@@ -72,18 +70,11 @@ class Overlays:
         if not self.svg:
             return None
         target = image.with_suffix(".svg")
-        fd, name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".partial.svg",
-                                    dir=target.parent)  # fmt: skip
+        document = svg_document(self._png, size, self.shapes, self.widen, self.fill)
         try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(svg_document(self._png, size, self.shapes, self.widen, self.fill))
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(name, 0o666 & ~umask)  # as the image's (mkstemp makes it private)
-            os.replace(name, target)
+            with atomic_file(target, force=True) as tmp:  # the umask's mode, as the image's
+                tmp.write_text(document, encoding="utf-8")
         except OSError as exc:
-            with contextlib.suppress(OSError):
-                os.unlink(name)
             raise RenderError(f"cannot write {target}: {exc.strerror or exc}") from exc
         return target
 
@@ -138,7 +129,7 @@ def frame_overlays(
             widen = beside_width(entries, size, measure)
     if job.annotate is not None and centres:
         names = {st.label: st.name for st in manifest.structures}
-        picked = [v for v in annotated(manifest, job.annotate) if v in centres]
+        picked = list(centres)  # the structures --annotate picks that show (the caller's)
         points = project_vtk([centres[v] for v in picked], cam, *size) if picked else []
         anchors = [(names[v], float(x), float(y)) for v, (x, y) in zip(picked, points,
                    strict=True) if np.isfinite(x) and np.isfinite(y)]  # fmt: skip

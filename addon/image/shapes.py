@@ -7,10 +7,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from ..plan.jobs import OVERLAY_CORNERS
-
 __all__ = [
-    "CORNERS",
     "RGB8",
     "Line",
     "Measure",
@@ -25,8 +22,6 @@ __all__ = [
 
 #: An 8-bit sRGB colour, as written into the image (no colour management).
 RGB8 = tuple[int, int, int]
-#: Where an overlay sits (``--scale-bar-corner`` and the like).
-CORNERS = OVERLAY_CORNERS
 #: The width and height in pixels of a text at a font size (px): the raster's own metrics.
 Measure = Callable[[str, int], tuple[float, float]]
 

@@ -97,8 +97,8 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> Bat
     alone = len(jobs) == 1  # nothing to go on with: its error is the one line
     keep_going = not (options.fail_fast or alone)
     flight = InFlight(progress)
+    on_failed = progress.failed if keep_going else None
     if todo and (options.dask is not None or options.workers > 1):
-        on_failed = progress.failed if keep_going else None
         todo = _convert_sources(todo, say, on_failed)
         if options.dask is not None:
             from .dask_farm import run_dask, stop_dask  # distributed is optional
@@ -115,9 +115,8 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> Bat
     elif todo:
         from .frame_loop import render_frames  # bpy: imported where this process renders
 
-        on_failure = progress.failed if keep_going else None
         with hidden_output(hide=not options.verbose), stop_on_signals(flight):
-            render_frames(todo, say=say, on_frame=flight, skip_done=False, on_failure=on_failure)
+            render_frames(todo, say=say, on_frame=flight, skip_done=False, on_failure=on_failed)
     made = [m for m in movies if m.ready() and not m.is_current()]
     for movie in made:
         say(f"assembling {movie.path} ({len(movie.frames)} frames, {float(movie.rate):g} fps)")
@@ -126,7 +125,7 @@ def run_batch(jobs: Sequence[RenderJob], options: BatchOptions, say: Say) -> Bat
         missing = sum(not ready(f) for f in movie.frames)
         say(f"movie {movie.path}: not assembled yet, {missing} of its frames still to render")
     summary = progress.summary(time.perf_counter() - start, [m.path for m in made])
-    return BatchResult(summary, tuple(progress.failures))
+    return BatchResult(summary, progress.failures())
 
 
 class Progress:
@@ -138,10 +137,10 @@ class Progress:
         #: The frames rendered, as (frame number in the batch, image), in completion order.
         self.rendered: list[tuple[int, Path]] = []
         self.skipped = 0
-        #: One line per job that failed, and the frames of those jobs left unrendered.
-        self.failures: list[str] = []
+        #: One line per job that failed (job index: its line), and the frames of those jobs
+        #: left unrendered.
+        self.failed_jobs: dict[int, str] = {}
         self.not_rendered = 0
-        self.failed_jobs: dict[int, str] = {}  # job index: its line in self.failures
         self.lock = threading.Lock()
 
     def __call__(self, frame: Frame, what: str, where: str = "") -> None:
@@ -168,9 +167,12 @@ class Progress:
                 return
             name = f"{job.source.name} -> {frame.path.name}"
             self.failed_jobs[frame.job_index] = f"job {frame.job_index + 1} ({name}) failed: {why}"
-            self.failures = [line for _, line in sorted(self.failed_jobs.items())]
             self.say(f"error: job {frame.job_index + 1} ({name}): {why}; going on with the "
                      "others")  # fmt: skip
+
+    def failures(self) -> tuple[str, ...]:
+        """The failed jobs' lines, in job order."""
+        return tuple(line for _, line in sorted(self.failed_jobs.items()))
 
     def summary(self, seconds: float, movies: Sequence[Path]) -> str:
         """The closing line: images rendered (the first three in frame order), skipped ones,

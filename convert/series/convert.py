@@ -152,7 +152,7 @@ class _Run:
     def finish(self, warn: Callable[[str], None]) -> tuple[Manifest, list[str]]:
         """Fill every structure's gaps with empty grids and write atlas.json."""
         wanted = self.options.labels
-        select_labels(sorted(self.tracks) or ([0] if wanted else []), wanted, warn)
+        select_labels(sorted(self.tracks), wanted, warn, filtered=True)
         _, warnings = resolve_structures(sorted(self.tracks), self.table, self.first_segments)
         for message in warnings:
             warn(message)

@@ -208,11 +208,17 @@ def safe_name(name: str) -> str:
 
 
 def select_labels(
-    present: list[int], wanted: set[int] | None, warn: Callable[[str], None]
+    present: list[int],
+    wanted: set[int] | None,
+    warn: Callable[[str], None],
+    *,
+    filtered: bool = False,
 ) -> list[int]:
     """The labels to convert: those present, or those of ``--labels`` present (warning about
-    the rest)."""
-    if not present:
+    the rest). ``filtered``: ``present`` holds only labels of ``wanted`` already (as
+    ``group_voxels(wanted=...)`` finds them), so none present means none of those asked for,
+    not a field of background only."""
+    if not present and not (filtered and wanted):
         raise InputError("the label field holds only background (every voxel is 0)")
     if wanted is None:
         return present

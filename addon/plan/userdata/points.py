@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .palette import RGB8, LegendEntry, palette8
+from .palette import LegendEntry, palette8
 from .point_files import read_point_file
 
 __all__ = [
@@ -26,7 +26,6 @@ __all__ = [
     "PointLayer",
     "default_point_radius",
     "point_layer",
-    "point_legend",
 ]
 
 #: A point's default radius, as a fraction of the diagonal of the atlas's bounding box.
@@ -43,7 +42,6 @@ class PointLayer:
     radius: np.ndarray  # (N,) float64 mm, NaN where the default applies
     groups: tuple[str, ...]  # in order of first appearance
     group_of: np.ndarray  # (N,) int32 into groups
-    group_colors: tuple[RGB8, ...]  # each group's palette colour
 
     def __len__(self) -> int:
         return len(self.xyz)
@@ -101,14 +99,7 @@ def point_layer(paths: Sequence[Path], first_color: int = 0) -> PointLayer:
         radius=np.concatenate(parts_radius) if files else np.zeros(0),
         groups=tuple(groups),
         group_of=np.concatenate(parts_group) if files else np.zeros(0, np.int32),
-        group_colors=tuple(palette),
     )
-
-
-def point_legend(paths: Sequence[Path], first_color: int = 0) -> list[LegendEntry]:
-    """The legend entries of the points of ``paths``: each group's name and exact 8-bit sRGB
-    colour (see :meth:`PointLayer.legend`)."""
-    return point_layer(paths, first_color).legend()
 
 
 def default_point_radius(lo: Sequence[float], hi: Sequence[float]) -> float:
