@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from . import nodes as nd
+from .objects import link_beside_root
 
 CLIP_KIND_PROP = "lv_clip_kind"
 CLIP_INVERT_PROP = "lv_clip_invert"
@@ -190,14 +191,6 @@ def rebuild_clip_group(root: Any) -> Any:
     return group
 
 
-def _link_like_root(root: Any, obj: Any) -> None:
-    import bpy
-
-    collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
-    collections[0].objects.link(obj)
-    obj.parent = root
-
-
 def _mark(obj: Any, kind: str, invert: bool) -> None:
     obj[CLIP_KIND_PROP] = kind
     obj[CLIP_INVERT_PROP] = bool(invert)
@@ -237,7 +230,7 @@ def add_clip_plane(
     obj.rotation_mode = "QUATERNION"
     obj.rotation_quaternion = Vector((0.0, 0.0, 1.0)).rotation_difference(n.normalized())
     _mark(obj, "plane", invert)
-    _link_like_root(root, obj)
+    link_beside_root(root, obj)
     rebuild_clip_group(root)
     return obj
 
@@ -263,7 +256,7 @@ def add_clip_box(
     obj.location = (lo + hi) / 2.0
     obj.scale = half
     _mark(obj, "box", invert)
-    _link_like_root(root, obj)
+    link_beside_root(root, obj)
     rebuild_clip_group(root)
     return obj
 

@@ -138,6 +138,16 @@ def find_atlas_collection(folder: str | os.PathLike[str]) -> Any | None:
     return None
 
 
+def link_beside_root(root: Any, obj: Any) -> None:
+    """Put ``obj`` in the atlas's collection (the first the root is in; the first scene's
+    where it is in none) as a child of ``root``."""
+    import bpy
+
+    collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
+    collections[0].objects.link(obj)
+    obj.parent = root
+
+
 def atlas_roots(scene: Any) -> list[Any]:
     """The atlas roots in ``scene``."""
     return [o for o in scene.objects if o.type == "EMPTY" and ATLAS_PROP in o]

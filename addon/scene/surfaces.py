@@ -178,7 +178,7 @@ def inset_mm(root: Any) -> float:
 def _surface_object(vol: Any, mesh: Any, root: Any, material: Any, inset: float) -> Any:
     import bpy
 
-    from .objects import LABEL_PROP, NAME_PROP
+    from .objects import LABEL_PROP, NAME_PROP, link_beside_root
 
     name = str(vol.get(NAME_PROP, vol.name))
     data = mesh_data(f"{name} surface", mesh, inset)
@@ -187,9 +187,7 @@ def _surface_object(vol: Any, mesh: Any, root: Any, material: Any, inset: float)
     obj[LABEL_PROP] = vol[LABEL_PROP]
     obj[NAME_PROP] = name
     obj[SURFACE_PROP] = True
-    obj.parent = root
-    collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
-    collections[0].objects.link(obj)
+    link_beside_root(root, obj)
     vol[SURFACE_OBJECT_PROP] = obj
     return obj
 

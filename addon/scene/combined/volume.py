@@ -66,6 +66,7 @@ from ..objects import (
     atlas_folder,
     atlas_material_of,
     atlas_roots,
+    link_beside_root,
     structure_objects,
     time_point,
 )
@@ -231,10 +232,8 @@ def _combined_volume(root: Any, path: Path, key: str, material: Any) -> Any:
         volume.display.wireframe_type = "NONE"
         obj = bpy.data.objects.new(name, volume)
         obj[COMBINED_PROP] = True
-        obj.parent = root
         obj.hide_select = True
-        collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
-        collections[0].objects.link(obj)
+        link_beside_root(root, obj)
     volume = obj.data
     volume.render.precision = "HALF"  # Cycles' copy in 16-bit floats: 3,997 cells 2.36 -> 1.95 GB
     if obj.get(KEY_PROP) != key or Path(volume.filepath) != path or not volume.grids.is_loaded:

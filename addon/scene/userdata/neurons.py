@@ -20,6 +20,7 @@ import numpy as np
 from ....convert.colors import srgb_to_linear
 from ...plan.userdata.neurons import NeuronPart
 from ...plan.userdata.palette import unit
+from ..objects import link_beside_root
 from .material import COLOR_ATTR, COLOR_SRGB_ATTR, user_data_material
 
 __all__ = ["NEURON_PROP", "draw_neurons", "neuron_objects", "remove_neurons"]
@@ -87,7 +88,6 @@ def draw_neurons(root: Any, parts: Sequence[NeuronPart]) -> list[Any]:
 
     remove_neurons(root)
     material = user_data_material(root, "neurons")
-    collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
     made = []
     for part in parts:
         curve = _curve(part)
@@ -98,7 +98,6 @@ def draw_neurons(root: Any, parts: Sequence[NeuronPart]) -> list[Any]:
         obj[COLOR_SRGB_ATTR] = srgb
         obj[COLOR_ATTR] = tuple(float(c) for c in srgb_to_linear(np.asarray(srgb)))
         obj.color = (*srgb, 1.0)  # the Solid viewport's object colour
-        obj.parent = root
-        collections[0].objects.link(obj)
+        link_beside_root(root, obj)
         made.append(obj)
     return made

@@ -21,6 +21,7 @@ import numpy as np
 from ....convert.colors import srgb_to_linear
 from ...plan.userdata.points import PointLayer, default_point_radius, point_layer
 from .. import nodes as nd
+from ..objects import link_beside_root
 from .material import COLOR_ATTR, COLOR_SRGB_ATTR, user_data_material
 
 __all__ = ["POINTS_PROP", "draw_points", "load_points", "points_object", "remove_points"]
@@ -116,11 +117,9 @@ def draw_points(root: Any, layer: PointLayer, default_radius_mm: float) -> Any:
     mesh.materials.append(material)  # found (and removed) with the atlas's objects
     obj = bpy.data.objects.new(name, mesh)
     obj[POINTS_PROP] = "\n".join(str(p) for p in layer.files)
-    obj.parent = root
     modifier = obj.modifiers.new("Spheres", "NODES")
     modifier.node_group = _instancer(name, material)
-    collections = list(root.users_collection) or [bpy.data.scenes[0].collection]
-    collections[0].objects.link(obj)
+    link_beside_root(root, obj)
     return obj
 
 
