@@ -10,12 +10,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_combined_edits import gaps
+from test_combined_edits import sample_job as edits_job
 
 from label_volumes.addon.scene.combined import detail
 from label_volumes.addon.scene.combined import volume as combined
 from label_volumes.addon.scene.objects import world_matrix
 
-from helpers import COLORS, SAMPLE, read_rgb_levels
+from helpers import read_rgb_levels
 
 pytestmark = pytest.mark.render
 
@@ -29,12 +31,10 @@ TRUTH_RATIO = 1.1
 
 
 def sample_job(tmp_path: Path, **kw):
-    from label_volumes.addon.plan.jobs import RenderJob
-
+    """The sample's job (:func:`test_combined_edits.sample_job`) at 24 px, orthographic."""
     kw.setdefault("size", (24, 24))
     kw.setdefault("orthographic", True)  # 3.5 mm a pixel: blocks of 2 x 2 x 1
-    return RenderJob(source=Path(SAMPLE), colors=Path(COLORS), output=tmp_path / "out.png",
-                     preset="final", **kw)  # fmt: skip
+    return edits_job(tmp_path, **kw)
 
 
 @pytest.fixture
@@ -132,9 +132,9 @@ def test_small_renders_use_blocks_and_show_the_same_picture(blender, tmp_path, m
     assert not any(" in blocks of " in line for line in lines)
     a, b = read_rgb_levels(coarse), read_rgb_levels(full)
     shown = (a.min(-1) < 250) | (b.min(-1) < 250)
-    d = np.abs(a - b).mean(-1)[shown]
     assert shown.sum() > 100
-    assert d.mean() <= MEAN_GAP and d.max() <= MAX_GAP, (d.mean(), d.max())
+    mean, largest = gaps(a, b)
+    assert mean <= MEAN_GAP and largest <= MAX_GAP, (mean, largest)
     # the picture at 4x the pixels, averaged down: the blocks are no farther from it
     fine = read_rgb_levels(render_jobs([sample_job(tmp_path / "c", size=(96, 96))])[0])
     truth = fine.reshape(24, 4, 24, 4, 3).mean(axis=(1, 3))
